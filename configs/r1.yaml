@@ -1,0 +1,67 @@
+# r1_wbc configuration for the Galaxea R1 (model r1_v2_1_0). Units: rad, rad/s, rad/s^2, rad/s^3, Nm, m, kg.
+# Every list is per joint in the driver's order (J1..J6 for an arm, J1..J4 for the torso).
+# Loading checks ranges and that operational limits lie inside the URDF's (r1-wbc check shows the result).
+
+control_rate_hz: 200          # controller loop rate, 10..1000 Hz
+motor_mode: 0                 # MotorControl.mode sent for the hybrid (kp, kd, t_ff) mode; undocumented by the driver
+
+topics:
+  prefix: ""                  # e.g. "/teleoperation": prepended to every driver topic name
+  names: {}                   # override single names, e.g. {control_torso: /my/control_torso}
+
+# A1 arms. Positions: the A1's documented ranges (J1 +-165, J2 0..180, J3 -190..0, J4 +-165, J5 +-95, J6 +-105 deg),
+# tighter than the URDF for J2 and J6. Velocity: vendor caps; acceleration and jerk: the vendor's 1.5 x speed rule.
+# Torque: A1 rated torques (the URDF's efforts are peaks). Gains: the driver document's recommended A1 gains.
+left_arm: &arm
+  position_lower: [-2.8798, 0.0, -3.3161, -2.8798, -1.6581, -1.8326]
+  position_upper: [2.8798, 3.1416, 0.0, 2.8798, 1.6581, 1.8326]
+  velocity: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0]
+  acceleration: [4.5, 4.5, 4.5, 7.5, 7.5, 7.5]
+  jerk: [4.5, 4.5, 4.5, 7.5, 7.5, 7.5]
+  torque: [20.0, 20.0, 9.0, 3.0, 3.0, 3.0]
+  kp: [140.0, 200.0, 120.0, 20.0, 20.0, 20.0]
+  kd: [10.0, 50.0, 5.0, 1.0, 1.0, 0.4]
+  free_drive_kd: [0.5, 0.5, 0.3, 0.05, 0.05, 0.02]   # light damping so a guided arm settles when let go
+right_arm: *arm
+
+# Torso (no published gains). kp: 500 Nm/rad on the pitch joints keeps a 10 Nm unmodelled load under 20 mrad of
+# error while gravity feedforward carries the upper body; 200 Nm/rad for the waist yaw, which carries no gravity.
+# kd: near critical damping for the upper body's inertia about each joint (about 3-8 kg m^2 for the pitch joints
+# in the ready pose, under 1 kg m^2 in yaw). Velocity: the vendor cap of 1.5 rad/s.
+torso:
+  position_lower: [-1.1345, -2.7925, -1.8326, -3.0543]
+  position_upper: [1.8326, 2.5307, 1.5708, 3.0543]
+  velocity: [1.5, 1.5, 1.5, 1.5]
+  acceleration: [2.25, 2.25, 2.25, 2.25]
+  jerk: [2.25, 2.25, 2.25, 2.25]
+  torque: [100.0, 100.0, 100.0, 100.0]
+  kp: [500.0, 500.0, 500.0, 200.0]
+  kd: [80.0, 80.0, 60.0, 20.0]
+
+chassis:
+  max_linear_speed: 1.5       # m/s (documented)
+  max_angular_speed: 3.0      # rad/s (documented)
+  acceleration_x: 2.5         # m/s^2 (vendor default of /motion_target/chassis_acc_limit)
+  acceleration_y: 1.0
+  acceleration_yaw: 1.0       # rad/s^2
+  jerk_linear: 10.0           # m/s^3
+  jerk_angular: 10.0          # rad/s^3
+  max_wheel_speed: 2.0        # m/s, linear speed at the wheel rim (inferred, not documented)
+  steering_limit: 1.5708      # rad, +-90 deg
+  steering_rate: 3.1416       # rad/s
+  command_timeout: 0.5        # s without a twist before the base ramps to zero
+
+gripper:
+  stroke_min_mm: 0.0
+  stroke_max_mm: 100.0
+  stroke_rate_mm_s: 200.0
+
+payloads:                     # load held in each hand: mass (kg, 0..5), centre of mass in the gripper link frame (m)
+  left_arm: {mass: 0.0, com: [0.0, 0.0, 0.0]}
+  right_arm: {mass: 0.0, com: [0.0, 0.0, 0.0]}
+
+# The "ready" pose used by public R1 code: torso bent forward, arms in the neutral pose.
+ready_pose:
+  torso: [0.7494, -1.5035, -1.1, 0.0]
+  left_arm: [1.56, 2.94, -2.54, 0.0, 0.0, 0.0]
+  right_arm: [-1.56, 2.94, -2.54, 0.0, 0.0, 0.0]

@@ -1,0 +1,262 @@
+"""Typed configuration of the stack (``configs/r1.yaml``) and its loader.
+
+Every figure has a unit in its name or its docstring. Loading validates the file twice: against the schema
+(types, ranges, lengths) and against the robot model (operational limits inside the URDF's). Any failure raises
+:class:`ConfigError` with a message naming the file, the key and the allowed range.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+
+DEFAULT_CONFIG = REPO_ROOT / "configs" / "r1.yaml"
+
+
+class ConfigError(ValueError):
+    """A configuration file is unreadable or holds a value outside its allowed range."""
+
+
+PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class JointGroupConfig(_Strict):
+    """Operational limits and motor gains of one motor group, per joint in driver order.
+
+    Positions in rad, velocities in rad/s, accelerations in rad/s², jerks in rad/s³, torques in Nm,
+    ``kp`` in Nm/rad, ``kd`` in Nm·s/rad.
+    """
+
+    position_lower: list[FiniteFloat]
+    position_upper: list[FiniteFloat]
+    velocity: list[PositiveFloat]
+    acceleration: list[PositiveFloat]
+    jerk: list[PositiveFloat]
+    torque: list[PositiveFloat]
+    kp: list[NonNegativeFloat]
+    kd: list[NonNegativeFloat]
+    free_drive_kd: list[NonNegativeFloat] = Field(
+        default_factory=list, description="damping in free-drive (Nm·s/rad); arms only")
+
+    @model_validator(mode="after")
+    def _lower_below_upper(self) -> "JointGroupConfig":
+        for i, (lo, hi) in enumerate(zip(self.position_lower, self.position_upper)):
+            if lo >= hi:
+                raise ValueError(f"position_lower[{i}] = {lo} must be below position_upper[{i}] = {hi}")
+        return self
+
+    def array(self, key: str) -> np.ndarray:
+        return np.asarray(getattr(self, key), dtype=float)
+
+
+class PayloadConfig(_Strict):
+    """A load held in a hand: mass (kg) and centre of mass in the gripper link frame (m)."""
+
+    mass: Annotated[float, Field(ge=0.0, le=5.0, allow_inf_nan=False)] = 0.0
+    com: tuple[Annotated[float, Field(ge=-0.5, le=0.5, allow_inf_nan=False)], ...] = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _three_coordinates(self) -> "PayloadConfig":
+        if len(self.com) != 3:
+            raise ValueError(f"com must have 3 coordinates (x, y, z in m), got {len(self.com)}")
+        return self
+
+
+class ChassisConfig(_Strict):
+    """Swerve base limits: speeds (m/s, rad/s), accelerations (m/s², rad/s²), steering (rad, rad/s)."""
+
+    max_linear_speed: Annotated[float, Field(gt=0.0, le=1.5, allow_inf_nan=False)] = 1.5
+    max_angular_speed: Annotated[float, Field(gt=0.0, le=3.0, allow_inf_nan=False)] = 3.0
+    acceleration_x: PositiveFloat = 2.5
+    acceleration_y: PositiveFloat = 1.0
+    acceleration_yaw: PositiveFloat = 1.0
+    jerk_linear: PositiveFloat = 10.0
+    jerk_angular: PositiveFloat = 10.0
+    max_wheel_speed: Annotated[float, Field(gt=0.0, le=3.0, allow_inf_nan=False)] = 2.0
+    steering_limit: Annotated[float, Field(gt=0.0, le=1.5708, allow_inf_nan=False)] = 1.5708
+    steering_rate: Annotated[float, Field(gt=0.0, le=3.1416, allow_inf_nan=False)] = 3.1416
+    command_timeout: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.5
+
+
+class GripperConfig(_Strict):
+    """Gripper stroke commands: stroke range (mm) and rate limit (mm/s)."""
+
+    stroke_min_mm: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)] = 0.0
+    stroke_max_mm: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)] = 100.0
+    stroke_rate_mm_s: Annotated[float, Field(gt=0.0, le=500.0, allow_inf_nan=False)] = 200.0
+
+
+DRIVER_TOPICS: dict[str, str] = {
+    "feedback_arm_left": "/hdas/feedback_arm_left",
+    "feedback_arm_right": "/hdas/feedback_arm_right",
+    "feedback_gripper_left": "/hdas/feedback_gripper_left",
+    "feedback_gripper_right": "/hdas/feedback_gripper_right",
+    "feedback_torso": "/hdas/feedback_torso",
+    "feedback_chassis": "/hdas/feedback_chassis",
+    "feedback_status_arm_left": "/hdas/feedback_status_arm_left",
+    "feedback_status_arm_right": "/hdas/feedback_status_arm_right",
+    "feedback_status_torso": "/hdas/feedback_status_torso",
+    "feedback_status_chassis": "/hdas/feedback_status_chassis",
+    "feedback_status_gripper_left": "/hdas/feedback_status_gripper_left",
+    "feedback_status_gripper_right": "/hdas/feedback_status_gripper_right",
+    "imu_chassis": "/hdas/imu_chassis",
+    "imu_torso": "/hdas/imu_torso",
+    "bms": "/hdas/bms",
+    "controller": "/controller",
+    "control_arm_left": "/motion_control/control_arm_left",
+    "control_arm_right": "/motion_control/control_arm_right",
+    "control_gripper_left": "/motion_control/control_gripper_left",
+    "control_gripper_right": "/motion_control/control_gripper_right",
+    "position_control_gripper_left": "/motion_control/position_control_gripper_left",
+    "position_control_gripper_right": "/motion_control/position_control_gripper_right",
+    "control_torso": "/motion_control/control_torso",
+    "control_chassis": "/motion_control/control_chassis",
+}
+
+
+class TopicsConfig(_Strict):
+    """Driver topic names. ``prefix`` (e.g. ``/teleoperation``) is prepended to every name."""
+
+    prefix: Annotated[str, Field(pattern=r"^(|/[A-Za-z][A-Za-z0-9_/]*[A-Za-z0-9_])$")] = ""
+    names: dict[str, Annotated[str, Field(pattern=r"^/[A-Za-z][A-Za-z0-9_/]*$")]] = Field(
+        default_factory=lambda: dict(DRIVER_TOPICS))
+
+    @model_validator(mode="after")
+    def _known_keys(self) -> "TopicsConfig":
+        unknown = sorted(set(self.names) - set(DRIVER_TOPICS))
+        if unknown:
+            raise ValueError(f"unknown topic keys {unknown}; allowed: {sorted(DRIVER_TOPICS)}")
+        return self
+
+    def name(self, key: str) -> str:
+        """The full topic name for ``key`` (one of :data:`DRIVER_TOPICS`), prefix included."""
+        return self.prefix + self.names.get(key, DRIVER_TOPICS[key])
+
+
+class R1Config(_Strict):
+    """The whole stack's configuration. ``control_rate_hz`` is the controller's loop rate (Hz)."""
+
+    control_rate_hz: Annotated[float, Field(ge=10.0, le=1000.0, allow_inf_nan=False)] = 200.0
+    motor_mode: Annotated[int, Field(ge=0, le=255)] = 0
+    topics: TopicsConfig = Field(default_factory=TopicsConfig)
+    torso: JointGroupConfig
+    left_arm: JointGroupConfig
+    right_arm: JointGroupConfig
+    chassis: ChassisConfig = Field(default_factory=ChassisConfig)
+    gripper: GripperConfig = Field(default_factory=GripperConfig)
+    payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
+        default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})
+    ready_pose: dict[Literal["torso", "left_arm", "right_arm"], list[FiniteFloat]]
+
+    def group(self, name: str) -> JointGroupConfig:
+        if name not in MOTOR_GROUPS:
+            raise KeyError(f"{name!r} is not a motor group; motor groups: {', '.join(MOTOR_GROUPS)}")
+        return getattr(self, name)
+
+
+def _format_location(loc: tuple[Any, ...]) -> str:
+    text = ""
+    for part in loc:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text
+
+
+def _check_against_model(config: R1Config, model: RobotModel) -> list[str]:
+    """Problems of ``config`` given the robot: list lengths and operational limits inside the URDF's."""
+    problems: list[str] = []
+    for group in MOTOR_GROUPS:
+        n = len(GROUP_JOINTS[group])
+        limits = model.limits(group)
+        section = config.group(group)
+        for key in ("position_lower", "position_upper", "velocity", "acceleration", "jerk", "torque", "kp", "kd"):
+            values = getattr(section, key)
+            if len(values) != n:
+                problems.append(f"{group}.{key}: needs {n} values (one per joint of {group}), got {len(values)}")
+        if section.free_drive_kd and len(section.free_drive_kd) != n:
+            problems.append(f"{group}.free_drive_kd: needs {n} values or none, got {len(section.free_drive_kd)}")
+        if problems:
+            continue
+        for i, joint in enumerate(GROUP_JOINTS[group]):
+            lo, hi = limits.lower[i], limits.upper[i]
+            for key, value in (("position_lower", section.position_lower[i]),
+                               ("position_upper", section.position_upper[i])):
+                if not lo - 1e-9 <= value <= hi + 1e-9:
+                    problems.append(f"{group}.{key}[{i}] ({joint}) = {value}: allowed range "
+                                    f"[{lo:.4f}, {hi:.4f}] rad (URDF limits)")
+            for key, cap, unit in (("velocity", limits.velocity[i], "rad/s"), ("torque", limits.effort[i], "Nm")):
+                value = getattr(section, key)[i]
+                if value > cap + 1e-9:
+                    problems.append(f"{group}.{key}[{i}] ({joint}) = {value}: allowed range (0, {cap:g}] {unit} "
+                                    "(URDF limit)")
+    for group, pose in config.ready_pose.items():
+        n = len(GROUP_JOINTS[group])
+        section = config.group(group)
+        if len(pose) != n:
+            problems.append(f"ready_pose.{group}: needs {n} values, got {len(pose)}")
+            continue
+        for i, value in enumerate(pose):
+            if len(section.position_lower) == n and not (
+                    section.position_lower[i] <= value <= section.position_upper[i]):
+                problems.append(f"ready_pose.{group}[{i}] = {value}: allowed range "
+                                f"[{section.position_lower[i]}, {section.position_upper[i]}] rad "
+                                f"({group}.position_lower/upper)")
+    if config.gripper.stroke_min_mm >= config.gripper.stroke_max_mm:
+        problems.append(f"gripper.stroke_min_mm = {config.gripper.stroke_min_mm} must be below "
+                        f"gripper.stroke_max_mm = {config.gripper.stroke_max_mm}")
+    return problems
+
+
+def parse_config(data: Any, source: str, model: RobotModel) -> R1Config:
+    """Validate ``data`` (the parsed YAML of ``source``) into an :class:`R1Config`, or raise :class:`ConfigError`."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping of keys to values")
+    try:
+        config = R1Config.model_validate(data)
+    except ValidationError as exc:
+        lines = []
+        for error in exc.errors():
+            value = f" (got {error['input']!r})" if error["type"] != "missing" else ""
+            lines.append(f"{source}: {_format_location(error['loc'])}: {error['msg']}{value}")
+        raise ConfigError("\n".join(lines)) from None
+    problems = _check_against_model(config, model)
+    if problems:
+        raise ConfigError("\n".join(f"{source}: {p}" for p in problems))
+    return config
+
+
+def load_config(path: Path | str = DEFAULT_CONFIG, model: RobotModel | None = None,
+                overrides: dict[str, Any] | None = None) -> R1Config:
+    """Load and validate a YAML config file; ``overrides`` (nested dict) are merged over the file first."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if overrides:
+        data = merge(data if isinstance(data, dict) else {}, overrides)
+    return parse_config(data, str(path), model if model is not None else RobotModel())
+
+
+def merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``base`` with ``overrides`` merged in recursively (mappings merge, other values replace)."""
+    merged = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged

@@ -1,0 +1,1 @@
+"""Thin ROS 2 adapters around the core library: the codec and the nodes."""

@@ -1,0 +1,97 @@
+"""The codec: driver messages to core values and back, and clear errors for malformed messages."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from std_msgs.msg import Float32
+
+from r1_wbc.ros import codec
+from r1_wbc.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
+
+
+def test_arm_feedback_round_trip():
+    feedback = JointFeedback(np.arange(6) * 0.1, np.arange(6) * -0.2, np.arange(6) * 0.5, 12.25)
+    msg = codec.encode_arm_feedback(feedback, gripper_joint=42.0)
+    assert len(msg.position) == 7 and msg.position[6] == 42.0
+    decoded, gripper = codec.decode_arm_feedback(msg)
+    np.testing.assert_allclose(decoded.position, feedback.position)
+    np.testing.assert_allclose(decoded.velocity, feedback.velocity)
+    np.testing.assert_allclose(decoded.effort, feedback.effort)
+    assert decoded.stamp == pytest.approx(12.25) and gripper == 42.0
+
+
+def test_torso_chassis_gripper_round_trip():
+    torso = JointFeedback(np.array([0.7, -1.5, -1.1, 0.0]), np.zeros(4), np.zeros(4), 3.5)
+    decoded = codec.decode_torso_feedback(codec.encode_torso_feedback(torso))
+    np.testing.assert_allclose(decoded.position, torso.position)
+    chassis = ChassisFeedback(np.array([0.1, -0.2, 1.5]), np.array([0.5, 0.6, -0.7]), 1.0)
+    msg = codec.encode_chassis_feedback(chassis)
+    assert list(msg.velocity[3:]) == [0.0, 0.0, 0.0] and len(msg.effort) == 6
+    decoded_chassis = codec.decode_chassis_feedback(msg)
+    np.testing.assert_allclose(decoded_chassis.steering, chassis.steering)
+    np.testing.assert_allclose(decoded_chassis.wheel_speed, chassis.wheel_speed)
+    assert codec.decode_gripper_feedback(codec.encode_gripper_feedback(55.5, 0.0)) == 55.5
+
+
+def test_motor_command_round_trip():
+    command = MotorCommand(np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), np.zeros(6), np.full(6, 20.0),
+                           np.ones(6), np.array([0.5, -1.0, 0.25, 0.0, 0.0, 0.125]), mode=2)
+    msg = codec.encode_motor_command(command, stamp=7.5, name="left")
+    decoded = codec.decode_motor_command(msg, joints=6, optional_extra=1)
+    for key in ("p_des", "v_des", "kp", "kd", "t_ff"):
+        np.testing.assert_allclose(getattr(decoded, key), getattr(command, key))
+    assert decoded.mode == 2 and codec.stamp_to_seconds(msg.header.stamp) == pytest.approx(7.5)
+
+
+def test_arm_command_with_gripper_entry_drops_it():
+    msg = codec.encode_motor_command(MotorCommand(*(np.arange(7.0) for _ in range(5))), 0.0)
+    assert len(codec.decode_motor_command(msg, joints=6, optional_extra=1).p_des) == 6
+
+
+def test_chassis_command_and_stroke_round_trip():
+    command = ChassisCommand(np.array([0.1, 0.2, -0.3]), np.array([1.0, -1.0, 0.5]))
+    decoded = codec.decode_chassis_command(codec.encode_chassis_command(command, 0.0))
+    np.testing.assert_allclose(decoded.steering, command.steering, rtol=1e-6)
+    np.testing.assert_allclose(decoded.wheel_speed, command.wheel_speed, rtol=1e-6)
+    assert codec.decode_stroke(codec.encode_stroke(30.0)) == 30.0
+
+
+def test_status_round_trip():
+    report = StatusReport("arm_left", {"left_arm_joint3": 9}, 2.0)
+    msg = codec.encode_status(report, [f"left_arm_joint{i}" for i in range(1, 7)], {9: "torque limit exceeded"})
+    assert len(msg.errors) == 6 and msg.errors[2].error_description == ["torque limit exceeded"]
+    assert codec.decode_status(msg, "arm_left").errors == {"left_arm_joint3": 9}
+
+
+def test_stamp_conversion():
+    for seconds in (0.0, 1.5, 1e9 + 0.999999999):
+        assert codec.stamp_to_seconds(codec.seconds_to_stamp(seconds)) == pytest.approx(seconds, abs=1e-9)
+
+
+def test_wrong_lengths_are_named():
+    msg = codec.encode_joint_state([0.0] * 6, [0.0] * 7, [], 0.0)
+    with pytest.raises(codec.CodecError, match=r"left: position has 6 entries, expected 7 \[J1..J6, gripper_joint\]"):
+        codec.decode_arm_feedback(msg, "left")
+    with pytest.raises(codec.CodecError, match=r"velocity has 3 entries, expected 6 \[v_fl, v_fr, v_rear, 0, 0, 0\]"):
+        codec.decode_chassis_feedback(codec.encode_joint_state([0.0] * 3, [0.0] * 3, [], 0.0))
+    with pytest.raises(codec.CodecError, match="p_des has 5 entries, expected 6 or 7"):
+        codec.decode_motor_command(codec.encode_motor_command(MotorCommand(*(np.zeros(5) for _ in range(5))), 0.0),
+                                   joints=6, optional_extra=1)
+    with pytest.raises(codec.CodecError, match=r"torso: position has 3 entries, expected 4 \[J1..J4\]"):
+        codec.decode_torso_feedback(codec.encode_joint_state([0.0] * 3, [0.0] * 4, [], 0.0), "torso")
+
+
+def test_non_finite_values_are_refused():
+    msg = codec.encode_joint_state([0.0, math.nan, 0.0, 0.0], [0.0] * 4, [], 0.0)
+    with pytest.raises(codec.CodecError, match=r"position has non-finite entries at indices \[1\]"):
+        codec.decode_torso_feedback(msg)
+    bad = MotorCommand(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.array([0.0, math.inf, 0.0, 0.0]))
+    with pytest.raises(codec.CodecError, match=r"MotorCommand.t_ff holds non-finite values"):
+        codec.encode_motor_command(bad, 0.0)
+    with pytest.raises(codec.CodecError, match=r"gripper stroke: nan mm is outside \[0, 100\] mm"):
+        codec.decode_stroke(Float32(data=math.nan))
+    with pytest.raises(codec.CodecError, match=r"150.0 mm is outside"):
+        codec.encode_stroke(150.0)
