@@ -4,6 +4,7 @@
 
 control_rate_hz: 200          # controller loop rate, 10..1000 Hz
 motor_mode: 0                 # MotorControl.mode sent for the hybrid (kp, kd, t_ff) mode; undocumented by the driver
+gravity_feedforward: true     # t_ff = g(q). false only for tests that show what the feedforward does: never on a robot
 
 topics:
   prefix: ""                  # e.g. "/teleoperation": prepended to every driver topic name
@@ -21,7 +22,7 @@ left_arm: &arm
   torque: [20.0, 20.0, 9.0, 3.0, 3.0, 3.0]
   kp: [140.0, 200.0, 120.0, 20.0, 20.0, 20.0]
   kd: [10.0, 50.0, 5.0, 1.0, 1.0, 0.4]
-  free_drive_kd: [0.5, 0.5, 0.3, 0.05, 0.05, 0.02]   # light damping so a guided arm settles when let go
+  free_drive_kd: [3.0, 3.0, 1.5, 0.3, 0.3, 0.1]   # viscous feel in free-drive: a guided arm settles when let go
 right_arm: *arm
 
 # Torso (no published gains). kp: 500 Nm/rad on the pitch joints keeps a 10 Nm unmodelled load under 20 mrad of

@@ -8,7 +8,7 @@ Every figure has a unit in its name or its docstring. Loading validates the file
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar
 
 import numpy as np
 import yaml
@@ -17,6 +17,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "r1.yaml"
+
+
+SchemaT = TypeVar("SchemaT", bound=BaseModel)
 
 
 class ConfigError(ValueError):
@@ -51,7 +54,7 @@ class JointGroupConfig(_Strict):
         default_factory=list, description="damping in free-drive (Nm·s/rad); arms only")
 
     @model_validator(mode="after")
-    def _lower_below_upper(self) -> "JointGroupConfig":
+    def _lower_below_upper(self) -> JointGroupConfig:
         for i, (lo, hi) in enumerate(zip(self.position_lower, self.position_upper)):
             if lo >= hi:
                 raise ValueError(f"position_lower[{i}] = {lo} must be below position_upper[{i}] = {hi}")
@@ -68,7 +71,7 @@ class PayloadConfig(_Strict):
     com: tuple[Annotated[float, Field(ge=-0.5, le=0.5, allow_inf_nan=False)], ...] = (0.0, 0.0, 0.0)
 
     @model_validator(mode="after")
-    def _three_coordinates(self) -> "PayloadConfig":
+    def _three_coordinates(self) -> PayloadConfig:
         if len(self.com) != 3:
             raise ValueError(f"com must have 3 coordinates (x, y, z in m), got {len(self.com)}")
         return self
@@ -134,7 +137,7 @@ class TopicsConfig(_Strict):
         default_factory=lambda: dict(DRIVER_TOPICS))
 
     @model_validator(mode="after")
-    def _known_keys(self) -> "TopicsConfig":
+    def _known_keys(self) -> TopicsConfig:
         unknown = sorted(set(self.names) - set(DRIVER_TOPICS))
         if unknown:
             raise ValueError(f"unknown topic keys {unknown}; allowed: {sorted(DRIVER_TOPICS)}")
@@ -150,6 +153,8 @@ class R1Config(_Strict):
 
     control_rate_hz: Annotated[float, Field(ge=10.0, le=1000.0, allow_inf_nan=False)] = 200.0
     motor_mode: Annotated[int, Field(ge=0, le=255)] = 0
+    gravity_feedforward: bool = Field(
+        True, description="send t_ff = g(q); false exists only to show what the feedforward does (tests)")
     topics: TopicsConfig = Field(default_factory=TopicsConfig)
     torso: JointGroupConfig
     left_arm: JointGroupConfig
@@ -218,18 +223,35 @@ def _check_against_model(config: R1Config, model: RobotModel) -> list[str]:
     return problems
 
 
-def parse_config(data: Any, source: str, model: RobotModel) -> R1Config:
-    """Validate ``data`` (the parsed YAML of ``source``) into an :class:`R1Config`, or raise :class:`ConfigError`."""
+def read_yaml(path: Path | str) -> Any:
+    """The parsed YAML of ``path``, or :class:`ConfigError` naming the file."""
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+
+
+def validate(schema: type[SchemaT], data: Any, source: str) -> SchemaT:
+    """Validate ``data`` (the parsed YAML of ``source``) against ``schema``, or raise :class:`ConfigError`
+    with one line per problem: file, key, what is allowed and the value found."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping of keys to values")
     try:
-        config = R1Config.model_validate(data)
+        return schema.model_validate(data)
     except ValidationError as exc:
         lines = []
         for error in exc.errors():
             value = f" (got {error['input']!r})" if error["type"] != "missing" else ""
             lines.append(f"{source}: {_format_location(error['loc'])}: {error['msg']}{value}")
         raise ConfigError("\n".join(lines)) from None
+
+
+def parse_config(data: Any, source: str, model: RobotModel) -> R1Config:
+    """Validate ``data`` into an :class:`R1Config` and check it against the robot model."""
+    config = validate(R1Config, data, source)
     problems = _check_against_model(config, model)
     if problems:
         raise ConfigError("\n".join(f"{source}: {p}" for p in problems))
@@ -239,13 +261,7 @@ def parse_config(data: Any, source: str, model: RobotModel) -> R1Config:
 def load_config(path: Path | str = DEFAULT_CONFIG, model: RobotModel | None = None,
                 overrides: dict[str, Any] | None = None) -> R1Config:
     """Load and validate a YAML config file; ``overrides`` (nested dict) are merged over the file first."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    data = read_yaml(path)
     if overrides:
         data = merge(data if isinstance(data, dict) else {}, overrides)
     return parse_config(data, str(path), model if model is not None else RobotModel())

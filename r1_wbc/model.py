@@ -8,10 +8,10 @@ order. The base is fixed (``base_link`` is the root): the chassis moves the whol
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping
 
 import numpy as np
 import pinocchio as pin

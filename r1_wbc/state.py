@@ -7,8 +7,12 @@ chassis wheel speeds in m/s (linear, at the rim), gripper stroke in mm, stamps i
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from r1_wbc.model import RobotModel
 
 
 @dataclass
@@ -51,10 +55,6 @@ class MotorCommand:
             if len(getattr(self, name)) != n:
                 raise ValueError(f"MotorCommand.{name} has {len(getattr(self, name))} entries, p_des has {n}")
 
-    def copy(self) -> "MotorCommand":
-        return MotorCommand(self.p_des.copy(), self.v_des.copy(), self.kp.copy(), self.kd.copy(),
-                            self.t_ff.copy(), self.mode)
-
 
 @dataclass
 class ChassisCommand:
@@ -71,3 +71,52 @@ class StatusReport:
     group: str
     errors: dict[str, int] = field(default_factory=dict)
     stamp: float = 0.0
+
+
+FEEDBACK_GROUPS: tuple[str, ...] = ("torso", "left_arm", "right_arm", "left_gripper", "right_gripper", "chassis")
+
+
+class RobotState:
+    """The latest measured state of every group, assembled into the model's configuration.
+
+    ``q`` (Pinocchio layout) and ``v`` are allocated once and rewritten by :meth:`assemble`. Gripper fingers
+    are at half the stroke each (m); steering angles and wheel rotations come from the chassis feedback.
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+        self.joints: dict[str, JointFeedback] = {}
+        self.stroke_mm: dict[str, float] = {}
+        self.stroke_stamp: dict[str, float] = {}
+        self.chassis: ChassisFeedback | None = None
+        self.q = robot.neutral()
+        self.v = np.zeros(robot.nv)
+
+    def update_joints(self, group: str, feedback: JointFeedback) -> None:
+        self.joints[group] = feedback
+
+    def update_stroke(self, gripper: str, stroke_mm: float, stamp: float) -> None:
+        self.stroke_mm[gripper] = stroke_mm
+        self.stroke_stamp[gripper] = stamp
+
+    def update_chassis(self, feedback: ChassisFeedback) -> None:
+        self.chassis = feedback
+
+    def missing(self) -> list[str]:
+        """Groups from which no feedback has arrived yet."""
+        have = set(self.joints) | set(self.stroke_mm) | ({"chassis"} if self.chassis is not None else set())
+        return [group for group in FEEDBACK_GROUPS if group not in have]
+
+    def assemble(self) -> None:
+        """Write the latest feedback of every group into ``q`` and ``v``."""
+        for group, feedback in self.joints.items():
+            self.robot.set_group(self.q, group, feedback.position)
+            self.v[self.robot.v_index[group]] = feedback.velocity
+        for gripper, stroke in self.stroke_mm.items():
+            self.robot.set_group(self.q, gripper, np.full(2, stroke / 2000.0))
+        if self.chassis is not None:
+            self.robot.set_group(self.q, "steering", self.chassis.steering)
+
+    def position(self, group: str) -> np.ndarray:
+        """Measured positions of a motor group (driver order, rad)."""
+        return self.joints[group].position

@@ -13,9 +13,9 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("R1_WBC_TEST_DOMAIN", str(1 + os.getpid() % 100))
 os.environ["ROS_DOMAIN_ID"] = os.environ["R1_WBC_TEST_DOMAIN"]
 
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
+import pytest
+import rclpy
+from rclpy.context import Context
 
 
 @pytest.fixture

@@ -60,10 +60,12 @@ def test_chassis_command_and_stroke_round_trip():
 
 
 def test_status_round_trip():
-    report = StatusReport("arm_left", {"left_arm_joint3": 9}, 2.0)
-    msg = codec.encode_status(report, [f"left_arm_joint{i}" for i in range(1, 7)], {9: "torque limit exceeded"})
-    assert len(msg.errors) == 6 and msg.errors[2].error_description == ["torque limit exceeded"]
-    assert codec.decode_status(msg, "arm_left").errors == {"left_arm_joint3": 9}
+    report = StatusReport("arm_left", {"left_arm_joint3": 9, "left_arm_joint5": 1}, 2.0)
+    msg = codec.encode_status(report, {1: "disabled", 9: "torque limit exceeded"})
+    assert [(e.name, e.error_code, list(e.error_description)) for e in msg.errors] == [
+        ("left_arm_joint3", 9, ["torque limit exceeded"]), ("left_arm_joint5", 1, ["disabled"])]
+    assert codec.decode_status(msg, "arm_left").errors == {"left_arm_joint3": 9, "left_arm_joint5": 1}
+    assert codec.decode_status(codec.encode_status(StatusReport("torso"), {}), "torso").errors == {}
 
 
 def test_stamp_conversion():

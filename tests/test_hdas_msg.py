@@ -8,12 +8,17 @@ import time
 
 import pytest
 import rclpy
+from hdas_msg.msg import (
+    Bms,
+    ControllerSignal,
+    ControllerSignalStamped,
+    FeedbackStatus,
+    FeedbackStatusDetail,
+    MotorControl,
+)
+from hdas_msg.srv import FunctionFrame
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-from hdas_msg.msg import (Bms, ControllerSignal, ControllerSignalStamped, FeedbackStatus, FeedbackStatusDetail,
-                          MotorControl)
-from hdas_msg.srv import FunctionFrame
 
 # INTERFACE.md section 2, field by field and in order (ROS 2 IDL type names).
 SPEC = {

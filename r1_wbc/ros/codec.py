@@ -7,7 +7,7 @@ values into messages. Both directions exist for every message, because the simul
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -37,7 +37,7 @@ def stamp_to_seconds(stamp: Time) -> float:
 
 def seconds_to_stamp(seconds: float) -> Time:
     sec = int(np.floor(seconds))
-    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
+    return Time(sec=sec, nanosec=min(round((seconds - sec) * 1e9), 999_999_999))
 
 
 def _field(values: Sequence[float], what: str, size: int, layout: str) -> np.ndarray:
@@ -93,9 +93,9 @@ def decode_gripper_feedback(msg: JointState, topic: str = "gripper feedback") ->
 
 
 def decode_status(msg: FeedbackStatus, group: str) -> StatusReport:
-    """A group's FeedbackStatus → error code per joint name (entries with code 0 are dropped)."""
-    errors = {detail.name or f"{msg.name_id}[{i}]": int(detail.error_code)
-              for i, detail in enumerate(msg.errors) if detail.error_code != 0}
+    """A group's FeedbackStatus → error code per joint name. Every listed entry is an error (codes 0 and 1 both
+    mean "disabled"); a status with no entries means no error."""
+    errors = {detail.name or f"{msg.name_id}[{i}]": int(detail.error_code) for i, detail in enumerate(msg.errors)}
     return StatusReport(group, errors, stamp_to_seconds(msg.header.stamp))
 
 
@@ -129,15 +129,13 @@ def encode_gripper_feedback(stroke_mm: float, stamp: float) -> JointState:
     return encode_joint_state([stroke_mm], [], [], stamp)
 
 
-def encode_status(report: StatusReport, joint_names: Sequence[str], descriptions: dict[int, str]) -> FeedbackStatus:
-    """A FeedbackStatus listing every joint of the group, with code 0 where there is no error."""
+def encode_status(report: StatusReport, descriptions: Mapping[int, str]) -> FeedbackStatus:
+    """A FeedbackStatus listing the joints in error (none: no error), each with its code's meaning."""
     msg = FeedbackStatus()
     msg.header.stamp = seconds_to_stamp(report.stamp)
     msg.name_id = report.group
-    for name in joint_names:
-        code = report.errors.get(name, 0)
-        msg.errors.append(FeedbackStatusDetail(name=name, error_code=code,
-                                               error_description=[descriptions[code]] if code else []))
+    msg.errors = [FeedbackStatusDetail(name=name, error_code=code, error_description=[descriptions.get(code, "")])
+                  for name, code in report.errors.items()]
     return msg
 
 
@@ -166,7 +164,7 @@ def decode_motor_command(msg: MotorControl, joints: int, topic: str = "motor com
     if size not in (joints, joints + optional_extra):
         allowed = f"{joints}" + (f" or {joints + optional_extra}" if optional_extra else "")
         raise CodecError(f"{topic}: p_des has {size} entries, expected {allowed}")
-    layout = f"(one per joint, like p_des)"
+    layout = "(one per joint, like p_des)"
     values = {key: _field(getattr(msg, key), f"{topic}: {key}", size, layout)[:joints]
               for key in ("p_des", "v_des", "kp", "kd", "t_ff")}
     return MotorCommand(mode=int(msg.mode), **values)

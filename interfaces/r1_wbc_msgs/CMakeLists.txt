@@ -1,0 +1,21 @@
+cmake_minimum_required(VERSION 3.16)
+project(r1_wbc_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "srv/ApplyWrench.srv"
+  "srv/InjectError.srv"
+  "srv/SetFeedback.srv"
+  DEPENDENCIES geometry_msgs
+)
+
+# Cure for the PyPI wheels of ROS 2 (see ../cmake/drop_missing_include_dirs.cmake); after the generate step,
+# which pulls in more imported targets.
+include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/drop_missing_include_dirs.cmake)
+drop_missing_include_dirs()
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

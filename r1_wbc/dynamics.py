@@ -1,0 +1,89 @@
+"""Feedforward torques from the rigid-body model: gravity and inverse dynamics, with hand payloads.
+
+With the base fixed, the joint torques that hold configuration ``q`` still are ``g(q) = ∂V/∂q`` (Nm), and the
+torques that realise acceleration ``a`` at velocity ``v`` are ``τ = M(q)·a + C(q, v)·v + g(q)`` (recursive
+Newton-Euler). Both depend on the whole configuration: the torso's pose changes what the arms carry.
+
+A payload is a point mass ``m`` (kg) at ``c`` (m, gripper link frame) added to the gripper link's body, so both
+``g`` and the inverse dynamics include it. Model and data are allocated once; calls compute in place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from r1_wbc.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A load held in a hand: ``mass`` (kg) at ``com`` (m, in the gripper link frame)."""
+
+    mass: float = 0.0
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.mass) and 0.0 <= self.mass <= 5.0):
+            raise ValueError(f"payload mass {self.mass} kg is outside [0, 5] kg (A1 maximum payload)")
+        if len(self.com) != 3 or not all(np.isfinite(c) and abs(c) <= 0.5 for c in self.com):
+            raise ValueError(f"payload com {self.com} must be 3 finite coordinates within ±0.5 m")
+
+
+@dataclass
+class ClampReport:
+    """Joints whose feedforward exceeded its torque limit: joint name → (requested, sent) torque in Nm."""
+
+    clamped: dict[str, tuple[float, float]]
+
+
+class RigidBodyDynamics:
+    """Gravity and inverse-dynamics torques of the R1 with payloads, on a private copy of the model.
+
+    ``torque_limits`` maps each motor group (torso, left_arm, right_arm) to its limits (Nm, driver order);
+    :meth:`group_torques` clamps into them and reports every clamp.
+    """
+
+    def __init__(self, robot: RobotModel, torque_limits: dict[str, np.ndarray]) -> None:
+        self.robot = robot
+        self.model = robot.model.copy()
+        self.data = self.model.createData()
+        self._base_inertias = {arm: self.model.inertias[self._gripper_joint(arm)].copy() for arm in GRIPPER_FRAMES}
+        self.payloads = {arm: Payload() for arm in GRIPPER_FRAMES}
+        self.torque_limits = {g: np.asarray(torque_limits[g], dtype=float) for g in MOTOR_GROUPS}
+
+    def _gripper_joint(self, arm: str) -> int:
+        return self.model.frames[self.model.getFrameId(GRIPPER_FRAMES[arm])].parentJoint
+
+    def set_payload(self, arm: str, payload: Payload) -> None:
+        """Carry ``payload`` in the hand of ``arm`` (replacing the previous one)."""
+        if arm not in GRIPPER_FRAMES:
+            raise ValueError(f"unknown arm {arm!r}; arms: {', '.join(GRIPPER_FRAMES)}")
+        frame = self.model.frames[self.model.getFrameId(GRIPPER_FRAMES[arm])]
+        point = pin.Inertia(payload.mass, frame.placement.act(np.asarray(payload.com, dtype=float)),
+                            np.zeros((3, 3)))
+        self.model.inertias[frame.parentJoint] = self._base_inertias[arm] + point
+        self.payloads[arm] = payload
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """g(q): joint torques (Nm, or N for prismatic joints) that hold ``q`` against gravity; ``nv`` entries."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """τ = M(q)·a + C(q, v)·v + g(q) (Nm); ``v`` in rad/s, ``a`` in rad/s², ``nv`` entries each."""
+        return pin.rnea(self.model, self.data, q, v, a)
+
+    def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], ClampReport]:
+        """Split a full torque vector into motor groups (driver order), clamped to the torque limits."""
+        out: dict[str, np.ndarray] = {}
+        clamped: dict[str, tuple[float, float]] = {}
+        for group in MOTOR_GROUPS:
+            requested = tau[self.robot.v_index[group]]
+            limit = self.torque_limits[group]
+            sent = np.clip(requested, -limit, limit)
+            for i in np.flatnonzero(sent != requested):
+                clamped[GROUP_JOINTS[group][i]] = (float(requested[i]), float(sent[i]))
+            out[group] = sent
+        return out, ClampReport(clamped)

@@ -1,0 +1,266 @@
+"""The simulated R1: a MuJoCo model of ``urdf/r1.urdf`` that behaves like the robot behind its driver.
+
+Each torso and arm motor applies the driver's hybrid law to its latest command,
+
+    τ = clip(kp·(p_des − q) + kd·(v_des − q̇) + t_ff, −τ_max, τ_max)        (Nm)
+
+with τ_max the URDF effort, on top of passive joint damping, Coulomb friction and rotor inertia (armature) from
+``configs/sim.yaml``. Until a group's first command, it rests as on its stand (joint equality constraints at the
+start pose); after that only commands drive it, so zero torque lets an arm fall.
+
+The grippers follow their stroke set point (0–100 mm, both fingers each at half the stroke) at a limited speed.
+The chassis modules steer toward ``p_des`` at the steering rate within ±90° and their wheel speeds follow
+``v_des`` with a first-order lag; the base moves kinematically by the least-squares rigid twist of the module
+velocities (the arm dynamics see a fixed base). Contacts are off: the plant has no floor or self-collision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.sim.config import SimConfig
+from r1_wbc.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand
+from r1_wbc.swerve import SwerveKinematics
+
+GRIPPERS = ("left_gripper", "right_gripper")
+
+
+@dataclass
+class ExternalWrench:
+    """A force (N) and torque (Nm), world frame, at a body's centre of mass until ``until`` (sim time, s)."""
+
+    body: int
+    force: np.ndarray
+    torque: np.ndarray
+    until: float
+
+
+@dataclass
+class BasePose:
+    """The true pose of ``base_link`` on the floor: x, y (m) and yaw (rad) in the world (odom) frame,
+    and its twist in the base frame (m/s, rad/s)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    twist: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class R1Plant:
+    """MuJoCo plant of the R1. Advance it with :meth:`step`; read it with the ``*_feedback`` methods."""
+
+    def __init__(self, robot: RobotModel, config: SimConfig) -> None:
+        self.robot = robot
+        self.config = config
+        spec = mujoco.MjSpec.from_file(str(robot.urdf_path))
+        spec.compiler.fusestatic = False  # keep gripper links and other fixed children as bodies of their own
+        spec.option.timestep = config.physics_step
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        for group in MOTOR_GROUPS:
+            physics = config.physics(group)
+            for i, name in enumerate(GROUP_JOINTS[group]):
+                joint = spec.joint(name)
+                joint.damping = [physics.damping[i], 0.0, 0.0]  # MuJoCo 4: polynomial damping coefficients
+                joint.frictionloss = physics.friction[i]
+                joint.armature = physics.armature[i]
+                # The stand: holds the joint at its start pose until the group's first command.
+                stand = spec.add_equality(name=f"stand_{name}", type=mujoco.mjtEq.mjEQ_JOINT, name1=name)
+                stand.solref = [2.0 * config.physics_step, 1.0]
+                stand.solimp = [0.99, 0.999, 0.001, 0.5, 2.0]
+        for gripper in GRIPPERS:
+            # The fingers' gearing is not backdrivable: they hold their stroke set point rigidly, so the arm
+            # carries their full weight (as the rigid-body model assumes).
+            for name in GROUP_JOINTS[gripper]:
+                finger = spec.add_equality(name=f"servo_{name}", type=mujoco.mjtEq.mjEQ_JOINT, name1=name)
+                finger.solref = [2.0 * config.physics_step, 1.0]
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+
+        def dofs(group: str) -> np.ndarray:
+            return np.array([self.model.jnt_dofadr[self.model.joint(j).id] for j in GROUP_JOINTS[group]])
+
+        def qadr(group: str) -> np.ndarray:
+            return np.array([self.model.jnt_qposadr[self.model.joint(j).id] for j in GROUP_JOINTS[group]])
+
+        self.dof = {group: dofs(group) for group in GROUP_JOINTS}
+        self.qpos_adr = {group: qadr(group) for group in GROUP_JOINTS}
+        self.finger_servo_ids = {g: np.array([self.model.equality(f"servo_{j}").id for j in GROUP_JOINTS[g]])
+                                 for g in GRIPPERS}
+        self.stand_ids = {group: np.array([self.model.equality(f"stand_{j}").id for j in GROUP_JOINTS[group]])
+                          for group in MOTOR_GROUPS}
+        self.effort_limit = {group: robot.limits(group).effort for group in MOTOR_GROUPS}
+
+        self.commands: dict[str, MotorCommand | None] = {group: None for group in MOTOR_GROUPS}
+        self.applied_torque = {group: np.zeros(len(GROUP_JOINTS[group])) for group in MOTOR_GROUPS}
+        self.stroke_mm = {g: config.initial_stroke_mm for g in GRIPPERS}
+        self.stroke_target_mm = dict(self.stroke_mm)
+        self.steering = np.zeros(3)
+        self.steering_target = np.zeros(3)
+        self.wheel_speed = np.zeros(3)
+        self.wheel_speed_target = np.zeros(3)
+        self.wheel_angle = np.zeros(3)
+        self.base = BasePose()
+        self.swerve = SwerveKinematics()
+        self.wrenches: list[ExternalWrench] = []
+        self.energy_used_wh = 0.0
+        self.power_w = config.battery.idle_power_w
+
+        for group, pose in config.initial_pose.items():
+            self.data.qpos[self.qpos_adr[group]] = pose
+        for gripper in GRIPPERS:
+            self.data.qpos[self.qpos_adr[gripper]] = self.stroke_mm[gripper] / 2000.0
+        for group in MOTOR_GROUPS:
+            self.model.eq_data[self.stand_ids[group], 0] = self.data.qpos[self.qpos_adr[group]]
+            self.data.eq_active[self.stand_ids[group]] = 1
+        self._write_kinematic_joints()
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        """Simulated time since start (s)."""
+        return float(self.data.time)
+
+    # --- inputs -----------------------------------------------------------------------------------------
+
+    def set_motor_command(self, group: str, command: MotorCommand) -> None:
+        """Latest hybrid command of a motor group (driver order); the first one lifts the group off its stand."""
+        if len(command.p_des) != len(GROUP_JOINTS[group]):
+            raise ValueError(f"{group}: command for {len(command.p_des)} joints, group has {len(GROUP_JOINTS[group])}")
+        self.commands[group] = command
+        self.data.eq_active[self.stand_ids[group]] = 0
+
+    def on_stand(self, group: str) -> bool:
+        return self.commands[group] is None
+
+    def set_stroke_target(self, gripper: str, stroke_mm: float) -> None:
+        """Gripper set point (mm), clipped to 0–100 mm; the fingers move there at the configured speed."""
+        self.stroke_target_mm[gripper] = float(np.clip(stroke_mm, 0.0, 100.0))
+
+    def set_chassis_command(self, command: ChassisCommand) -> None:
+        """Module set points: steering angles (rad, clipped to the limit) and wheel speeds (m/s)."""
+        limit = self.config.chassis.steering_limit
+        self.steering_target = np.clip(np.asarray(command.steering, float), -limit, limit)
+        self.wheel_speed_target = np.asarray(command.wheel_speed, float).copy()
+
+    def apply_wrench(self, link: str, force: np.ndarray, torque: np.ndarray, duration: float) -> None:
+        """Push ``link`` with ``force`` (N) and ``torque`` (Nm), world frame, at its centre of mass, for
+        ``duration`` seconds of simulated time."""
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, link)
+        if body < 0:
+            raise ValueError(f"unknown link {link!r}")
+        if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque)) and np.isfinite(duration)
+                and duration >= 0.0):
+            raise ValueError("wrench and duration must be finite, duration >= 0")
+        self.wrenches.append(ExternalWrench(body, np.asarray(force, float), np.asarray(torque, float),
+                                            self.time + duration))
+
+    # --- physics ----------------------------------------------------------------------------------------
+
+    def step(self, count: int = 1) -> None:
+        """Advance ``count`` physics steps."""
+        for _ in range(count):
+            self._apply_motor_law()
+            self._apply_wrenches()
+            mujoco.mj_step(self.model, self.data)
+            self._step_grippers_and_chassis()
+            self._write_kinematic_joints()
+
+    def _apply_motor_law(self) -> None:
+        power = self.config.battery.idle_power_w
+        for group in MOTOR_GROUPS:
+            command = self.commands[group]
+            dof = self.dof[group]
+            if command is None:
+                self.data.qfrc_applied[dof] = 0.0
+                self.applied_torque[group][:] = self.data.qfrc_constraint[dof]
+                continue
+            q = self.data.qpos[self.qpos_adr[group]]
+            qd = self.data.qvel[dof]
+            tau = command.kp * (command.p_des - q) + command.kd * (command.v_des - qd) + command.t_ff
+            np.clip(tau, -self.effort_limit[group], self.effort_limit[group], out=tau)
+            self.data.qfrc_applied[dof] = tau
+            self.applied_torque[group][:] = tau
+            power += float(np.abs(tau * qd).sum())
+        self.power_w = power
+        self.energy_used_wh += power * self.model.opt.timestep / 3600.0
+
+    def _apply_wrenches(self) -> None:
+        self.data.xfrc_applied[:] = 0.0
+        self.wrenches = [w for w in self.wrenches if w.until > self.time]
+        for wrench in self.wrenches:
+            self.data.xfrc_applied[wrench.body, :3] += wrench.force
+            self.data.xfrc_applied[wrench.body, 3:] += wrench.torque
+
+    def _step_grippers_and_chassis(self) -> None:
+        dt = self.model.opt.timestep
+        step_mm = self.config.gripper_speed_mm_s * dt
+        for gripper in GRIPPERS:
+            error = self.stroke_target_mm[gripper] - self.stroke_mm[gripper]
+            self.stroke_mm[gripper] += float(np.clip(error, -step_mm, step_mm))
+        chassis = self.config.chassis
+        max_step = chassis.steering_rate * dt
+        self.steering += np.clip(self.steering_target - self.steering, -max_step, max_step)
+        self.wheel_speed += (self.wheel_speed_target - self.wheel_speed) * min(1.0, dt / chassis.wheel_time_constant)
+        self.wheel_angle += self.wheel_speed / chassis.wheel_radius * dt
+        twist, _residual = self.swerve.to_chassis_speeds(self.steering, self.wheel_speed)
+        base = self.base
+        cos_yaw, sin_yaw = math.cos(base.yaw), math.sin(base.yaw)
+        base.x += (twist.vx * cos_yaw - twist.vy * sin_yaw) * dt
+        base.y += (twist.vx * sin_yaw + twist.vy * cos_yaw) * dt
+        base.yaw = math.remainder(base.yaw + twist.omega * dt, math.tau)
+        base.twist = twist.as_array()
+
+    def _write_kinematic_joints(self) -> None:
+        """Steering and wheel joints (on the fixed base, coupled to nothing else) are set kinematically; the
+        fingers' servo constraints move to the current stroke."""
+        self.data.qpos[self.qpos_adr["steering"]] = self.steering
+        self.data.qpos[self.qpos_adr["wheels"]] = self.wheel_angle
+        self.data.qvel[self.dof["wheels"]] = self.wheel_speed / self.config.chassis.wheel_radius
+        self.data.qvel[self.dof["steering"]] = 0.0
+        for gripper in GRIPPERS:
+            self.model.eq_data[self.finger_servo_ids[gripper], 0] = self.stroke_mm[gripper] / 2000.0
+
+    # --- outputs ----------------------------------------------------------------------------------------
+
+    def joint_feedback(self, group: str, stamp: float) -> JointFeedback:
+        """Measured positions (rad), velocities (rad/s) and applied torques (Nm) of a motor group."""
+        return JointFeedback(self.data.qpos[self.qpos_adr[group]].copy(), self.data.qvel[self.dof[group]].copy(),
+                             self.applied_torque[group].copy(), stamp)
+
+    def chassis_feedback(self, stamp: float) -> ChassisFeedback:
+        return ChassisFeedback(self.steering.copy(), self.wheel_speed.copy(), stamp)
+
+    def body_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
+        """Position (m) and rotation matrix of ``link`` in ``base_link`` (the MuJoCo world is the base)."""
+        body = self.model.body(link).id
+        return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
+
+    def state_of_charge(self) -> float:
+        """Battery charge (%), falling with the energy drawn since start."""
+        battery = self.config.battery
+        return max(0.0, battery.initial_charge - 100.0 * self.energy_used_wh / battery.capacity_wh)
+
+    def battery_voltage(self) -> float:
+        """Open-circuit voltage, linear in the state of charge, less the drop over the internal resistance."""
+        battery = self.config.battery
+        soc = self.state_of_charge() / 100.0
+        return battery.empty_voltage + soc * (battery.full_voltage - battery.empty_voltage) - \
+            battery.internal_resistance * self.battery_current()
+
+    def battery_current(self) -> float:
+        """Current drawn (A): the electrical power of idle load and motors over the full-charge voltage."""
+        return self.power_w / self.config.battery.full_voltage
+
+    def bias_torques(self, qpos: np.ndarray) -> np.ndarray:
+        """MuJoCo's own bias forces (gravity at zero velocity) at MuJoCo configuration ``qpos`` (Nm), computed on
+        a scratch copy of the data: an independent reference for the controller's gravity model."""
+        scratch = mujoco.MjData(self.model)
+        scratch.qpos[:] = qpos
+        mujoco.mj_forward(self.model, scratch)
+        return scratch.qfrc_bias.copy()

@@ -1,0 +1,196 @@
+"""End-to-end test harness: the simulated R1 and the controller as separate processes, watched over real ROS 2.
+
+``Stack`` starts ``r1-wbc sim`` and ``r1-wbc run`` (each ``python -m r1_wbc.cli``), and an observer node in the
+test process that records every driver feedback message and every motor command the controller publishes.
+Hand positions are computed from the fed-back joint positions with the model's forward kinematics.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import yaml
+from geometry_msgs.msg import Vector3
+from hdas_msg.msg import FeedbackStatus, MotorControl
+from r1_wbc_msgs.srv import ApplyWrench
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+
+from r1_wbc.config import DEFAULT_CONFIG, merge
+from r1_wbc.model import GRIPPER_FRAMES, RobotModel
+from r1_wbc.ros import codec
+from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
+
+FEEDBACK = {"torso": "/hdas/feedback_torso", "left_arm": "/hdas/feedback_arm_left",
+            "right_arm": "/hdas/feedback_arm_right"}
+COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
+            "right_arm": "/motion_control/control_arm_right"}
+
+
+class Stack:
+    """Sim and controller processes plus an observer node. Use as a context manager."""
+
+    def __init__(self, tmp_path: Path, config_overrides: dict | None = None, sim_overrides: dict | None = None,
+                 sim: bool = True, controller: bool = True) -> None:
+        self.tmp_path = tmp_path
+        self.robot = RobotModel()
+        self.config_path = self._write(DEFAULT_CONFIG, config_overrides, "r1.yaml")
+        self.sim_config_path = self._write(DEFAULT_SIM_CONFIG, sim_overrides, "sim.yaml")
+        self.with_sim = sim
+        self.with_controller = controller
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.lock = threading.Lock()
+        self.feedback: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
+        self.commands: dict[str, list[tuple[float, MotorControl]]] = {g: [] for g in COMMANDS}
+        self.status: dict[str, FeedbackStatus] = {}
+        self.context = Context()
+
+    def _write(self, default: Path, overrides: dict | None, name: str) -> Path:
+        data = yaml.safe_load(default.read_text())
+        path = self.tmp_path / name
+        path.write_text(yaml.safe_dump(merge(data, overrides or {})))
+        return path
+
+    # --- processes --------------------------------------------------------------------------------------
+
+    def start_process(self, name: str, *args: str) -> subprocess.Popen:
+        log = open(self.tmp_path / f"{name}.log", "w")
+        process = subprocess.Popen([sys.executable, "-m", "r1_wbc.cli", *args], stdout=log, stderr=subprocess.STDOUT,
+                                   env=dict(os.environ))
+        self.processes[name] = process
+        return process
+
+    def stop_process(self, name: str) -> None:
+        process = self.processes.pop(name)
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+    def log(self, name: str) -> str:
+        return (self.tmp_path / f"{name}.log").read_text()
+
+    def __enter__(self) -> Stack:
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("e2e_observer", context=self.context)
+        for group, topic in FEEDBACK.items():
+            self.node.create_subscription(JointState, topic, lambda m, g=group: self._on_feedback(g, m), 50)
+        for group, topic in COMMANDS.items():
+            self.node.create_subscription(MotorControl, topic, lambda m, g=group: self._on_command(g, m), 50)
+        for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
+            self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
+                                          lambda m, g=group: self.status.__setitem__(g, m), 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._spinning = True
+        self._spin_thread = threading.Thread(target=self._spin, daemon=True)
+        self._spin_thread.start()
+        if self.with_sim:
+            self.start_sim()
+        if self.with_controller:
+            self.start_process("controller", "run", "--config", str(self.config_path))
+        return self
+
+    def start_sim(self) -> None:
+        self.start_process("sim", "sim", "--config", str(self.config_path), "--sim-config", str(self.sim_config_path))
+
+    def __exit__(self, *exc) -> None:
+        for name in list(self.processes):
+            self.stop_process(name)
+        self._spinning = False
+        self._spin_thread.join(timeout=5)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    def _spin(self) -> None:
+        while self._spinning and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_feedback(self, group: str, msg: JointState) -> None:
+        with self.lock:
+            self.feedback[group].append((time.monotonic(), np.asarray(msg.position, float)))
+
+    def _on_command(self, group: str, msg: MotorControl) -> None:
+        with self.lock:
+            self.commands[group].append((time.monotonic(), msg))
+
+    # --- observations -----------------------------------------------------------------------------------
+
+    def wait_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.05)
+        logs = "\n".join(f"--- {name}\n{self.log(name)[-3000:]}" for name in ("sim", "controller")
+                         if (self.tmp_path / f"{name}.log").exists())
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{logs}")
+
+    def wait_for_commands(self, timeout: float = 30.0) -> None:
+        self.wait_until(lambda: all(self.commands[g] for g in COMMANDS) and all(self.feedback[g] for g in FEEDBACK),
+                        timeout, "the controller's first commands and the driver's feedback")
+
+    def positions(self, group: str) -> np.ndarray:
+        """Latest fed-back positions of a motor group (driver order; arms without the gripper entry)."""
+        with self.lock:
+            position = self.feedback[group][-1][1]
+        return position[:6] if group != "torso" else position
+
+    def configuration(self) -> np.ndarray:
+        return self.robot.configuration({g: self.positions(g) for g in FEEDBACK})
+
+    def hand_position(self, arm: str) -> np.ndarray:
+        """Position (m, base_link) of the arm's gripper link from the latest feedback."""
+        return self.robot.frame_pose(self.configuration(), GRIPPER_FRAMES[arm]).translation.copy()
+
+    def command_arrays(self, group: str, key: str) -> np.ndarray:
+        with self.lock:
+            return np.array([list(getattr(msg, key)) for _t, msg in self.commands[group]])
+
+    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise AssertionError(f"service {name} not available")
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        self.node.destroy_client(client)
+        if not future.done():
+            raise AssertionError(f"service {name} did not answer in {timeout} s")
+        return future.result()
+
+    def push(self, link: str, force: tuple[float, float, float], duration: float) -> None:
+        request = ApplyWrench.Request(link=link, force=Vector3(x=force[0], y=force[1], z=force[2]),
+                                      duration=duration)
+        response = self.call(ApplyWrench, "/sim/apply_wrench", request)
+        assert response.success, response.message
+
+
+def assert_commands_within_limits(stack: Stack, config) -> None:
+    """Every published motor command is finite and its t_ff inside the configured torque limits."""
+    for group in COMMANDS:
+        limit = np.asarray(config.group(group).torque)
+        for key in ("p_des", "v_des", "kp", "kd", "t_ff"):
+            values = stack.command_arrays(group, key)
+            assert values.size and np.all(np.isfinite(values)), f"{group}.{key}: non-finite value published"
+        t_ff = stack.command_arrays(group, "t_ff")
+        worst = np.max(np.abs(t_ff) - limit)
+        assert worst <= 1e-4, f"{group}: t_ff exceeded its torque limit by {worst} Nm"
+
+
+def stamp_seconds(msg) -> float:
+    return codec.stamp_to_seconds(msg.header.stamp)
