@@ -106,3 +106,40 @@ def test_controller_waits_for_feedback_and_refuses_modes_until_then(tmp_path):
         stack.start_sim()
         stack.wait_for_commands()
         assert "holding the measured pose" in stack.log("controller")
+
+
+def test_hand_payload_is_settable_while_running(tmp_path):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    def set_parameters(**values):
+        parameters = []
+        for name, value in values.items():
+            if isinstance(value, list):
+                parameter_value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=value)
+            else:
+                parameter_value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+            parameters.append(Parameter(name=name, value=parameter_value))
+        return stack.call(SetParameters, "/r1_wbc/set_parameters", SetParameters.Request(parameters=parameters)).results
+
+    # The gripper link's own centre of mass: where the sim's external force acts.
+    gripper_com = [-0.031107, 0.0, 0.0]
+    with Stack(tmp_path) as stack:
+        stack.wait_for_commands()
+        _free_drive(stack, "left_arm", True)
+        before = stack.command_arrays("left_arm", "t_ff")[-1]
+        results = set_parameters(payload_left_mass=2.0, payload_left_com=gripper_com)
+        assert all(r.successful for r in results), [r.reason for r in results]
+        # The sim carries the same 2 kg: its weight pushes the gripper link down from now on.
+        stack.push("left_gripper_link", (0.0, 0.0, -2.0 * 9.81), duration=30.0)
+        count = len(stack.commands["left_arm"])
+        stack.wait_until(lambda: len(stack.commands["left_arm"]) > count + 10, 5.0, "new commands")
+        after = stack.command_arrays("left_arm", "t_ff")[-1]
+        assert np.abs(after - before).max() > 0.5, "a 2 kg payload did not change the arm's feedforward"
+        # Floating in free-drive with the payload: the feedforward carries it, the hand does not sink.
+        start = stack.hand_position("left_arm")
+        time.sleep(3.0)
+        sink = np.linalg.norm(stack.hand_position("left_arm") - start)
+        assert sink < 5e-3, f"the hand with its declared payload moved {sink * 1e3:.2f} mm in free-drive"
+        refused = set_parameters(payload_left_mass=9.0)[0]
+        assert not refused.successful and "outside [0, 5] kg" in refused.reason
