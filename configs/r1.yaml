@@ -52,6 +52,25 @@ chassis:
   steering_rate: 3.1416       # rad/s
   command_timeout: 0.5        # s without a twist before the base ramps to zero
 
+ik:                           # whole-body QP IK (placo), weights are dimensionless
+  position_weight: 1.0        # hand position task
+  orientation_weight: 0.5     # hand orientation task (0: position only for every target)
+  torso_posture_weight: 0.001 # preference for the ready torso pose: small, so the torso helps reach
+  arm_posture_weight: 0.0001  # preference for the ready arm pose (elbows bent, away from singularities)
+  regularization: 0.00001
+  collision_margin: 0.01      # m kept between the listed collision primitives (hard constraint)
+  collision_trigger: 0.05     # m below which a pair enters the QP
+  collision_pairs: urdf/collisions.json
+
+cartesian:                    # jerk-limited smoothing of hand targets, per Cartesian axis
+  linear_velocity: 0.5        # m/s
+  linear_acceleration: 1.0    # m/s^2
+  linear_jerk: 5.0            # m/s^3
+  angular_velocity: 1.5       # rad/s
+  angular_acceleration: 3.0   # rad/s^2
+  angular_jerk: 15.0          # rad/s^3
+  max_target_age: 0.5         # s: older targets are rejected (a zero stamp counts as now)
+
 gripper:
   stroke_min_mm: 0.0
   stroke_max_mm: 100.0

@@ -129,23 +129,72 @@ DRIVER_TOPICS: dict[str, str] = {
 }
 
 
+# The stack's user side: the vendor's /motion_target/* names, so existing R1 code drives r1_wbc unchanged,
+# and our own topics under /r1_wbc.
+USER_TOPICS: dict[str, str] = {
+    "target_pose_arm_left": "/motion_target/target_pose_arm_left",
+    "target_pose_arm_right": "/motion_target/target_pose_arm_right",
+    "target_joint_state_arm_left": "/motion_target/target_joint_state_arm_left",
+    "target_joint_state_arm_right": "/motion_target/target_joint_state_arm_right",
+    "target_joint_state_torso": "/motion_target/target_joint_state_torso",
+    "target_gripper_left": "/r1_wbc/target_gripper_left",
+    "target_gripper_right": "/r1_wbc/target_gripper_right",
+    "pose_ee_arm_left": "/motion_control/pose_ee_arm_left",
+    "pose_ee_arm_right": "/motion_control/pose_ee_arm_right",
+    "status": "/r1_wbc/status",
+}
+
+
+class IKConfig(_Strict):
+    """Whole-body IK weights (dimensionless), self-collision margin and trigger distance (m)."""
+
+    position_weight: PositiveFloat = 1.0
+    orientation_weight: NonNegativeFloat = 0.5
+    torso_posture_weight: NonNegativeFloat = 1e-3
+    arm_posture_weight: NonNegativeFloat = 1e-4
+    regularization: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 1e-5
+    collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.01
+    collision_trigger: Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)] = 0.05
+    collision_pairs: str = "urdf/collisions.json"
+
+    @model_validator(mode="after")
+    def _trigger_beyond_margin(self) -> "IKConfig":
+        if self.collision_trigger <= self.collision_margin:
+            raise ValueError(f"collision_trigger = {self.collision_trigger} m must exceed collision_margin = "
+                             f"{self.collision_margin} m")
+        return self
+
+
+class CartesianConfig(_Strict):
+    """Limits of hand target smoothing, per Cartesian axis: m/s, m/s², m/s³ and rad/s, rad/s², rad/s³."""
+
+    linear_velocity: Annotated[float, Field(gt=0.0, le=2.0, allow_inf_nan=False)] = 0.5
+    linear_acceleration: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 1.0
+    linear_jerk: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 5.0
+    angular_velocity: Annotated[float, Field(gt=0.0, le=5.0, allow_inf_nan=False)] = 1.5
+    angular_acceleration: Annotated[float, Field(gt=0.0, le=20.0, allow_inf_nan=False)] = 3.0
+    angular_jerk: Annotated[float, Field(gt=0.0, le=200.0, allow_inf_nan=False)] = 15.0
+    max_target_age: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.5  # s; zero stamps are "now"
+
+
 class TopicsConfig(_Strict):
-    """Driver topic names. ``prefix`` (e.g. ``/teleoperation``) is prepended to every name."""
+    """Topic names, driver side (:data:`DRIVER_TOPICS`) and user side (:data:`USER_TOPICS`); override any by key
+    in ``names``. ``prefix`` (e.g. ``/teleoperation``) is prepended to every name."""
 
     prefix: Annotated[str, Field(pattern=r"^(|/[A-Za-z][A-Za-z0-9_/]*[A-Za-z0-9_])$")] = ""
-    names: dict[str, Annotated[str, Field(pattern=r"^/[A-Za-z][A-Za-z0-9_/]*$")]] = Field(
-        default_factory=lambda: dict(DRIVER_TOPICS))
+    names: dict[str, Annotated[str, Field(pattern=r"^/[A-Za-z][A-Za-z0-9_/]*$")]] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _known_keys(self) -> TopicsConfig:
-        unknown = sorted(set(self.names) - set(DRIVER_TOPICS))
+        unknown = sorted(set(self.names) - set(DRIVER_TOPICS) - set(USER_TOPICS))
         if unknown:
-            raise ValueError(f"unknown topic keys {unknown}; allowed: {sorted(DRIVER_TOPICS)}")
+            raise ValueError(f"unknown topic keys {unknown}; allowed: {sorted(DRIVER_TOPICS) + sorted(USER_TOPICS)}")
         return self
 
     def name(self, key: str) -> str:
-        """The full topic name for ``key`` (one of :data:`DRIVER_TOPICS`), prefix included."""
-        return self.prefix + self.names.get(key, DRIVER_TOPICS[key])
+        """The full topic name for ``key`` (of :data:`DRIVER_TOPICS` or :data:`USER_TOPICS`), prefix included."""
+        default = DRIVER_TOPICS[key] if key in DRIVER_TOPICS else USER_TOPICS[key]
+        return self.prefix + self.names.get(key, default)
 
 
 class R1Config(_Strict):
@@ -160,6 +209,8 @@ class R1Config(_Strict):
     left_arm: JointGroupConfig
     right_arm: JointGroupConfig
     chassis: ChassisConfig = Field(default_factory=ChassisConfig)
+    ik: IKConfig = Field(default_factory=IKConfig)
+    cartesian: CartesianConfig = Field(default_factory=CartesianConfig)
     gripper: GripperConfig = Field(default_factory=GripperConfig)
     payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
         default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})

@@ -1,15 +1,18 @@
 """WholeBodyController: the modes and the per-tick step from measured state to motor commands.
 
-Modes (per arm; the torso always holds in this version):
+Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c, a_c)`` and a mode:
 
-- **hold**: ``p_des`` = the pose measured on entering hold, ``v_des`` = 0, configured ``kp``/``kd``,
-  ``t_ff`` = g(q) at the measured configuration;
-- **free-drive**: ``kp`` = 0, ``kd`` = the configured free-drive damping, ``p_des`` = the measured pose,
-  ``t_ff`` = g(q), so the arm floats under a hand. Leaving it re-holds where the arm is.
+- **hold**: ``q_c`` fixed (the pose measured on entering hold, or where the last motion ended);
+- **free-drive** (arms): ``q_c`` = the measured pose, ``kp`` = 0, light damping, so the arm floats under a hand;
+- **joint move**: ``q_c`` follows a synchronised, jerk-limited Ruckig trajectory to a joint target;
+- **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target. A hand
+  target brings every group that is not in free-drive or a joint move under the IK, so the torso joins in and the
+  other hand keeps its pose; once every hand has settled, those groups return to hold where they are.
 
-Every transition keeps ``p_des`` and ``t_ff`` continuous: hold captures the measured pose, which is what
-free-drive was sending as ``p_des``, and ``t_ff`` is g(q) of the same measured state in both. A t_ff beyond a
-torque limit is clamped and reported in :attr:`StepResult.clamped`, never sent.
+Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: ``kp`` = 0), and
+``t_ff = M(q)·a_c + C(q, v_c)·v_c + g(q)`` at the measured ``q`` (just g(q) at rest), clamped to the torque
+limits with every clamp reported. Transitions start from the current commanded state, so ``p_des``, ``v_des`` and
+``t_ff`` stay continuous; hold entered from free-drive captures the measured pose, which free-drive was sending.
 """
 
 from __future__ import annotations
@@ -19,15 +22,23 @@ from enum import Enum
 
 import numpy as np
 
+from r1_wbc.commands import CommandError, JointTarget, PoseTarget
 from r1_wbc.config import R1Config
 from r1_wbc.dynamics import Payload, RigidBodyDynamics
+from r1_wbc.ik import IKStatus, WholeBodyIK
 from r1_wbc.model import ARMS, MOTOR_GROUPS, RobotModel
 from r1_wbc.state import MotorCommand, RobotState
+from r1_wbc.trajectory import JointMotion, PoseSmoother
+
+SETTLED_SPEED = 1e-4  # rad/s: IK groups below this joint speed, with every hand target reached, return to hold
+SETTLED_TICKS = 20
 
 
 class Mode(str, Enum):
     HOLD = "hold"
     FREE_DRIVE = "free_drive"
+    JOINT_MOVE = "joint_move"
+    IK = "ik"
 
 
 @dataclass
@@ -35,62 +46,202 @@ class StepResult:
     """Motor commands per group (driver order) and the feedforward clamps of this tick (joint → (asked, sent))."""
 
     commands: dict[str, MotorCommand]
+    strokes_mm: dict[str, float]
     clamped: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 class WholeBodyController:
-    """Modes and motor commands for torso and arms; one :meth:`step` per control tick."""
+    """Modes and motor commands for torso and arms; one :meth:`step` per control tick of ``1/control_rate_hz``."""
 
     def __init__(self, robot: RobotModel, config: R1Config) -> None:
         self.robot = robot
         self.config = config
+        self.dt = 1.0 / config.control_rate_hz
         self.dynamics = RigidBodyDynamics(robot, {g: config.group(g).array("torque") for g in MOTOR_GROUPS})
         for arm, payload in config.payloads.items():
             self.dynamics.set_payload(arm, Payload(payload.mass, tuple(payload.com)))
+        self.ik = WholeBodyIK(robot, config, self.dt)
+        cartesian = config.cartesian
+        self.smoothers = {arm: PoseSmoother(self.dt, (cartesian.linear_velocity, cartesian.linear_acceleration,
+                                                      cartesian.linear_jerk),
+                                            (cartesian.angular_velocity, cartesian.angular_acceleration,
+                                             cartesian.angular_jerk)) for arm in ARMS}
+        self.hand_targets: dict[str, PoseTarget | None] = {arm: None for arm in ARMS}
+        self.motions = {g: JointMotion(robot.group_size(g), self.dt, config.group(g).array("velocity"),
+                                       config.group(g).array("acceleration"), config.group(g).array("jerk"))
+                        for g in MOTOR_GROUPS}
         self.modes: dict[str, Mode] = {group: Mode.HOLD for group in MOTOR_GROUPS}
-        self.hold_pose: dict[str, np.ndarray] = {}
+        self.q_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self.v_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self.a_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.kp = {g: config.group(g).array("kp") for g in MOTOR_GROUPS}
         self.kd = {g: config.group(g).array("kd") for g in MOTOR_GROUPS}
+        self.accel_limit = {g: config.group(g).array("acceleration") for g in MOTOR_GROUPS}
         self.free_drive_kd = {arm: config.group(arm).array("free_drive_kd") if config.group(arm).free_drive_kd
                               else np.zeros(robot.group_size(arm)) for arm in ARMS}
         self._zeros = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self._v_full = np.zeros(robot.nv)
+        self._a_full = np.zeros(robot.nv)
+        self._settled_ticks = 0
+        self.ik_error = ""
+        self.stroke_mm: dict[str, float] = {}
+        self.stroke_target_mm: dict[str, float] = {}
         self.started = False
+
+    # --- modes ------------------------------------------------------------------------------------------
 
     def start(self, state: RobotState) -> None:
         """Enter hold for every group at the measured pose (the first command must not move the robot)."""
         for group in MOTOR_GROUPS:
-            self.hold_pose[group] = state.position(group).copy()
-            self.modes[group] = Mode.HOLD
+            self._hold(group, state.position(group))
+        self.stroke_mm = dict(state.stroke_mm)
+        self.stroke_target_mm = dict(state.stroke_mm)
         self.started = True
 
-    def set_mode(self, arm: str, mode: Mode, state: RobotState) -> str:
-        """Switch ``arm`` to ``mode``; returns a sentence for the log. Entering hold captures the measured pose."""
+    def _hold(self, group: str, pose: np.ndarray) -> None:
+        self.q_c[group] = pose.copy()
+        self.v_c[group][:] = 0.0
+        self.a_c[group][:] = 0.0
+        self.modes[group] = Mode.HOLD
+
+    def set_free_drive(self, arm: str, enabled: bool, state: RobotState) -> str:
+        """Free-drive ``arm`` (True) or hold it where it is (False); returns a sentence for the log."""
         if arm not in ARMS:
-            raise ValueError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
+            raise CommandError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
         previous = self.modes[arm]
-        if mode == Mode.HOLD:
-            self.hold_pose[arm] = state.position(arm).copy()
-        self.modes[arm] = mode
-        return f"{arm}: {previous.value} -> {mode.value}"
+        self.hand_targets[arm] = None
+        if enabled:
+            self.modes[arm] = Mode.FREE_DRIVE
+        else:
+            self._hold(arm, state.position(arm))
+        return f"{arm}: {previous.value} -> {self.modes[arm].value}"
+
+    def set_stroke_target(self, gripper: str, stroke_mm: float) -> None:
+        """Open or close ``gripper`` to ``stroke_mm`` (clipped to the configured range) at the configured rate."""
+        if gripper not in self.stroke_target_mm:
+            raise CommandError(f"unknown gripper {gripper!r}; grippers: {', '.join(self.stroke_target_mm)}")
+        limits = self.config.gripper
+        self.stroke_target_mm[gripper] = float(np.clip(stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
 
     def set_payload(self, arm: str, payload: Payload) -> None:
         """Change the load carried in ``arm``'s hand (kg, m in the gripper frame) while running."""
         self.dynamics.set_payload(arm, payload)
 
+    def set_joint_target(self, target: JointTarget) -> float:
+        """Move a group to a joint target along a jerk-limited trajectory; returns its duration (s)."""
+        group = target.group
+        if self.modes[group] == Mode.FREE_DRIVE:
+            raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
+        if group in ARMS:
+            self.hand_targets[group] = None
+        duration = self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], target.positions,
+                                             target.velocity_cap)
+        self.modes[group] = Mode.JOINT_MOVE
+        return duration
+
+    def set_hand_target(self, target: PoseTarget) -> None:
+        """Approach a hand pose (base_link) along a jerk-limited path, solved by the whole-body IK each tick."""
+        arm = target.arm
+        if self.modes[arm] == Mode.FREE_DRIVE:
+            raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
+        if not any(mode == Mode.IK for mode in self.modes.values()):
+            self.ik.reset(self.q_c)
+        for group in MOTOR_GROUPS:
+            if self.modes[group] != Mode.IK and (self.modes[group] == Mode.HOLD or group == arm):
+                self.modes[group] = Mode.IK
+                self.ik.set_external(group, None)
+                if group in ARMS:  # a hand joining the IK starts smoothing from where it is
+                    self.smoothers[group].reset(self.ik.hand_pose(group))
+        self.hand_targets[arm] = target
+        self.smoothers[arm].set_target(target.pose)
+        self._settled_ticks = 0
+
+    # --- the tick ---------------------------------------------------------------------------------------
+
     def step(self, state: RobotState) -> StepResult:
         """Motor commands for the measured ``state`` (already assembled into ``state.q``)."""
         if not self.started:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
+        for group in MOTOR_GROUPS:
+            mode = self.modes[group]
+            if mode == Mode.FREE_DRIVE:
+                self.q_c[group] = state.position(group).copy()
+                self.v_c[group][:] = 0.0
+                self.a_c[group][:] = 0.0
+            elif mode == Mode.JOINT_MOVE:
+                sample = self.motions[group].step()
+                self.q_c[group], self.v_c[group], self.a_c[group] = sample.position, sample.velocity, \
+                    sample.acceleration
+                if sample.finished:
+                    self._hold(group, sample.position)
+        if any(mode == Mode.IK for mode in self.modes.values()):
+            self._step_ik()
+        step_mm = self.config.gripper.stroke_rate_mm_s * self.dt
+        for gripper, target in self.stroke_target_mm.items():
+            self.stroke_mm[gripper] += float(np.clip(target - self.stroke_mm[gripper], -step_mm, step_mm))
+        return self._motor_commands(state)
+
+    def _step_ik(self) -> None:
+        for group in MOTOR_GROUPS:
+            if self.modes[group] != Mode.IK:
+                self.ik.set_external(group, self.q_c[group])
+        hands_done = True
+        for arm in ARMS:
+            target = self.hand_targets[arm]
+            if target is None or self.modes[arm] != Mode.IK:
+                continue
+            hands_done &= self.smoothers[arm].step()
+            self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
+        try:
+            solved = self.ik.step()
+        except RuntimeError as exc:  # an infeasible QP: stop where the commanded state is
+            self.ik_error = f"IK failed, holding: {exc}"
+            for group in MOTOR_GROUPS:
+                if self.modes[group] == Mode.IK:
+                    self._hold(group, self.q_c[group])
+            for arm in ARMS:
+                self.hand_targets[arm] = None
+            return
+        fastest = 0.0
+        for group in MOTOR_GROUPS:
+            if self.modes[group] != Mode.IK:
+                continue
+            velocity = (solved[group] - self.q_c[group]) / self.dt
+            acceleration = np.clip((velocity - self.v_c[group]) / self.dt, -self.accel_limit[group],
+                                   self.accel_limit[group])
+            self.q_c[group], self.v_c[group], self.a_c[group] = solved[group], velocity, acceleration
+            fastest = max(fastest, float(np.abs(velocity).max()))
+        self._settled_ticks = self._settled_ticks + 1 if hands_done and fastest < SETTLED_SPEED else 0
+        if self._settled_ticks >= SETTLED_TICKS:
+            for group in MOTOR_GROUPS:
+                if self.modes[group] == Mode.IK:
+                    self._hold(group, self.q_c[group])
+
+    def _motor_commands(self, state: RobotState) -> StepResult:
+        for group in MOTOR_GROUPS:
+            index = self.robot.v_index[group]
+            self._v_full[index] = self.v_c[group]
+            self._a_full[index] = self.a_c[group]
         if self.config.gravity_feedforward:
-            torques, report = self.dynamics.group_torques(self.dynamics.gravity(state.q))
+            tau = self.dynamics.inverse_dynamics(state.q, self._v_full, self._a_full)
+            torques, report = self.dynamics.group_torques(tau)
+            clamped = report.clamped
         else:
-            torques, report = {g: self._zeros[g] for g in MOTOR_GROUPS}, None
+            torques, clamped = self._zeros, {}
         commands = {}
         for group in MOTOR_GROUPS:
-            if self.modes[group] == Mode.FREE_DRIVE:
-                p_des, kp, kd = state.position(group).copy(), self._zeros[group], self.free_drive_kd[group]
-            else:
-                p_des, kp, kd = self.hold_pose[group], self.kp[group], self.kd[group]
-            commands[group] = MotorCommand(p_des, self._zeros[group], kp, kd, torques[group],
-                                           mode=self.config.motor_mode)
-        return StepResult(commands, report.clamped if report is not None else {})
+            free = self.modes[group] == Mode.FREE_DRIVE
+            commands[group] = MotorCommand(self.q_c[group].copy(), self.v_c[group].copy(),
+                                           self._zeros[group] if free else self.kp[group],
+                                           self.free_drive_kd[group] if free else self.kd[group],
+                                           torques[group], mode=self.config.motor_mode)
+        return StepResult(commands, dict(self.stroke_mm), clamped)
+
+    # --- reporting --------------------------------------------------------------------------------------
+
+    def ik_status(self) -> IKStatus:
+        return self.ik.status()
+
+    def hand_target_pose(self, arm: str) -> np.ndarray | None:
+        """The smoothed target the IK tracks for ``arm`` now (4×4, base_link), or None without a target."""
+        return self.smoothers[arm].pose() if self.hand_targets[arm] is not None else None

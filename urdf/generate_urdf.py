@@ -5,12 +5,13 @@ unchanged from ``urdf/model_figures.yaml``. The geometry is ours: cylinders and 
 links, used both as visual and collision geometry (no meshes), so that self-collision checks and the simulator
 can use them.
 
-Usage: ``python urdf/generate_urdf.py`` (rewrites ``urdf/r1.urdf``; ``tests/test_model.py`` checks that the
-committed file equals this script's output).
+Usage: ``python urdf/generate_urdf.py`` (rewrites ``urdf/r1.urdf`` and ``urdf/collisions.json``;
+``tests/test_model.py`` checks that the committed files equal this script's output).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -22,6 +23,8 @@ import yaml
 HERE = Path(__file__).resolve().parent
 FIGURES = HERE / "model_figures.yaml"
 OUTPUT = HERE / "r1.urdf"
+COLLISION_PAIRS = HERE / "collisions.json"  # placo reads this file beside the URDF
+BODY_LINKS = ("base_link", "torso_link1", "torso_link2", "torso_link3", "torso_link4", "zed_link")
 
 # Chassis footprint 675 x 636 mm (documented); the box spans from above the steering modules to the torso mount.
 BASE_BOX_SIZE = (0.675, 0.636, 0.18)
@@ -97,7 +100,8 @@ def link_geometry(figures: dict) -> dict[str, list[tuple[dict, str]]]:
                                "light" if k in (2, 4) else "dark")]
         # Link 6 carries the wrist flange; the gripper body hangs from the gripper link.
         geometry[f"{side}_arm_link6"] = [(cylinder_between((0, 0, 0), (0.03, 0, 0), 0.035), "dark")]
-        geometry[f"{side}_gripper_link"] = [(cylinder_between((-0.075, 0, 0), (0.0, 0, 0), 0.045), "accent")]
+        # The gripper body and its fingers (which reach 0.047 m beyond the gripper link origin).
+        geometry[f"{side}_gripper_link"] = [(cylinder_between((-0.075, 0, 0), (0.05, 0, 0), 0.045), "accent")]
         geometry[f"{side}_realsense_link"] = [(box((0.025, 0.09, 0.025), (0.0, 0.0, 0.0)), "dark")]
         for f in (1, 2):
             geometry[f"{side}_gripper_finger_link{f}"] = [(box((0.045, 0.012, 0.02), (-0.012, 0.0, 0.0)), "dark")]
@@ -153,8 +157,29 @@ def render(figures_path: Path = FIGURES) -> str:
     return header + ET.tostring(build_urdf(figures), encoding="unicode") + "\n"
 
 
+def collision_pairs() -> list[list[str]]:
+    """Link pairs that self-collision avoidance checks: each forearm and hand against the body, each upper arm
+    against the body below the shoulders, and the two arms against each other. Adjacent links, the shoulders
+    (which touch the chest by design) and link 6 (inside the wrist and gripper primitives) are left out; no
+    listed pair is closer than 5 cm in the ready pose (tests/test_model.py checks)."""
+    pairs = []
+    for side in ("left", "right"):
+        distal = [f"{side}_arm_link{k}" for k in (3, 4, 5)] + [f"{side}_gripper_link"]
+        pairs += [[a, b] for a in distal for b in BODY_LINKS]
+        pairs += [[f"{side}_arm_link2", b] for b in BODY_LINKS if b != "torso_link4"]
+    left = [f"left_arm_link{k}" for k in (2, 3, 4, 5)] + ["left_gripper_link"]
+    right = [f"right_arm_link{k}" for k in (2, 3, 4, 5)] + ["right_gripper_link"]
+    pairs += [[a, b] for a in left for b in right]
+    return pairs
+
+
+def render_collision_pairs() -> str:
+    return "[\n" + ",\n".join(f"  {json.dumps(pair)}" for pair in collision_pairs()) + "\n]\n"
+
+
 def main() -> int:
     OUTPUT.write_text(render())
+    COLLISION_PAIRS.write_text(render_collision_pairs())
     return 0
 
 

@@ -417,16 +417,16 @@
       <inertia ixx="0.00017588" ixy="4.1789e-10" ixz="-5.3493e-10" iyy="9.8637e-05" iyz="-8.1856e-08" izz="0.00016512" />
     </inertial>
     <visual>
-      <origin xyz="-0.0375 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
+      <origin xyz="-0.012499999999999997 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
       <geometry>
-        <cylinder radius="0.045" length="0.075" />
+        <cylinder radius="0.045" length="0.125" />
       </geometry>
       <material name="accent" />
     </visual>
     <collision>
-      <origin xyz="-0.0375 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
+      <origin xyz="-0.012499999999999997 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
       <geometry>
-        <cylinder radius="0.045" length="0.075" />
+        <cylinder radius="0.045" length="0.125" />
       </geometry>
     </collision>
   </link>
@@ -637,16 +637,16 @@
       <inertia ixx="0.000175880119550986" ixy="4.17894263577595e-10" ixz="-5.34925118595879e-10" iyy="9.86374067070897e-05" iyz="-8.18555544397352e-08" izz="0.000165120109045834" />
     </inertial>
     <visual>
-      <origin xyz="-0.0375 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
+      <origin xyz="-0.012499999999999997 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
       <geometry>
-        <cylinder radius="0.045" length="0.075" />
+        <cylinder radius="0.045" length="0.125" />
       </geometry>
       <material name="accent" />
     </visual>
     <collision>
-      <origin xyz="-0.0375 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
+      <origin xyz="-0.012499999999999997 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
       <geometry>
-        <cylinder radius="0.045" length="0.075" />
+        <cylinder radius="0.045" length="0.125" />
       </geometry>
     </collision>
   </link>

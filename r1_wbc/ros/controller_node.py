@@ -4,6 +4,12 @@ Subscribes to the driver's feedback, waits (saying so) until every group has rep
 :class:`r1_wbc.controller.WholeBodyController` at the configured rate and publishes
 ``/motion_control/control_{arm_left,arm_right,torso}`` and the grippers' position commands.
 
+User side (names in ``configs/r1.yaml``; the vendor's by default): hand pose targets
+(``/motion_target/target_pose_arm_*``, PoseStamped), joint targets (``/motion_target/target_joint_state_*``,
+JointState), gripper strokes (``/r1_wbc/target_gripper_*``, Float32 mm). Outputs: the measured hand poses
+(``/motion_control/pose_ee_arm_*``, frame ``torso_link4``) and a status (``/r1_wbc/status``, DiagnosticArray).
+Rejected commands are logged with their reason, reported in the status, and change nothing.
+
 Services (std_srvs/SetBool): ``/r1_wbc/free_drive_left`` and ``/r1_wbc/free_drive_right`` (true: free-drive,
 false: hold where the arm is). Parameters ``payload_{left,right}_mass`` (kg) and ``payload_{left,right}_com``
 (m, gripper frame) change the hand payloads while running.
@@ -13,6 +19,10 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+import pinocchio as pin
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
 from hdas_msg.msg import MotorControl
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -21,10 +31,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool
 
+from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
 from r1_wbc.config import R1Config
-from r1_wbc.controller import Mode, WholeBodyController
+from r1_wbc.controller import WholeBodyController
 from r1_wbc.dynamics import Payload
-from r1_wbc.model import RobotModel
+from r1_wbc.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.state import RobotState
 
@@ -33,6 +44,7 @@ ARM_TOPICS = {"left_arm": ("feedback_arm_left", "control_arm_left"),
 GRIPPER_TOPICS = {"left_gripper": ("feedback_gripper_left", "position_control_gripper_left"),
                   "right_gripper": ("feedback_gripper_right", "position_control_gripper_right")}
 SIDES = {"left": "left_arm", "right": "right_arm"}
+STATUS_PERIOD = 0.1  # s
 
 
 class ControllerNode(Node):
@@ -44,9 +56,12 @@ class ControllerNode(Node):
         self.topics = config.topics
         self.state = RobotState(robot)
         self.controller = WholeBodyController(robot, config)
-        self.stroke_hold: dict[str, float] = {}
+        self.robot = robot
         self._last_wait_log = 0.0
+        self._last_status = 0.0
         self._clamp_reported: set[str] = set()
+        self.rejected: list[str] = []
+        self.tick_times: list[float] = []
 
         for group, (feedback, _command) in ARM_TOPICS.items():
             self.create_subscription(JointState, self.topics.name(feedback),
@@ -62,6 +77,19 @@ class ControllerNode(Node):
         self.motor_pubs["torso"] = self.create_publisher(MotorControl, self.topics.name("control_torso"), 10)
         self.stroke_pubs = {gripper: self.create_publisher(Float32, self.topics.name(command), 10)
                             for gripper, (_feedback, command) in GRIPPER_TOPICS.items()}
+        self.pose_pubs = {arm: self.create_publisher(PoseStamped, self.topics.name(f"pose_ee_arm_{arm.split('_')[0]}"),
+                                                     10) for arm in ARMS}
+        self.status_pub = self.create_publisher(DiagnosticArray, self.topics.name("status"), 10)
+
+        for side, arm in SIDES.items():
+            self.create_subscription(PoseStamped, self.topics.name(f"target_pose_arm_{side}"),
+                                     lambda msg, a=arm: self._on_pose_target(a, msg), 10)
+            self.create_subscription(JointState, self.topics.name(f"target_joint_state_arm_{side}"),
+                                     lambda msg, a=arm: self._on_joint_target(a, msg), 10)
+            self.create_subscription(Float32, self.topics.name(f"target_gripper_{side}"),
+                                     lambda msg, g=f"{side}_gripper": self._on_stroke_target(g, msg), 10)
+        self.create_subscription(JointState, self.topics.name("target_joint_state_torso"),
+                                 lambda msg: self._on_joint_target("torso", msg), 10)
 
         for side, arm in SIDES.items():
             self.create_service(SetBool, f"/r1_wbc/free_drive_{side}",
@@ -103,6 +131,53 @@ class ControllerNode(Node):
         if feedback is not None:
             self.state.update_chassis(feedback)
 
+    # --- user commands ----------------------------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _reject(self, reason: str) -> None:
+        self.get_logger().warning(f"rejected: {reason}", throttle_duration_sec=0.5)
+        self.rejected = (self.rejected + [f"{time.strftime('%H:%M:%S')} {reason}"])[-5:]
+
+    def _ready(self, what: str) -> bool:
+        if not self.controller.started:
+            self._reject(f"{what}: not commanding yet, waiting for driver feedback")
+        return self.controller.started
+
+    def _on_pose_target(self, arm: str, msg: PoseStamped) -> None:
+        if not self._ready(f"{arm} pose target"):
+            return
+        try:
+            check_age(codec.stamp_to_seconds(msg.header.stamp), self._now(), self.config.cartesian.max_target_age,
+                      f"{arm} pose target")
+            self.state.assemble()
+            p, o = msg.pose.position, msg.pose.orientation
+            target = pose_target(self.robot, self.state.q, arm, msg.header.frame_id, np.array([p.x, p.y, p.z]),
+                                 np.array([o.x, o.y, o.z, o.w]))
+            self.controller.set_hand_target(target)
+        except CommandError as exc:
+            self._reject(str(exc))
+
+    def _on_joint_target(self, group: str, msg: JointState) -> None:
+        if not self._ready(f"{group} joint target"):
+            return
+        try:
+            check_age(codec.stamp_to_seconds(msg.header.stamp), self._now(), self.config.cartesian.max_target_age,
+                      f"{group} joint target")
+            target = joint_target(self.config, group, list(msg.name), list(msg.position), list(msg.velocity))
+            self.controller.set_joint_target(target)
+        except CommandError as exc:
+            self._reject(str(exc))
+
+    def _on_stroke_target(self, gripper: str, msg: Float32) -> None:
+        if not self._ready(f"{gripper} stroke"):
+            return
+        try:
+            self.controller.set_stroke_target(gripper, codec.decode_stroke(msg, f"{gripper} stroke"))
+        except (CommandError, codec.CodecError) as exc:
+            self._reject(str(exc))
+
     # --- modes and parameters ---------------------------------------------------------------------------
 
     def _srv_free_drive(self, arm: str, request: SetBool.Request, response: SetBool.Response):
@@ -110,7 +185,7 @@ class ControllerNode(Node):
             response.success, response.message = False, "not commanding yet: waiting for driver feedback"
             return response
         self.state.assemble()
-        response.message = self.controller.set_mode(arm, Mode.FREE_DRIVE if request.data else Mode.HOLD, self.state)
+        response.message = self.controller.set_free_drive(arm, request.data, self.state)
         response.success = True
         self.get_logger().info(response.message)
         return response
@@ -138,6 +213,7 @@ class ControllerNode(Node):
     # --- the loop ---------------------------------------------------------------------------------------
 
     def _tick(self) -> None:
+        start = time.perf_counter()
         if not self.controller.started:
             missing = self.state.missing()
             if missing:
@@ -148,20 +224,80 @@ class ControllerNode(Node):
                 return
             self.state.assemble()
             self.controller.start(self.state)
-            self.stroke_hold = dict(self.state.stroke_mm)
             self.get_logger().info("feedback from every group: holding the measured pose")
         self.state.assemble()
         result = self.controller.step(self.state)
-        stamp = self.get_clock().now().nanoseconds * 1e-9
+        stamp = self._now()
         for group, command in result.commands.items():
             self.motor_pubs[group].publish(codec.encode_motor_command(command, stamp, name=group))
-        for gripper, stroke in self.stroke_hold.items():
+        for gripper, stroke in result.strokes_mm.items():
             self.stroke_pubs[gripper].publish(codec.encode_stroke(stroke))
+        self._publish_hand_poses(stamp)
         self._report_clamps(result.clamped)
+        if self.controller.ik_error:
+            self._reject(self.controller.ik_error)
+            self.controller.ik_error = ""
+        if time.monotonic() - self._last_status >= STATUS_PERIOD:
+            self._last_status = time.monotonic()
+            self._publish_status(stamp)
+        self.tick_times = (self.tick_times + [time.perf_counter() - start])[-1000:]
+
+    def _publish_hand_poses(self, stamp: float) -> None:
+        for arm in ARMS:
+            pose = self.robot.frame_pose(self.state.q, GRIPPER_FRAMES[arm], TORSO_FRAME)
+            self.pose_pubs[arm].publish(_pose_stamped(pose.homogeneous, TORSO_FRAME, stamp))
+
+    def _publish_status(self, stamp: float) -> None:
+        controller = self.controller
+        ik = controller.ik_status()
+        statuses = []
+        for group in MOTOR_GROUPS:
+            tracking = np.abs(self.state.position(group) - controller.q_c[group]).max()
+            values = {"mode": controller.modes[group].value, "tracking_error_max_rad": f"{tracking:.5f}"}
+            level, message = DiagnosticStatus.OK, controller.modes[group].value
+            if group in ARMS:
+                target = controller.hand_targets[group]
+                values["target"] = "none" if target is None else np.array2string(target.pose[:3, 3], precision=4)
+                hand = ik.hands.get(group)
+                if target is not None and hand is not None:
+                    values["target_position_error_m"] = f"{hand.position_error:.5f}"
+                    values["target_orientation_error_rad"] = f"{hand.orientation_error:.5f}"
+                    if hand.reason:
+                        level, message = DiagnosticStatus.WARN, f"target not reached: {hand.reason}"
+                        values["limited_by"] = hand.reason
+            statuses.append(_diagnostic(f"r1_wbc/{group}", level, message, values))
+        ticks = np.array(self.tick_times) if self.tick_times else np.zeros(1)
+        statuses.append(_diagnostic("r1_wbc/ik", DiagnosticStatus.OK, "whole-body IK", {
+            "solve_time_s": f"{ik.solve_time:.6f}", "min_collision_distance_m": f"{ik.min_distance:.4f}",
+            "closest_pair": ik.closest_pair}))
+        statuses.append(_diagnostic("r1_wbc/loop", DiagnosticStatus.OK, "control loop", {
+            "tick_p50_s": f"{np.percentile(ticks, 50):.6f}", "tick_p99_s": f"{np.percentile(ticks, 99):.6f}"}))
+        statuses.append(_diagnostic("r1_wbc/commands", DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
+                                    self.rejected[-1] if self.rejected else "no rejected command",
+                                    {f"rejected_{i}": r for i, r in enumerate(self.rejected)}))
+        msg = DiagnosticArray(status=statuses)
+        msg.header.stamp = codec.seconds_to_stamp(stamp)
+        self.status_pub.publish(msg)
 
     def _report_clamps(self, clamped: dict[str, tuple[float, float]]) -> None:
         for joint, (asked, sent) in clamped.items():
             if joint not in self._clamp_reported:
-                self.get_logger().warning(f"{joint}: feedforward {asked:.2f} Nm beyond the torque limit, sent {sent:.2f}")
+                self.get_logger().warning(
+                    f"{joint}: feedforward {asked:.2f} Nm beyond the torque limit, sent {sent:.2f}")
         self._clamp_reported = set(clamped)
 
+
+def _diagnostic(name: str, level: bytes, message: str, values: dict[str, str]) -> DiagnosticStatus:
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id="r1",
+                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+
+def _pose_stamped(pose: np.ndarray, frame: str, stamp: float) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = codec.seconds_to_stamp(stamp)
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in pose[:3, 3])
+    quaternion = pin.Quaternion(pose[:3, :3])
+    msg.pose.orientation.x, msg.pose.orientation.y = quaternion.x, quaternion.y
+    msg.pose.orientation.z, msg.pose.orientation.w = quaternion.z, quaternion.w
+    return msg

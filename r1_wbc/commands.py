@@ -1,0 +1,118 @@
+"""Validation of user commands: hand pose targets and joint targets, before they reach the controller.
+
+A command that fails validation raises :class:`CommandError` with the reason, and changes nothing. The checks:
+finite values, unit quaternions (within 1e-3; an all-zero quaternion means "position only"), known frames,
+our joint names, targets inside the operational joint limits, positive speed caps, and an age no older than the
+configured maximum (a zero stamp counts as "now", since much existing code leaves stamps empty).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from r1_wbc.config import R1Config
+from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+
+QUATERNION_TOLERANCE = 1e-3
+
+
+class CommandError(ValueError):
+    """A user command was rejected; the message says what was wrong."""
+
+
+@dataclass(frozen=True)
+class PoseTarget:
+    """A hand target fixed in ``base_link``: 4×4 pose (m), and whether only its position counts."""
+
+    arm: str
+    pose: np.ndarray
+    position_only: bool
+
+
+@dataclass(frozen=True)
+class JointTarget:
+    """A joint-space target for a motor group (rad, driver order) with optional per-joint speed caps (rad/s)."""
+
+    group: str
+    positions: np.ndarray
+    velocity_cap: np.ndarray | None
+
+
+def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
+    """Reject a command stamped more than ``max_age`` seconds before ``now`` (stamp 0: no stamp, accepted)."""
+    if stamp == 0.0:
+        return
+    age = now - stamp
+    if age > max_age:
+        raise CommandError(f"{what}: stamp is {age:.3f} s old, older than the allowed {max_age:g} s")
+
+
+def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position: np.ndarray,
+                quaternion_xyzw: np.ndarray) -> PoseTarget:
+    """A hand target from a pose in ``frame`` (empty: ``torso_link4``), fixed in ``base_link`` at the measured
+    configuration ``q``; raises :class:`CommandError` when the pose is not usable."""
+    what = f"{arm} pose target"
+    position = np.asarray(position, dtype=float)
+    quaternion = np.asarray(quaternion_xyzw, dtype=float)
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
+        raise CommandError(f"{what}: non-finite value in position {position.tolist()} or "
+                           f"orientation {quaternion.tolist()}")
+    frame = frame or TORSO_FRAME
+    if not robot.model.existFrame(frame):
+        raise CommandError(f"{what}: unknown frame {frame!r} (use a frame of the model, e.g. base_link, "
+                           f"{TORSO_FRAME})")
+    position_only = not np.any(quaternion)
+    if position_only:
+        rotation = np.eye(3)
+    else:
+        norm = float(np.linalg.norm(quaternion))
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            raise CommandError(f"{what}: quaternion norm {norm:.6f} is not 1 within {QUATERNION_TOLERANCE:g} "
+                               "(all zeros means position only)")
+        x, y, z, w = quaternion / norm
+        rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    base_frame = robot.frame_pose(q, frame).homogeneous
+    in_frame = np.eye(4)
+    in_frame[:3, :3], in_frame[:3, 3] = rotation, position
+    pose = base_frame @ in_frame
+    if position_only:
+        pose[:3, :3] = np.eye(3)
+    return PoseTarget(arm, pose, position_only)
+
+
+def joint_target(config: R1Config, group: str, names: list[str], positions: list[float],
+                 velocities: list[float]) -> JointTarget:
+    """A joint target for ``group`` from a JointState's fields: ``names`` (empty: driver order), ``positions``
+    (rad) and ``velocities`` (empty, or the per-joint speed cap in rad/s, the vendor's meaning)."""
+    if group not in MOTOR_GROUPS:
+        raise CommandError(f"unknown group {group!r}")
+    joints = GROUP_JOINTS[group]
+    what = f"{group} joint target"
+    n = len(joints)
+    values = np.asarray(positions, dtype=float)
+    if values.shape != (n,):
+        raise CommandError(f"{what}: {values.size} positions, expected {n} ({', '.join(joints)})")
+    caps = np.asarray(velocities, dtype=float) if len(velocities) else None
+    if caps is not None and caps.shape != (n,):
+        raise CommandError(f"{what}: {caps.size} velocities, expected none or {n}")
+    if names:
+        unknown = [name for name in names if name not in joints]
+        if unknown or len(set(names)) != n:
+            raise CommandError(f"{what}: joint names {list(names)} are not the {n} joints of {group}: "
+                               f"{', '.join(joints)}")
+        order = [list(names).index(joint) for joint in joints]
+        values = values[order]
+        caps = caps[order] if caps is not None else None
+    if not np.all(np.isfinite(values)):
+        raise CommandError(f"{what}: non-finite position in {values.tolist()}")
+    if caps is not None and not (np.all(np.isfinite(caps)) and np.all(caps > 0.0)):
+        raise CommandError(f"{what}: speed caps must be finite and > 0 rad/s, got {caps.tolist()}")
+    limits = config.group(group)
+    for i, joint in enumerate(joints):
+        if not limits.position_lower[i] <= values[i] <= limits.position_upper[i]:
+            raise CommandError(f"{what}: {joint} = {values[i]:.4f} rad is outside "
+                               f"[{limits.position_lower[i]}, {limits.position_upper[i]}] rad")
+    return JointTarget(group, values, caps)

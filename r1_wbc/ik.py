@@ -1,0 +1,218 @@
+"""Whole-body differential IK over the torso (4 joints) and both arms (6 + 6), one QP per tick (placo).
+
+Each tick solves for the joint step Δq that minimises, in the least-squares sense,
+
+    Σ_hands  w_p·|p_target − p(q + Δq)|² + w_o·|log(R(q + Δq)ᵀ·R_target)|²        (hand pose tasks)
+    + w_t·|q_torso + Δq_torso − q_torso,ref|² + w_a·|q_arm + Δq_arm − q_arm,ref|²   (posture preferences)
+    + w_r·|Δq|²                                                                  (regularisation)
+
+subject to the operational joint position limits, |Δq| ≤ v_max·dt, and, for every listed pair of collision
+primitives, ``d(q) + J_d·Δq ≥ margin`` (hard constraints), then integrates ``q ← q + Δq``. Frames are
+``base_link``'s: the floating base of placo's model is masked, and so are the steering, wheel and finger joints.
+
+The torso joins in through the same least squares: its posture weight is small, so a hand target below or far
+in front of the shoulders is reached by bending the torso. A hand without a target keeps its last pose (so that
+a moving torso does not drag it along); a group driven from elsewhere (free-drive, a joint move) is masked and
+its joints are set from outside each tick.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import placo
+
+from r1_wbc.config import R1Config
+from r1_wbc.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+
+MASKED_GROUPS = ("steering", "wheels", "left_gripper", "right_gripper")
+REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as there
+REACHED_ORIENTATION = np.radians(1.0)
+AT_LIMIT = 1e-3              # rad: a joint this close to a limit counts as at it
+
+
+@dataclass
+class HandStatus:
+    """How far a hand's IK pose is from its (smoothed) target, and why, when it is not there."""
+
+    position_error: float = 0.0      # m
+    orientation_error: float = 0.0   # rad (0 for position-only targets)
+    reason: str = ""                 # "", "out of reach", "joint limit: ...", "self-collision: ..."
+
+
+@dataclass
+class IKStatus:
+    hands: dict[str, HandStatus] = field(default_factory=dict)
+    min_distance: float = float("inf")   # m, over the checked collision pairs
+    closest_pair: str = ""
+    solve_time: float = 0.0              # s, of the last step
+
+
+class WholeBodyIK:
+    """Placo QP IK for torso and arms. :meth:`reset` it from the measured pose, then :meth:`step` each tick."""
+
+    def __init__(self, robot: RobotModel, config: R1Config, dt: float) -> None:
+        ik = config.ik
+        self.config = config
+        self.robot = placo.RobotWrapper(str(robot.urdf_path), 0)
+        pairs = Path(ik.collision_pairs)
+        self.robot.load_collision_pairs(str(pairs if pairs.is_absolute() else REPO_ROOT / pairs))
+        self.solver = placo.KinematicsSolver(self.robot)
+        self.solver.mask_fbase(True)
+        self.solver.dt = dt
+        for group in MASKED_GROUPS:
+            for joint in GROUP_JOINTS[group]:
+                self.solver.mask_dof(joint)
+        for group in MOTOR_GROUPS:
+            limits = config.group(group)
+            for i, joint in enumerate(GROUP_JOINTS[group]):
+                self.robot.set_joint_limits(joint, limits.position_lower[i], limits.position_upper[i])
+                self.robot.set_velocity_limit(joint, limits.velocity[i])
+        self.solver.enable_joint_limits(True)
+        self.solver.enable_velocity_limits(True)
+
+        self.hand_tasks = {}
+        for arm in ARMS:
+            task = self.solver.add_frame_task(GRIPPER_FRAMES[arm], np.eye(4))
+            task.configure(arm, "soft", ik.position_weight, ik.orientation_weight)
+            self.hand_tasks[arm] = task
+        # Posture preferences: the ready pose (elbows bent, away from the stretched-arm singularity).
+        for group in MOTOR_GROUPS:
+            task = self.solver.add_joints_task()
+            task.set_joints(dict(zip(GROUP_JOINTS[group], config.ready_pose[group])))
+            weight = ik.torso_posture_weight if group == "torso" else ik.arm_posture_weight
+            task.configure(f"posture_{group}", "soft", weight)
+        self.solver.add_regularization_task(ik.regularization)
+        self.collisions = self.solver.add_avoid_self_collisions_constraint()
+        self.collisions.configure("self_collisions", "hard", 1.0)
+        self.collisions.self_collisions_margin = ik.collision_margin
+        self.collisions.self_collisions_trigger = ik.collision_trigger
+
+        self.position_only = {arm: False for arm in ARMS}
+        self.has_target = {arm: False for arm in ARMS}
+        self.external: set[str] = set()
+        self.last_solve_time = 0.0
+        self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
+
+    # --- configuration ----------------------------------------------------------------------------------
+
+    def _set_group(self, group: str, positions: np.ndarray) -> None:
+        for joint, value in zip(GROUP_JOINTS[group], positions):
+            self.robot.set_joint(joint, float(value))
+
+    def reset(self, positions: dict[str, np.ndarray]) -> None:
+        """Start from ``positions`` (rad, driver order per motor group); every hand holds its current pose."""
+        for group, values in positions.items():
+            self._set_group(group, values)
+        self.robot.update_kinematics()
+        for arm in ARMS:
+            self.clear_hand_target(arm)
+
+    def set_hand_target(self, arm: str, pose: np.ndarray, position_only: bool = False) -> None:
+        """Track ``pose`` (4×4, base_link) with ``arm``'s gripper link; orientation ignored if ``position_only``."""
+        task = self.hand_tasks[arm]
+        task.T_world_frame = pose
+        if position_only != self.position_only[arm]:
+            self.position_only[arm] = position_only
+            self._configure_hand(arm)
+        self.has_target[arm] = True
+
+    def _configure_hand(self, arm: str) -> None:
+        ik = self.config.ik
+        self.hand_tasks[arm].configure(arm, "soft", ik.position_weight,
+                                       0.0 if self.position_only[arm] else ik.orientation_weight)
+
+    def clear_hand_target(self, arm: str) -> None:
+        """Keep ``arm``'s hand where the IK has it now (in base_link)."""
+        self.hand_tasks[arm].T_world_frame = self.hand_pose(arm)
+        self.has_target[arm] = False
+
+    def set_external(self, group: str, positions: np.ndarray | None) -> None:
+        """Drive ``group`` from outside the IK (``positions`` in rad), or hand it back to the IK (None)."""
+        joints = GROUP_JOINTS[group]
+        if positions is None:
+            if group in self.external:
+                for joint in joints:
+                    self.solver.unmask_dof(joint)
+                self.external.discard(group)
+                if group in ARMS:
+                    self.robot.update_kinematics()
+                    self.clear_hand_target(group)
+                    self._configure_hand(group)
+            return
+        if group not in self.external:
+            for joint in joints:
+                self.solver.mask_dof(joint)
+            self.external.add(group)
+            if group in ARMS:
+                self.hand_tasks[group].configure(group, "soft", 0.0, 0.0)
+        self._set_group(group, positions)
+
+    # --- solving ----------------------------------------------------------------------------------------
+
+    def step(self) -> dict[str, np.ndarray]:
+        """One QP step; returns the new positions (rad) of every motor group."""
+        start = time.perf_counter()
+        self.robot.update_kinematics()
+        self.solver.solve(True)
+        self.robot.update_kinematics()
+        self.last_solve_time = time.perf_counter() - start
+        for group, values in self._positions.items():
+            for i, joint in enumerate(GROUP_JOINTS[group]):
+                values[i] = self.robot.get_joint(joint)
+        return {group: values.copy() for group, values in self._positions.items()}
+
+    def hand_pose(self, arm: str) -> np.ndarray:
+        """The IK's current pose of ``arm``'s gripper link (4×4, base_link)."""
+        return self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])
+
+    def status(self) -> IKStatus:
+        """Errors of each hand against its task target and, where not reached, the limiting cause.
+
+        Computes every pair's distance: call it at status rate, not every tick."""
+        status = IKStatus(solve_time=self.last_solve_time)
+        model = self.robot.collision_model
+        limiting_pairs: dict[str, list[str]] = {arm: [] for arm in ARMS}
+        for distance in self.robot.distances():
+            a = model.geometryObjects[distance.objA].name.rsplit("_", 1)[0]
+            b = model.geometryObjects[distance.objB].name.rsplit("_", 1)[0]
+            if distance.min_distance < status.min_distance:
+                status.min_distance, status.closest_pair = float(distance.min_distance), f"{a}/{b}"
+            if distance.min_distance <= self.config.ik.collision_margin + 2e-3:
+                for arm in ARMS:
+                    if a.startswith(arm.split("_")[0]) or b.startswith(arm.split("_")[0]):
+                        limiting_pairs[arm].append(f"{a}/{b}")
+        at_limit = self._joints_at_limit()
+        for arm in ARMS:
+            if not self.has_target[arm]:
+                continue
+            task = self.hand_tasks[arm]
+            pose = self.hand_pose(arm)
+            target = task.T_world_frame
+            position_error = float(np.linalg.norm(target[:3, 3] - pose[:3, 3]))
+            orientation_error = 0.0 if self.position_only[arm] else float(
+                np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3])))
+            reason = ""
+            if position_error > REACHED_POSITION or orientation_error > REACHED_ORIENTATION:
+                if limiting_pairs[arm]:
+                    reason = "self-collision: " + ", ".join(limiting_pairs[arm])
+                elif at_limit:
+                    reason = "joint limit: " + ", ".join(at_limit)
+                else:
+                    reason = "out of reach"
+            status.hands[arm] = HandStatus(position_error, orientation_error, reason)
+        return status
+
+    def _joints_at_limit(self) -> list[str]:
+        names = []
+        for group in MOTOR_GROUPS:
+            limits = self.config.group(group)
+            for i, joint in enumerate(GROUP_JOINTS[group]):
+                value = self.robot.get_joint(joint)
+                if value <= limits.position_lower[i] + AT_LIMIT or value >= limits.position_upper[i] - AT_LIMIT:
+                    names.append(joint)
+        return names

@@ -1,0 +1,150 @@
+"""Jerk-limited motion with Ruckig: joint moves and Cartesian target smoothing.
+
+Both wrap Ruckig's position interface (community edition): from the current position, velocity and acceleration
+to a target at rest, time-optimal under per-DoF velocity, acceleration and jerk limits, all DoFs synchronised to
+finish together. One :meth:`step` advances one control period ``dt`` (s). Ruckig's community edition ignores
+position limits, so callers keep targets inside them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from ruckig import InputParameter, OutputParameter, Result, Ruckig, Trajectory
+
+
+class TrajectoryError(RuntimeError):
+    """Ruckig could not plan the requested motion (its result code is in the message)."""
+
+
+@dataclass
+class MotionSample:
+    """One control period of a planned motion: position, velocity, acceleration (per DoF) and whether it ended."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    finished: bool
+
+
+class _RuckigPositionMotion:
+    """A Ruckig position-interface planner with its input and output kept between steps."""
+
+    def __init__(self, dofs: int, dt: float, max_velocity: np.ndarray, max_acceleration: np.ndarray,
+                 max_jerk: np.ndarray) -> None:
+        self.dofs = dofs
+        self.otg = Ruckig(dofs, dt)
+        self.inp = InputParameter(dofs)
+        self.out = OutputParameter(dofs)
+        self.max_velocity = np.asarray(max_velocity, dtype=float)
+        self.inp.max_velocity = self.max_velocity.tolist()
+        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+        self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+        self.finished = True
+
+    def plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
+             max_velocity: np.ndarray | None = None) -> float:
+        """Plan from the given state to ``target`` at rest; returns the motion's duration (s)."""
+        self.inp.current_position = np.asarray(position, dtype=float).tolist()
+        self.inp.current_velocity = np.asarray(velocity, dtype=float).tolist()
+        self.inp.current_acceleration = np.asarray(acceleration, dtype=float).tolist()
+        self.inp.target_position = np.asarray(target, dtype=float).tolist()
+        self.inp.target_velocity = [0.0] * self.dofs
+        self.inp.target_acceleration = [0.0] * self.dofs
+        limit = self.max_velocity if max_velocity is None else np.minimum(self.max_velocity, max_velocity)
+        self.inp.max_velocity = limit.tolist()
+        trajectory = Trajectory(self.dofs)
+        result = self.otg.calculate(self.inp, trajectory)
+        if result not in (Result.Working, Result.Finished):
+            raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
+        self.finished = False
+        return float(trajectory.duration)
+
+    def step(self) -> MotionSample:
+        if self.finished:
+            position = np.asarray(self.inp.current_position)
+            return MotionSample(position, np.zeros(self.dofs), np.zeros(self.dofs), True)
+        result = self.otg.update(self.inp, self.out)
+        if result not in (Result.Working, Result.Finished):
+            raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
+        sample = MotionSample(np.array(self.out.new_position), np.array(self.out.new_velocity),
+                              np.array(self.out.new_acceleration), result == Result.Finished)
+        self.out.pass_to_input(self.inp)
+        self.finished = sample.finished
+        return sample
+
+
+class JointMotion(_RuckigPositionMotion):
+    """Synchronised, time-optimal, jerk-limited move of a joint group to a target (rad, rad/s, rad/s², rad/s³).
+
+    :meth:`start` plans from the current state; ``velocity_cap`` (per joint, rad/s) lowers the velocity limits
+    for this move only (the vendor's per-joint speed field).
+    """
+
+    def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
+              velocity_cap: np.ndarray | None = None) -> float:
+        """Plan the move; returns its duration (s)."""
+        return self.plan(position, velocity, acceleration, target, velocity_cap)
+
+
+class PoseSmoother:
+    """Jerk-limited approach of a pose target (positions in m, angles in rad, limits per Cartesian axis).
+
+    The smoothed pose is ``(p, R_ref · exp(r))``: position ``p`` and a rotation vector ``r`` relative to a
+    reference orientation ``R_ref``, six DoFs planned together by Ruckig so that translation and rotation finish
+    together. Each new target re-bases ``R_ref`` on the current smoothed orientation (``r`` = 0, with its rate
+    carried over through the right Jacobian of exp), so one-shot targets and targets streamed at 10–100 Hz are
+    handled alike: the motion always continues from where it is, with continuous velocity and acceleration.
+    """
+
+    def __init__(self, dt: float, linear: tuple[float, float, float], angular: tuple[float, float, float]) -> None:
+        """``linear`` = (m/s, m/s², m/s³) and ``angular`` = (rad/s, rad/s², rad/s³) limits."""
+        limits = np.array([linear] * 3 + [angular] * 3).T
+        self.motion = _RuckigPositionMotion(6, dt, limits[0], limits[1], limits[2])
+        self.reference = np.eye(3)
+        self.state = np.zeros(6)
+        self.velocity = np.zeros(6)
+        self.acceleration = np.zeros(6)
+        self.target: np.ndarray | None = None
+
+    def reset(self, pose: np.ndarray) -> None:
+        """Rest at ``pose`` (4×4 homogeneous transform) with no target."""
+        self.reference = pose[:3, :3].copy()
+        self.state = np.concatenate([pose[:3, 3], np.zeros(3)])
+        self.velocity = np.zeros(6)
+        self.acceleration = np.zeros(6)
+        self.target = None
+        self.motion.finished = True
+
+    def pose(self) -> np.ndarray:
+        """The current smoothed pose (4×4)."""
+        pose = np.eye(4)
+        pose[:3, :3] = self.reference @ pin.exp3(self.state[3:])
+        pose[:3, 3] = self.state[:3]
+        return pose
+
+    def set_target(self, target: np.ndarray) -> None:
+        """Approach ``target`` (4×4) from the current smoothed state."""
+        jacobian = pin.Jexp3(self.state[3:])
+        rotation = self.reference @ pin.exp3(self.state[3:])
+        self.velocity[3:] = jacobian @ self.velocity[3:]
+        self.acceleration[3:] = jacobian @ self.acceleration[3:]
+        self.reference = rotation
+        self.state[3:] = 0.0
+        goal = np.concatenate([target[:3, 3], pin.log3(self.reference.T @ target[:3, :3])])
+        self.motion.plan(self.state, self.velocity, self.acceleration, goal)
+        self.target = target.copy()
+
+    def step(self) -> bool:
+        """Advance one period; returns True once the target is reached (or when there is none)."""
+        if self.motion.finished:
+            return True
+        sample = self.motion.step()
+        self.state, self.velocity, self.acceleration = sample.position, sample.velocity, sample.acceleration
+        return sample.finished
+
+    def twist(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear velocity (m/s) and angular velocity (rad/s, in the reference frame's axes) of the smoothed pose."""
+        return self.velocity[:3].copy(), self.reference @ (pin.Jexp3(self.state[3:]) @ self.velocity[3:])
