@@ -25,8 +25,9 @@ left_arm: &arm
   free_drive_kd: [3.0, 3.0, 1.5, 0.3, 0.3, 0.1]   # viscous feel in free-drive: a guided arm settles when let go
 right_arm: *arm
 
-# Torso (no published gains). kp: 500 Nm/rad on the pitch joints keeps a 10 Nm unmodelled load under 20 mrad of
-# error while gravity feedforward carries the upper body; 200 Nm/rad for the waist yaw, which carries no gravity.
+# Torso (no published gains). kp: 800 Nm/rad on the lower pitch joints keeps a 10 Nm unmodelled load under
+# 13 mrad of error while gravity feedforward carries the upper body (a torso error moves the hands about 1 m per
+# rad, so it must be small); 600 on the upper pitch; 300 Nm/rad for the waist yaw, which carries no gravity.
 # kd: near critical damping for the upper body's inertia about each joint (about 3-8 kg m^2 for the pitch joints
 # in the ready pose, under 1 kg m^2 in yaw). Velocity: the vendor cap of 1.5 rad/s.
 torso:
@@ -36,7 +37,7 @@ torso:
   acceleration: [2.25, 2.25, 2.25, 2.25]
   jerk: [2.25, 2.25, 2.25, 2.25]
   torque: [100.0, 100.0, 100.0, 100.0]
-  kp: [500.0, 500.0, 500.0, 200.0]
+  kp: [800.0, 800.0, 600.0, 300.0]
   kd: [80.0, 80.0, 60.0, 20.0]
 
 chassis:
@@ -55,9 +56,12 @@ chassis:
 ik:                           # whole-body QP IK (placo), weights are dimensionless
   position_weight: 1.0        # hand position task
   orientation_weight: 0.5     # hand orientation task (0: position only for every target)
-  torso_posture_weight: 0.001 # preference for the ready torso pose: small, so the torso helps reach
-  arm_posture_weight: 0.0001  # preference for the ready arm pose (elbows bent, away from singularities)
-  regularization: 0.00001
+  torso_posture_weight: 0.0001   # preference for the ready torso pose (small: it must not pull a hand off its target)
+  arm_posture_weight: 0.000001   # preference for the ready arm pose (elbows bent, away from singularities)
+  torso_motion_weight: 5.0   # cost of moving the torso (per rad^2 per tick): the arms reach first
+  torso_static_torque_share: 0.6  # the IK refuses poses whose gravity load exceeds this share of a torso
+  arm_static_torque_share: 0.9    # (or arm) torque limit: the rest is kept for the motion itself
+  regularization: 0.001       # damping of the joint step (damped least squares): keeps the QP calm near singularities
   collision_margin: 0.01      # m kept between the listed collision primitives (hard constraint)
   collision_trigger: 0.05     # m below which a pair enters the QP
   collision_pairs: urdf/collisions.json

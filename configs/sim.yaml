@@ -12,11 +12,11 @@ gripper_speed_mm_s: 100.0     # stroke speed of the gripper's own position contr
 # Passive joint properties (not published by the vendor; plausible figures for geared motors).
 torso:
   damping: [2.0, 2.0, 2.0, 1.0]          # Nm*s/rad, viscous
-  friction: [1.0, 1.0, 1.0, 0.5]         # Nm, Coulomb
+  friction: [0.5, 0.5, 0.5, 0.3]         # Nm, Coulomb
   armature: [0.3, 0.3, 0.2, 0.1]         # kg*m^2, reflected rotor inertia
 arm:
   damping: [0.1, 0.1, 0.05, 0.02, 0.02, 0.01]
-  friction: [0.2, 0.2, 0.1, 0.03, 0.03, 0.02]
+  friction: [0.1, 0.1, 0.05, 0.02, 0.02, 0.01]
   armature: [0.02, 0.02, 0.015, 0.005, 0.005, 0.003]
 
 chassis:

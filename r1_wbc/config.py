@@ -150,9 +150,12 @@ class IKConfig(_Strict):
 
     position_weight: PositiveFloat = 1.0
     orientation_weight: NonNegativeFloat = 0.5
-    torso_posture_weight: NonNegativeFloat = 1e-3
-    arm_posture_weight: NonNegativeFloat = 1e-4
-    regularization: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 1e-5
+    torso_posture_weight: NonNegativeFloat = 1e-4
+    arm_posture_weight: NonNegativeFloat = 1e-6
+    torso_motion_weight: NonNegativeFloat = 5.0
+    torso_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.6
+    arm_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.9
+    regularization: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 1e-3
     collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.01
     collision_trigger: Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)] = 0.05
     collision_pairs: str = "urdf/collisions.json"

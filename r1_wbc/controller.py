@@ -26,12 +26,15 @@ from r1_wbc.commands import CommandError, JointTarget, PoseTarget
 from r1_wbc.config import R1Config
 from r1_wbc.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.ik import IKStatus, WholeBodyIK
-from r1_wbc.model import ARMS, MOTOR_GROUPS, RobotModel
+from r1_wbc.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.state import MotorCommand, RobotState
 from r1_wbc.trajectory import JointMotion, PoseSmoother
 
-SETTLED_SPEED = 1e-4  # rad/s: IK groups below this joint speed, with every hand target reached, return to hold
-SETTLED_TICKS = 20
+# IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
+# target for SETTLED_TICKS ticks (what remains is slow posture drift in the null space, not worth the motion).
+SETTLED_POSITION = 5e-4   # m
+SETTLED_ORIENTATION = 2e-3  # rad
+SETTLED_TICKS = 50
 
 
 class Mode(str, Enum):
@@ -81,6 +84,10 @@ class WholeBodyController:
                               else np.zeros(robot.group_size(arm)) for arm in ARMS}
         self._zeros = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self._v_full = np.zeros(robot.nv)
+        self._q_plan = robot.neutral()
+        self.torque_limited: list[str] = []
+        self.static_share = {g: config.ik.torso_static_torque_share if g == "torso" else config.ik.arm_static_torque_share
+                             for g in MOTOR_GROUPS}
         self._a_full = np.zeros(robot.nv)
         self._settled_ticks = 0
         self.ik_error = ""
@@ -194,6 +201,18 @@ class WholeBodyController:
             self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
         try:
             solved = self.ik.step()
+            overloaded = self._overloaded(solved)
+            if overloaded and self.modes["torso"] == Mode.IK:
+                self.ik.set_external("torso", self.q_c["torso"])
+                solved = self.ik.step()
+                self.ik.set_external("torso", None)
+                overloaded = self._overloaded(solved)
+            if overloaded:  # even without the torso: keep the last commanded state
+                self.ik.reset(self.q_c)
+                self.torque_limited = overloaded
+                solved = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}
+            else:
+                self.torque_limited = []
         except RuntimeError as exc:  # an infeasible QP: stop where the commanded state is
             self.ik_error = f"IK failed, holding: {exc}"
             for group in MOTOR_GROUPS:
@@ -202,7 +221,6 @@ class WholeBodyController:
             for arm in ARMS:
                 self.hand_targets[arm] = None
             return
-        fastest = 0.0
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK:
                 continue
@@ -210,12 +228,31 @@ class WholeBodyController:
             acceleration = np.clip((velocity - self.v_c[group]) / self.dt, -self.accel_limit[group],
                                    self.accel_limit[group])
             self.q_c[group], self.v_c[group], self.a_c[group] = solved[group], velocity, acceleration
-            fastest = max(fastest, float(np.abs(velocity).max()))
-        self._settled_ticks = self._settled_ticks + 1 if hands_done and fastest < SETTLED_SPEED else 0
+        for arm in ARMS:
+            if self.modes[arm] == Mode.IK:
+                position_error, orientation_error = self.ik.hand_error(arm)
+                hands_done &= position_error < SETTLED_POSITION and orientation_error < SETTLED_ORIENTATION
+        self._settled_ticks = self._settled_ticks + 1 if hands_done else 0
         if self._settled_ticks >= SETTLED_TICKS:
             for group in MOTOR_GROUPS:
                 if self.modes[group] == Mode.IK:
                     self._hold(group, self.q_c[group])
+
+    def _overloaded(self, positions: dict[str, np.ndarray]) -> list[str]:
+        """Joints whose static gravity load at ``positions`` exceeds the configured share of their torque limit.
+
+        The IK knows no torques: a step into such a pose is refused (the torso is frozen for that tick and the
+        arms go on alone), so that the robot never bends into a pose its motors cannot hold with a margin left
+        for the motion itself."""
+        for group, values in positions.items():
+            self.robot.set_group(self._q_plan, group, values)
+        gravity = self.dynamics.gravity(self._q_plan)
+        names = []
+        for group in MOTOR_GROUPS:
+            load = np.abs(gravity[self.robot.v_index[group]])
+            for i in np.flatnonzero(load > self.static_share[group] * self.dynamics.torque_limits[group]):
+                names.append(GROUP_JOINTS[group][i])
+        return names
 
     def _motor_commands(self, state: RobotState) -> StepResult:
         for group in MOTOR_GROUPS:

@@ -4,14 +4,17 @@ Each tick solves for the joint step Δq that minimises, in the least-squares sen
 
     Σ_hands  w_p·|p_target − p(q + Δq)|² + w_o·|log(R(q + Δq)ᵀ·R_target)|²        (hand pose tasks)
     + w_t·|q_torso + Δq_torso − q_torso,ref|² + w_a·|q_arm + Δq_arm − q_arm,ref|²   (posture preferences)
+    + w_m·|Δq_torso|²                                                            (torso motion cost)
     + w_r·|Δq|²                                                                  (regularisation)
 
 subject to the operational joint position limits, |Δq| ≤ v_max·dt, and, for every listed pair of collision
 primitives, ``d(q) + J_d·Δq ≥ margin`` (hard constraints), then integrates ``q ← q + Δq``. Frames are
 ``base_link``'s: the floating base of placo's model is masked, and so are the steering, wheel and finger joints.
 
-The torso joins in through the same least squares: its posture weight is small, so a hand target below or far
-in front of the shoulders is reached by bending the torso. A hand without a target keeps its last pose (so that
+The torso joins in through the same least squares. Its motion costs more than the arms' (``w_m``): it carries
+the whole upper body, whose dynamic loads its 100 Nm motors must bear, and it moves a hand a long way per radian.
+So the arms do what they can, and a hand target below or far in front of the shoulders is reached by bending the
+torso. A hand without a target keeps its last pose (so that
 a moving torso does not drag it along); a group driven from elsewhere (free-drive, a joint move) is masked and
 its joints are set from outside each tick.
 """
@@ -86,6 +89,8 @@ class WholeBodyIK:
             task.set_joints(dict(zip(GROUP_JOINTS[group], config.ready_pose[group])))
             weight = ik.torso_posture_weight if group == "torso" else ik.arm_posture_weight
             task.configure(f"posture_{group}", "soft", weight)
+        self.torso_motion = self.solver.add_joints_task()
+        self.torso_motion.configure("torso_motion", "soft", ik.torso_motion_weight)
         self.solver.add_regularization_task(ik.regularization)
         self.collisions = self.solver.add_avoid_self_collisions_constraint()
         self.collisions.configure("self_collisions", "hard", 1.0)
@@ -158,6 +163,7 @@ class WholeBodyIK:
         """One QP step; returns the new positions (rad) of every motor group."""
         start = time.perf_counter()
         self.robot.update_kinematics()
+        self.torso_motion.set_joints({joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]})
         self.solver.solve(True)
         self.robot.update_kinematics()
         self.last_solve_time = time.perf_counter() - start
@@ -169,6 +175,15 @@ class WholeBodyIK:
     def hand_pose(self, arm: str) -> np.ndarray:
         """The IK's current pose of ``arm``'s gripper link (4×4, base_link)."""
         return self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])
+
+    def hand_error(self, arm: str) -> tuple[float, float]:
+        """Position (m) and orientation (rad; 0 for position-only) error of ``arm``'s hand against its task."""
+        pose = self.hand_pose(arm)
+        target = self.hand_tasks[arm].T_world_frame
+        position_error = float(np.linalg.norm(target[:3, 3] - pose[:3, 3]))
+        orientation_error = 0.0 if self.position_only[arm] else float(
+            np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3])))
+        return position_error, orientation_error
 
     def status(self) -> IKStatus:
         """Errors of each hand against its task target and, where not reached, the limiting cause.
@@ -190,12 +205,7 @@ class WholeBodyIK:
         for arm in ARMS:
             if not self.has_target[arm]:
                 continue
-            task = self.hand_tasks[arm]
-            pose = self.hand_pose(arm)
-            target = task.T_world_frame
-            position_error = float(np.linalg.norm(target[:3, 3] - pose[:3, 3]))
-            orientation_error = 0.0 if self.position_only[arm] else float(
-                np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3])))
+            position_error, orientation_error = self.hand_error(arm)
             reason = ""
             if position_error > REACHED_POSITION or orientation_error > REACHED_ORIENTATION:
                 if limiting_pairs[arm]:
