@@ -58,8 +58,9 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   orientation_weight: 0.5     # hand orientation task (0: position only for every target)
   torso_posture_weight: 0.0001   # preference for the ready torso pose (small: it must not pull a hand off its target)
   arm_posture_weight: 0.000001   # preference for the ready arm pose (elbows bent, away from singularities)
-  torso_motion_weight: 5.0   # cost of moving the torso (per rad^2 per tick): the arms reach first
-  torso_static_torque_share: 0.6  # the IK refuses poses whose gravity load exceeds this share of a torso
+  torso_motion_weight: 0.5   # cost of moving the torso (per rad^2 per tick): the arms reach first
+  balance_weight: 1.0         # keep the centre of mass (x) where the ready pose has it: the torso folds, not tips
+  torso_static_torque_share: 0.7  # the IK refuses poses whose gravity load exceeds this share of a torso
   arm_static_torque_share: 0.9    # (or arm) torque limit: the rest is kept for the motion itself
   regularization: 0.001       # damping of the joint step (damped least squares): keeps the QP calm near singularities
   collision_margin: 0.01      # m kept between the listed collision primitives (hard constraint)

@@ -152,8 +152,9 @@ class IKConfig(_Strict):
     orientation_weight: NonNegativeFloat = 0.5
     torso_posture_weight: NonNegativeFloat = 1e-4
     arm_posture_weight: NonNegativeFloat = 1e-6
-    torso_motion_weight: NonNegativeFloat = 5.0
-    torso_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.6
+    torso_motion_weight: NonNegativeFloat = 0.5
+    balance_weight: NonNegativeFloat = 1.0
+    torso_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.7
     arm_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.9
     regularization: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 1e-3
     collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.01

@@ -208,7 +208,7 @@ class WholeBodyController:
                 self.ik.set_external("torso", None)
                 overloaded = self._overloaded(solved)
             if overloaded:  # even without the torso: keep the last commanded state
-                self.ik.reset(self.q_c)
+                self.ik.set_positions(self.q_c)
                 self.torque_limited = overloaded
                 solved = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}
             else:
@@ -277,7 +277,7 @@ class WholeBodyController:
     # --- reporting --------------------------------------------------------------------------------------
 
     def ik_status(self) -> IKStatus:
-        return self.ik.status()
+        return self.ik.status(self.torque_limited)
 
     def hand_target_pose(self, arm: str) -> np.ndarray | None:
         """The smoothed target the IK tracks for ``arm`` now (4×4, base_link), or None without a target."""

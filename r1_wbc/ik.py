@@ -89,6 +89,12 @@ class WholeBodyIK:
             task.set_joints(dict(zip(GROUP_JOINTS[group], config.ready_pose[group])))
             weight = ik.torso_posture_weight if group == "torso" else ik.arm_posture_weight
             task.configure(f"posture_{group}", "soft", weight)
+        # Balance: the robot's centre of mass kept at its ready-pose place in x (forward), so that the torso
+        # lowers the chest by folding rather than tipping forward, which its pitch motors could not carry.
+        self.balance = self.solver.add_com_task(np.zeros(3))
+        self.balance.mask.set_axises("x")
+        self.balance.configure("balance", "soft", ik.balance_weight)
+        self._set_posture_reference(config)
         self.torso_motion = self.solver.add_joints_task()
         self.torso_motion.configure("torso_motion", "soft", ik.torso_motion_weight)
         self.solver.add_regularization_task(ik.regularization)
@@ -103,17 +109,27 @@ class WholeBodyIK:
         self.last_solve_time = 0.0
         self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
 
+    def _set_posture_reference(self, config: R1Config) -> None:
+        for group in MOTOR_GROUPS:
+            self._set_group(group, np.asarray(config.ready_pose[group], dtype=float))
+        self.robot.update_kinematics()
+        self.balance.target_world = self.robot.com_world()
+
     # --- configuration ----------------------------------------------------------------------------------
 
     def _set_group(self, group: str, positions: np.ndarray) -> None:
         for joint, value in zip(GROUP_JOINTS[group], positions):
             self.robot.set_joint(joint, float(value))
 
-    def reset(self, positions: dict[str, np.ndarray]) -> None:
-        """Start from ``positions`` (rad, driver order per motor group); every hand holds its current pose."""
+    def set_positions(self, positions: dict[str, np.ndarray]) -> None:
+        """Put the IK's configuration at ``positions`` (rad, driver order per motor group); targets unchanged."""
         for group, values in positions.items():
             self._set_group(group, values)
         self.robot.update_kinematics()
+
+    def reset(self, positions: dict[str, np.ndarray]) -> None:
+        """Start from ``positions``; every hand holds its current pose."""
+        self.set_positions(positions)
         for arm in ARMS:
             self.clear_hand_target(arm)
 
@@ -185,8 +201,9 @@ class WholeBodyIK:
             np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3])))
         return position_error, orientation_error
 
-    def status(self) -> IKStatus:
-        """Errors of each hand against its task target and, where not reached, the limiting cause.
+    def status(self, torque_limited: list[str] | None = None) -> IKStatus:
+        """Errors of each hand against its task target and, where not reached, the limiting cause
+        (``torque_limited``: joints whose static load stopped the last step).
 
         Computes every pair's distance: call it at status rate, not every tick."""
         status = IKStatus(solve_time=self.last_solve_time)
@@ -208,7 +225,9 @@ class WholeBodyIK:
             position_error, orientation_error = self.hand_error(arm)
             reason = ""
             if position_error > REACHED_POSITION or orientation_error > REACHED_ORIENTATION:
-                if limiting_pairs[arm]:
+                if torque_limited:
+                    reason = "torque limit: " + ", ".join(torque_limited)
+                elif limiting_pairs[arm]:
                     reason = "self-collision: " + ", ".join(limiting_pairs[arm])
                 elif at_limit:
                     reason = "joint limit: " + ", ".join(at_limit)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3
 from hdas_msg.msg import FeedbackStatus, MotorControl
 from r1_wbc_msgs.srv import ApplyWrench
@@ -53,6 +54,8 @@ class Stack:
         self.feedback: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.commands: dict[str, list[tuple[float, MotorControl]]] = {g: [] for g in COMMANDS}
         self.status: dict[str, FeedbackStatus] = {}
+        self.velocity: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
+        self.diagnostics: dict[str, dict[str, str]] = {}
         self.context = Context()
 
     def _write(self, default: Path, overrides: dict | None, name: str) -> Path:
@@ -93,6 +96,8 @@ class Stack:
         for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
             self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
                                           lambda m, g=group: self.status.__setitem__(g, m), 10)
+        self.node.create_subscription(DiagnosticArray, "/r1_wbc/status", self._on_diagnostics, 10)
+        self.publishers: dict[str, object] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._spinning = True
@@ -121,7 +126,26 @@ class Stack:
 
     def _on_feedback(self, group: str, msg: JointState) -> None:
         with self.lock:
-            self.feedback[group].append((time.monotonic(), np.asarray(msg.position, float)))
+            now = time.monotonic()
+            self.feedback[group].append((now, np.asarray(msg.position, float)))
+            self.velocity[group].append((now, np.asarray(msg.velocity, float)))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self.lock:
+            for status in msg.status:
+                self.diagnostics[status.name] = {"message": status.message,
+                                                 **{kv.key: kv.value for kv in status.values}}
+
+    def publish(self, msg_type, topic: str, msg) -> None:
+        """Publish ``msg`` on ``topic`` from the observer node (publishers are kept per topic)."""
+        if topic not in self.publishers:
+            self.publishers[topic] = self.node.create_publisher(msg_type, topic, 10)
+            time.sleep(0.5)  # let the controller's subscription match before the first message
+        self.publishers[topic].publish(msg)
+
+    def modes(self) -> dict[str, str]:
+        with self.lock:
+            return {g: self.diagnostics.get(f"r1_wbc/{g}", {}).get("mode", "") for g in FEEDBACK}
 
     def _on_command(self, group: str, msg: MotorControl) -> None:
         with self.lock:

@@ -1,0 +1,339 @@
+"""Cartesian and joint motion over real ROS 2 against the simulated R1 (separate processes).
+
+Hand targets go to the vendor's topics; what is checked is the simulated robot's own motion, read back from the
+driver's feedback. Every trial starts from the ready pose (a joint move), so that trials are independent.
+Over the whole module, every motor command the controller published is checked for finiteness, joint, torque
+and velocity limits, and continuity.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from geometry_msgs.msg import PoseStamped
+from ruckig import InputParameter, Ruckig, Trajectory
+from sensor_msgs.msg import JointState
+
+from harness import COMMANDS, Stack, assert_commands_within_limits
+from r1_wbc.config import load_config
+from r1_wbc.dynamics import RigidBodyDynamics
+from r1_wbc.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+
+CONFIG = load_config()
+READY = {g: np.array(v) for g, v in CONFIG.ready_pose.items()}
+DT = 1.0 / CONFIG.control_rate_hz
+REACHED_M = 2e-3
+REACHED_RAD = math.radians(1.0)
+
+
+class Collisions:
+    """Distances between the listed collision primitives (Pinocchio + coal, independent of the IK's placo)."""
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+        self.geometry = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.COLLISION)
+        for a, b in json.loads((REPO_ROOT / "urdf" / "collisions.json").read_text()):
+            self.geometry.addCollisionPair(pin.CollisionPair(self.geometry.getGeometryId(f"{a}_0"),
+                                                             self.geometry.getGeometryId(f"{b}_0")))
+        self.data = pin.GeometryData(self.geometry)
+        self.model_data = robot.model.createData()
+
+    def min_distance(self, q: np.ndarray) -> float:
+        pin.computeDistances(self.robot.model, self.model_data, self.geometry, self.data, q)
+        return min(result.min_distance for result in self.data.distanceResults)
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    with Stack(tmp_path_factory.mktemp("motion")) as stack:
+        stack.wait_for_commands()
+        yield stack
+        assert_commands_within_limits(stack, CONFIG)
+        assert_commands_continuous_and_inside_joint_limits(stack)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return RobotModel()
+
+
+@pytest.fixture(scope="module")
+def collisions(robot):
+    return Collisions(robot)
+
+
+def assert_commands_continuous_and_inside_joint_limits(stack: Stack) -> None:
+    for group in COMMANDS:
+        limits = CONFIG.group(group)
+        p_des = stack.command_arrays(group, "p_des")
+        assert np.all(p_des >= np.array(limits.position_lower) - 1e-5), f"{group}: p_des below a joint limit"
+        assert np.all(p_des <= np.array(limits.position_upper) + 1e-5), f"{group}: p_des above a joint limit"
+        steps = np.abs(np.diff(p_des, axis=0))
+        allowed = np.array(limits.velocity) * DT * 1.05 + 1e-6
+        worst = (steps / allowed).max()
+        assert worst <= 1.0, f"{group}: |Δp_des| reached {worst:.2f} × v_max·dt between two ticks"
+
+
+def pose_msg(pose: np.ndarray, frame: str = "base_link", stamp: float | None = None,
+             position_only: bool = False) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    if stamp is not None:
+        msg.header.stamp.sec = int(stamp)
+        msg.header.stamp.nanosec = int((stamp - int(stamp)) * 1e9)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in pose[:3, 3])
+    if position_only:  # the all-zero quaternion: orientation free
+        msg.pose.orientation.w = 0.0
+        return msg
+    quaternion = pin.Quaternion(pose[:3, :3])
+    msg.pose.orientation.x, msg.pose.orientation.y = quaternion.x, quaternion.y
+    msg.pose.orientation.z, msg.pose.orientation.w = quaternion.z, quaternion.w
+    return msg
+
+
+def send_pose(stack: Stack, arm: str, pose: np.ndarray, frame: str = "base_link", position_only: bool = False) -> None:
+    stack.publish(PoseStamped, f"/motion_target/target_pose_arm_{arm.split('_')[0]}",
+                  pose_msg(pose, frame, position_only=position_only))
+
+
+def send_joints(stack: Stack, group: str, positions, velocities=(), names=()) -> None:
+    topic = ("/motion_target/target_joint_state_torso" if group == "torso"
+             else f"/motion_target/target_joint_state_arm_{group.split('_')[0]}")
+    msg = JointState(name=list(names), position=[float(x) for x in positions], velocity=[float(x) for x in velocities])
+    stack.publish(JointState, topic, msg)
+
+
+def hand_pose(stack: Stack, arm: str) -> np.ndarray:
+    return stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES[arm]).homogeneous
+
+
+def pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    return float(np.linalg.norm(a[:3, 3] - b[:3, 3])), float(np.linalg.norm(pin.log3(a[:3, :3].T @ b[:3, :3])))
+
+
+def all_holding(stack: Stack) -> bool:
+    return all(mode == "hold" for mode in stack.modes().values())
+
+
+def go_ready(stack: Stack) -> None:
+    for group in MOTOR_GROUPS:
+        send_joints(stack, group, READY[group])
+    stack.wait_until(lambda: all(np.abs(stack.positions(g) - READY[g]).max() < 5e-3 for g in MOTOR_GROUPS)
+                     and all_holding(stack), 20.0, "the ready pose")
+
+
+def smoothing_duration(start: np.ndarray, goal: np.ndarray) -> float:
+    """Duration (s) of the jerk-limited approach the configured Cartesian limits allow, planned independently."""
+    cartesian = CONFIG.cartesian
+    otg = Ruckig(6, DT)
+    inp = InputParameter(6)
+    inp.current_position = [0.0] * 6
+    inp.target_position = [*(goal[:3, 3] - start[:3, 3]), *pin.log3(start[:3, :3].T @ goal[:3, :3])]
+    inp.max_velocity = [cartesian.linear_velocity] * 3 + [cartesian.angular_velocity] * 3
+    inp.max_acceleration = [cartesian.linear_acceleration] * 3 + [cartesian.angular_acceleration] * 3
+    inp.max_jerk = [cartesian.linear_jerk] * 3 + [cartesian.angular_jerk] * 3
+    trajectory = Trajectory(6)
+    otg.calculate(inp, trajectory)
+    return float(trajectory.duration)
+
+
+def reachable_target(robot: RobotModel, collisions: Collisions, dynamics: RigidBodyDynamics, rng, arm: str):
+    """The hand pose of a random arm configuration near the ready pose, with the torso and the other arm at
+    ready: at least 4 cm from every collision pair and with static loads well inside the torque limits."""
+    limits = CONFIG.group(arm)
+    lower, upper = np.array(limits.position_lower) + 0.05, np.array(limits.position_upper) - 0.05
+    while True:
+        arm_q = np.clip(READY[arm] + rng.uniform(-0.8, 0.8, 6), lower, upper)
+        q = robot.configuration({**READY, arm: arm_q})
+        load = np.abs(dynamics.gravity(q))
+        if (collisions.min_distance(q) > 0.04 and load[robot.v_index["torso"]].max() < 50.0
+                and np.all(load[robot.v_index[arm]] < 0.8 * np.array(limits.torque))):
+            return robot.frame_pose(q, GRIPPER_FRAMES[arm]).homogeneous
+
+
+def reach(stack: Stack, targets: dict[str, np.ndarray], position_only: bool = False) -> None:
+    """Send the targets, then check each hand arrives within 2 mm and 1° in the time the limits allow."""
+    starts = {arm: hand_pose(stack, arm) for arm in targets}
+    if position_only:
+        for arm, target in targets.items():
+            target[:3, :3] = starts[arm][:3, :3]  # for the planned duration and the error: position alone
+    planned = max(smoothing_duration(starts[arm], target) for arm, target in targets.items())
+    sent = time.monotonic()
+    for arm, target in targets.items():
+        send_pose(stack, arm, target, position_only=position_only)
+    arrived = {}
+    deadline = sent + planned + 4.0
+    while len(arrived) < len(targets) and time.monotonic() < deadline:
+        for arm, target in targets.items():
+            position, angle = pose_error(hand_pose(stack, arm), target)
+            angle = 0.0 if position_only else angle
+            if arm not in arrived and position < REACHED_M and angle < REACHED_RAD:
+                arrived[arm] = time.monotonic() - sent
+        time.sleep(0.02)
+    stack.wait_until(lambda: all_holding(stack), 10.0, "the motion to settle")
+    for arm, target in targets.items():
+        position, angle = pose_error(hand_pose(stack, arm), target)
+        angle = 0.0 if position_only else angle
+        assert position < REACHED_M and angle < REACHED_RAD, (
+            f"{arm}: {position * 1e3:.2f} mm, {math.degrees(angle):.2f}° from its target; status "
+            f"{stack.diagnostics.get(f'r1_wbc/{arm}')}")
+        assert arm in arrived, f"{arm} arrived only after {planned + 4.0:.1f} s"
+        # Never faster than the Cartesian limits allow (the arrival test is at 2 mm, so a little early).
+        assert arrived[arm] > 0.7 * planned, f"{arm} arrived in {arrived[arm]:.2f} s, limits allow {planned:.2f} s"
+
+
+@pytest.mark.parametrize("arm", ["left_arm", "right_arm"])
+def test_twenty_random_targets_per_arm(stack, robot, collisions, arm):
+    dynamics = RigidBodyDynamics(robot, {g: CONFIG.group(g).array("torque") for g in MOTOR_GROUPS})
+    rng = np.random.default_rng(11 if arm == "left_arm" else 12)
+    for _ in range(20):
+        go_ready(stack)
+        reach(stack, {arm: reachable_target(robot, collisions, dynamics, rng, arm)})
+
+
+def test_ten_two_hand_targets(stack, robot, collisions):
+    dynamics = RigidBodyDynamics(robot, {g: CONFIG.group(g).array("torque") for g in MOTOR_GROUPS})
+    rng = np.random.default_rng(13)
+    for _ in range(10):
+        go_ready(stack)
+        targets = {arm: reachable_target(robot, collisions, dynamics, rng, arm) for arm in ("left_arm", "right_arm")}
+        reach(stack, targets)
+        # Each target was drawn with the other arm at ready: the pair together must still keep the margin.
+        assert collisions.min_distance(stack.configuration()) > CONFIG.ik.collision_margin - 1e-3
+
+
+def test_a_low_target_is_reached_by_bending_the_torso(stack, robot):
+    go_ready(stack)
+    torso_start = stack.positions("torso").copy()
+    shoulder = robot.frame_pose(robot.configuration(READY), "left_arm_link2").translation
+    target = np.eye(4)
+    target[:3, 3] = shoulder + [0.3, 0.0, -0.8]  # low, in front of the base: beyond the arm's reach alone
+    reach(stack, {"left_arm": target}, position_only=True)
+    moved = np.abs(stack.positions("torso") - torso_start).max()
+    assert moved > 0.05, f"the torso moved only {moved:.3f} rad for a target beyond the arm's reach"
+
+
+def test_a_target_through_the_torso_stops_at_the_margin(stack, robot, collisions):
+    go_ready(stack)
+    count = len(stack.commands["torso"])
+    inside_chest = np.eye(4)
+    inside_chest[:3, 3] = robot.frame_pose(robot.configuration(READY), "torso_link4").translation + [0.0, 0.0, 0.15]
+    inside_chest[:3, :3] = hand_pose(stack, "left_arm")[:3, :3]
+    send_pose(stack, "left_arm", inside_chest)
+    stack.wait_until(lambda: all_holding(stack) or "self-collision" in
+                     stack.diagnostics.get("r1_wbc/left_arm", {}).get("limited_by", ""), 20.0,
+                     "the hand to stop at the collision margin")
+    time.sleep(1.0)
+    assert "self-collision" in stack.diagnostics["r1_wbc/left_arm"].get("limited_by", ""), stack.diagnostics
+    # Every commanded configuration since the target kept the margin.
+    with stack.lock:
+        n = min(len(stack.commands[g]) for g in COMMANDS)
+        commanded = [{g: np.array(stack.commands[g][i][1].p_des) for g in COMMANDS} for i in range(count, n)]
+    worst = min(collisions.min_distance(robot.configuration(c)) for c in commanded[::5])
+    assert worst >= CONFIG.ik.collision_margin - 1e-3, f"commanded configurations came within {worst * 1e3:.1f} mm"
+    # And the hand stays clear of the chest by about the margin: it is not inside.
+    assert collisions.min_distance(stack.configuration()) > 0.0
+
+
+def test_a_streamed_circle_is_tracked_with_bounded_lag(stack):
+    go_ready(stack)
+    centre = hand_pose(stack, "right_arm")
+    centre[:3, 3] += [0.1, 0.0, 0.1]
+    radius, period = 0.06, 4.0
+    reach(stack, {"right_arm": _circle_point(centre, radius, 0.0, period)})
+    errors = []
+    count = len(stack.commands["right_arm"])
+    start = time.monotonic()
+    while (elapsed := time.monotonic() - start) < 2 * period:
+        target = _circle_point(centre, radius, elapsed, period)
+        send_pose(stack, "right_arm", target)
+        if elapsed > 1.0:
+            errors.append(pose_error(hand_pose(stack, "right_arm"), target)[0])
+        time.sleep(1.0 / 30.0)
+    speed = 2 * math.pi * radius / period
+    assert max(errors) < 0.03, f"the hand lagged the streamed circle by up to {max(errors) * 1e3:.1f} mm"
+    # No jerk spikes: the commanded joint jerk stays within a small multiple of its typical value.
+    p_des = stack.command_arrays("right_arm", "p_des")[count:]
+    jerk = np.abs(np.diff(p_des, n=3, axis=0)).max(axis=1) / DT ** 3
+    assert np.percentile(jerk, 100) < 20.0 * max(np.percentile(jerk, 90), 1e-3), "jerk spike in the commands"
+    assert speed < CONFIG.cartesian.linear_velocity
+
+
+def _circle_point(centre: np.ndarray, radius: float, t: float, period: float) -> np.ndarray:
+    pose = centre.copy()
+    angle = 2 * math.pi * t / period
+    pose[:3, 3] += [0.0, radius * math.cos(angle) - radius, radius * math.sin(angle)]
+    return pose
+
+
+def test_joint_targets_respect_velocity_and_acceleration_limits(stack):
+    go_ready(stack)
+    target = READY["left_arm"] + np.array([-0.8, -0.6, 0.8, 1.0, 0.8, 1.2])
+    caps = np.array([1.0, 3.0, 3.0, 2.0, 5.0, 5.0])  # the vendor's velocity field: a per-joint speed cap
+    since = time.monotonic()
+    send_joints(stack, "left_arm", target, caps)
+    stack.wait_until(lambda: np.abs(stack.positions("left_arm") - target).max() < 5e-3 and all_holding(stack),
+                     20.0, "the joint target")
+    limits = CONFIG.left_arm
+    with stack.lock:
+        samples = [(t, v[:6]) for t, v in stack.velocity["left_arm"] if t >= since]
+    times = np.array([t for t, _ in samples])
+    velocity = np.array([v for _, v in samples])
+    v_limit = np.minimum(np.array(limits.velocity), caps)
+    assert np.all(np.abs(velocity).max(axis=0) <= 1.05 * v_limit + 1e-3), (np.abs(velocity).max(axis=0), v_limit)
+    # Acceleration from the measured velocity over 20 ms windows (the feedback's own rate is not exact).
+    step = 4
+    acceleration = np.diff(velocity[::step], axis=0) / np.diff(times[::step])[:, None]
+    planned = stack.command_arrays("left_arm", "v_des")
+    assert np.abs(np.diff(planned, axis=0) / DT).max(axis=0).max() <= 1.05 * max(limits.acceleration)
+    assert np.all(np.abs(acceleration).max(axis=0) <= 1.05 * np.array(limits.acceleration) + 0.3), (
+        np.abs(acceleration).max(axis=0))
+
+
+def test_vendor_joint_names_reorder_and_torso_targets_move(stack):
+    go_ready(stack)
+    target = READY["torso"] + np.array([0.1, -0.1, 0.05, 0.2])
+    names = list(reversed(GROUP_JOINTS["torso"]))
+    send_joints(stack, "torso", target[::-1], names=names)
+    stack.wait_until(lambda: np.abs(stack.positions("torso") - target).max() < 5e-3, 20.0, "the torso target")
+
+
+@pytest.mark.parametrize("case, expected", [
+    ("nan", "non-finite value"),
+    ("quaternion", "quaternion norm"),
+    ("frame", "unknown frame 'hand_link'"),
+    ("stale", "old, older than the allowed 0.5 s"),
+    ("joint_name", "are not the 6 joints of left_arm"),
+    ("joint_limit", "is outside"),
+])
+def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
+    go_ready(stack)
+    before = stack.positions("left_arm").copy()
+    pose = hand_pose(stack, "left_arm")
+    pose[:3, 3] += [0.1, 0.0, 0.0]
+    if case == "nan":
+        msg = pose_msg(pose)
+        msg.pose.position.y = float("nan")
+    elif case == "quaternion":
+        msg = pose_msg(pose)
+        msg.pose.orientation.w *= 1.1
+    elif case == "frame":
+        msg = pose_msg(pose, frame="hand_link")
+    elif case == "stale":
+        msg = pose_msg(pose, stamp=stack.node.get_clock().now().nanoseconds * 1e-9 - 2.0)
+    if case.startswith("joint"):
+        names = [f"left_arm_joint{i}" for i in range(1, 6)] + ["left_wrist"] if case == "joint_name" else ()
+        positions = READY["left_arm"] + (np.array([0, 5.0, 0, 0, 0, 0]) if case == "joint_limit" else 0.0)
+        send_joints(stack, "left_arm", positions, names=names)
+    else:
+        stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", msg)
+    stack.wait_until(lambda: expected in stack.diagnostics.get("r1_wbc/commands", {}).get("message", ""), 5.0,
+                     f"the rejection '{expected}' in the status")
+    time.sleep(0.5)
+    np.testing.assert_allclose(stack.positions("left_arm"), before, atol=2e-3)
+    assert all_holding(stack)
