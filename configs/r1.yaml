@@ -63,8 +63,8 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   torso_static_torque_share: 0.7  # the IK refuses poses whose gravity load exceeds this share of a torso
   arm_static_torque_share: 0.9    # (or arm) torque limit: the rest is kept for the motion itself
   regularization: 0.001       # damping of the joint step (damped least squares): keeps the QP calm near singularities
-  collision_margin: 0.01      # m kept between the listed collision primitives (hard constraint)
-  collision_trigger: 0.05     # m below which a pair enters the QP
+  collision_margin: 0.02      # m kept between the listed collision primitives (hard constraint)
+  collision_trigger: 0.08     # m below which a pair enters the QP and the approach slows (velocity damper)
   collision_pairs: urdf/collisions.json
 
 cartesian:                    # jerk-limited smoothing of hand targets, per Cartesian axis

@@ -157,8 +157,8 @@ class IKConfig(_Strict):
     torso_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.7
     arm_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.9
     regularization: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 1e-3
-    collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.01
-    collision_trigger: Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)] = 0.05
+    collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.02
+    collision_trigger: Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)] = 0.08
     collision_pairs: str = "urdf/collisions.json"
 
     @model_validator(mode="after")

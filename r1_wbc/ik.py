@@ -36,6 +36,7 @@ MASKED_GROUPS = ("steering", "wheels", "left_gripper", "right_gripper")
 REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as there
 REACHED_ORIENTATION = np.radians(1.0)
 AT_LIMIT = 1e-3              # rad: a joint this close to a limit counts as at it
+APPROACH_FLOOR = 0.05        # share of the velocity limits left at the collision margin
 
 
 @dataclass
@@ -107,6 +108,7 @@ class WholeBodyIK:
         self.has_target = {arm: False for arm in ARMS}
         self.external: set[str] = set()
         self.last_solve_time = 0.0
+        self._velocity_scale = {group: 1.0 for group in MOTOR_GROUPS}
         self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
 
     def _set_posture_reference(self, config: R1Config) -> None:
@@ -180,6 +182,7 @@ class WholeBodyIK:
         start = time.perf_counter()
         self.robot.update_kinematics()
         self.torso_motion.set_joints({joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]})
+        self._slow_near_collisions()
         self.solver.solve(True)
         self.robot.update_kinematics()
         self.last_solve_time = time.perf_counter() - start
@@ -187,6 +190,27 @@ class WholeBodyIK:
             for i, joint in enumerate(GROUP_JOINTS[group]):
                 values[i] = self.robot.get_joint(joint)
         return {group: values.copy() for group, values in self._positions.items()}
+
+    def _slow_near_collisions(self) -> None:
+        """Velocity damper: each group's velocity limits shrink with its distance to a collision, from full at the
+        trigger distance to APPROACH_FLOOR at the margin, so that the robot arrives at the margin slowly instead
+        of stopping there from full speed (which a real arm, lagging its command, would overshoot)."""
+        ik = self.config.ik
+        nearest = {group: ik.collision_trigger for group in MOTOR_GROUPS}
+        model = self.robot.collision_model
+        for distance in self.robot.distances():
+            if distance.min_distance >= ik.collision_trigger:
+                continue
+            for name in (model.geometryObjects[distance.objA].name, model.geometryObjects[distance.objB].name):
+                group = "left_arm" if name.startswith("left_") else "right_arm" if name.startswith("right_") else "torso"
+                nearest[group] = min(nearest[group], distance.min_distance)
+        for group in MOTOR_GROUPS:
+            share = (nearest[group] - ik.collision_margin) / (ik.collision_trigger - ik.collision_margin)
+            scale = float(np.clip(share, APPROACH_FLOOR, 1.0))
+            if scale != self._velocity_scale[group]:
+                self._velocity_scale[group] = scale
+                for joint, limit in zip(GROUP_JOINTS[group], self.config.group(group).velocity):
+                    self.robot.set_velocity_limit(joint, scale * limit)
 
     def hand_pose(self, arm: str) -> np.ndarray:
         """The IK's current pose of ``arm``'s gripper link (4×4, base_link)."""
