@@ -71,7 +71,8 @@ class WholeBodyController:
                                              cartesian.angular_jerk)) for arm in ARMS}
         self.hand_targets: dict[str, PoseTarget | None] = {arm: None for arm in ARMS}
         self.motions = {g: JointMotion(robot.group_size(g), self.dt, config.group(g).array("velocity"),
-                                       config.group(g).array("acceleration"), config.group(g).array("jerk"))
+                                       config.group(g).array("acceleration"), config.group(g).array("jerk"),
+                                       config.group(g).array("position_lower"), config.group(g).array("position_upper"))
                         for g in MOTOR_GROUPS}
         self.modes: dict[str, Mode] = {group: Mode.HOLD for group in MOTOR_GROUPS}
         self.q_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}

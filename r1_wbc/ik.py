@@ -37,6 +37,7 @@ REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as ther
 REACHED_ORIENTATION = np.radians(1.0)
 AT_LIMIT = 1e-3              # rad: a joint this close to a limit counts as at it
 APPROACH_FLOOR = 0.05        # share of the velocity limits left at the collision margin
+COLLISION_NEAR = 5e-3        # m beyond the margin within which a pair counts as what stops a hand
 
 
 @dataclass
@@ -238,7 +239,7 @@ class WholeBodyIK:
             b = model.geometryObjects[distance.objB].name.rsplit("_", 1)[0]
             if distance.min_distance < status.min_distance:
                 status.min_distance, status.closest_pair = float(distance.min_distance), f"{a}/{b}"
-            if distance.min_distance <= self.config.ik.collision_margin + 2e-3:
+            if distance.min_distance <= self.config.ik.collision_margin + COLLISION_NEAR:
                 for arm in ARMS:
                     if a.startswith(arm.split("_")[0]) or b.startswith(arm.split("_")[0]):
                         limiting_pairs[arm].append(f"{a}/{b}")

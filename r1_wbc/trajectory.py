@@ -38,6 +38,7 @@ class _RuckigPositionMotion:
         self.otg = Ruckig(dofs, dt)
         self.inp = InputParameter(dofs)
         self.out = OutputParameter(dofs)
+        self.trajectory = Trajectory(dofs)
         self.max_velocity = np.asarray(max_velocity, dtype=float)
         self.inp.max_velocity = self.max_velocity.tolist()
         self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
@@ -55,12 +56,11 @@ class _RuckigPositionMotion:
         self.inp.target_acceleration = [0.0] * self.dofs
         limit = self.max_velocity if max_velocity is None else np.minimum(self.max_velocity, max_velocity)
         self.inp.max_velocity = limit.tolist()
-        trajectory = Trajectory(self.dofs)
-        result = self.otg.calculate(self.inp, trajectory)
+        result = self.otg.calculate(self.inp, self.trajectory)
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
         self.finished = False
-        return float(trajectory.duration)
+        return float(self.trajectory.duration)
 
     def step(self) -> MotionSample:
         if self.finished:
@@ -80,13 +80,26 @@ class JointMotion(_RuckigPositionMotion):
     """Synchronised, time-optimal, jerk-limited move of a joint group to a target (rad, rad/s, rad/s², rad/s³).
 
     :meth:`start` plans from the current state; ``velocity_cap`` (per joint, rad/s) lowers the velocity limits
-    for this move only (the vendor's per-joint speed field).
+    for this move only (the vendor's per-joint speed field). Ruckig's community edition ignores position limits,
+    and a move that starts with velocity can overshoot: when the planned path leaves ``[lower, upper]`` the move
+    is planned from rest at the current position instead (p_des stays continuous; v_des restarts from 0).
     """
+
+    def __init__(self, dofs: int, dt: float, max_velocity: np.ndarray, max_acceleration: np.ndarray,
+                 max_jerk: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        super().__init__(dofs, dt, max_velocity, max_acceleration, max_jerk)
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
 
     def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
               velocity_cap: np.ndarray | None = None) -> float:
         """Plan the move; returns its duration (s)."""
-        return self.plan(position, velocity, acceleration, target, velocity_cap)
+        duration = self.plan(position, velocity, acceleration, target, velocity_cap)
+        extrema = self.trajectory.position_extrema
+        if any(e.min < lo - 1e-9 or e.max > hi + 1e-9 for e, lo, hi in zip(extrema, self.lower, self.upper)):
+            zeros = np.zeros(self.dofs)
+            duration = self.plan(position, zeros, zeros, target, velocity_cap)
+        return duration
 
 
 class PoseSmoother:

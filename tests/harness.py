@@ -54,7 +54,8 @@ class Stack:
         self.feedback: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.commands: dict[str, list[tuple[float, MotorControl]]] = {g: [] for g in COMMANDS}
         self.status: dict[str, FeedbackStatus] = {}
-        self.velocity: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
+        # (receipt time, driver stamp, velocities) per feedback message
+        self.velocity: dict[str, list[tuple[float, float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.context = Context()
 
@@ -128,7 +129,8 @@ class Stack:
         with self.lock:
             now = time.monotonic()
             self.feedback[group].append((now, np.asarray(msg.position, float)))
-            self.velocity[group].append((now, np.asarray(msg.velocity, float)))
+            self.velocity[group].append((now, codec.stamp_to_seconds(msg.header.stamp),
+                                         np.asarray(msg.velocity, float)))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         with self.lock:

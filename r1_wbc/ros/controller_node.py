@@ -61,6 +61,7 @@ class ControllerNode(Node):
         self._last_status = 0.0
         self._clamp_reported: set[str] = set()
         self.rejected: list[str] = []
+        self._modes: dict[str, str] = {}
         self.tick_times: list[float] = []
 
         for group, (feedback, _command) in ARM_TOPICS.items():
@@ -227,6 +228,10 @@ class ControllerNode(Node):
             self.get_logger().info("feedback from every group: holding the measured pose")
         self.state.assemble()
         result = self.controller.step(self.state)
+        modes = {group: mode.value for group, mode in self.controller.modes.items()}
+        if modes != self._modes:
+            self.get_logger().info("modes: " + ", ".join(f"{g} {m}" for g, m in modes.items()))
+            self._modes = modes
         stamp = self._now()
         for group, command in result.commands.items():
             self.motor_pubs[group].publish(codec.encode_motor_command(command, stamp, name=group))
