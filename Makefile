@@ -22,7 +22,7 @@ $(PY):
 	$(PIP) install --quiet --upgrade pip
 
 $(DEPS_STAMP): pyproject.toml | $(PY)
-	$(PIP) install --quiet -e ".[ros-wheels,msg-build,test]"
+	$(PIP) install --quiet -e ".[ros-wheels,msg-build,test,bench]"
 	touch $@
 
 $(MSG_STAMP): $(DEPS_STAMP) $(MSG_FILES)

@@ -142,6 +142,11 @@ USER_TOPICS: dict[str, str] = {
     "pose_ee_arm_left": "/motion_control/pose_ee_arm_left",
     "pose_ee_arm_right": "/motion_control/pose_ee_arm_right",
     "status": "/r1_wbc/status",
+    "target_speed_chassis": "/motion_target/target_speed_chassis",
+    "cmd_vel": "/cmd_vel",
+    "chassis_acc_limit": "/motion_target/chassis_acc_limit",
+    "brake_mode": "/motion_target/brake_mode",
+    "odom": "/odom",
 }
 
 
@@ -160,6 +165,7 @@ class IKConfig(_Strict):
     collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.02
     collision_trigger: Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)] = 0.08
     collision_pairs: str = "urdf/collisions.json"
+    self_collisions: bool = True  # false: no self-collision avoidance (benchmarks, a URDF without geometry)
 
     @model_validator(mode="after")
     def _trigger_beyond_margin(self) -> "IKConfig":

@@ -87,8 +87,8 @@ class WholeBodyController:
         self._v_full = np.zeros(robot.nv)
         self._q_plan = robot.neutral()
         self.torque_limited: list[str] = []
-        self.static_share = {g: config.ik.torso_static_torque_share if g == "torso" else config.ik.arm_static_torque_share
-                             for g in MOTOR_GROUPS}
+        self.static_share = {g: (config.ik.torso_static_torque_share if g == "torso"
+                                 else config.ik.arm_static_torque_share) for g in MOTOR_GROUPS}
         self._a_full = np.zeros(robot.nv)
         self._settled_ticks = 0
         self.ik_error = ""

@@ -100,10 +100,11 @@ class WholeBodyIK:
         self.torso_motion = self.solver.add_joints_task()
         self.torso_motion.configure("torso_motion", "soft", ik.torso_motion_weight)
         self.solver.add_regularization_task(ik.regularization)
-        self.collisions = self.solver.add_avoid_self_collisions_constraint()
-        self.collisions.configure("self_collisions", "hard", 1.0)
-        self.collisions.self_collisions_margin = ik.collision_margin
-        self.collisions.self_collisions_trigger = ik.collision_trigger
+        if ik.self_collisions:
+            self.collisions = self.solver.add_avoid_self_collisions_constraint()
+            self.collisions.configure("self_collisions", "hard", 1.0)
+            self.collisions.self_collisions_margin = ik.collision_margin
+            self.collisions.self_collisions_trigger = ik.collision_trigger
 
         self.position_only = {arm: False for arm in ARMS}
         self.has_target = {arm: False for arm in ARMS}
@@ -183,7 +184,8 @@ class WholeBodyIK:
         start = time.perf_counter()
         self.robot.update_kinematics()
         self.torso_motion.set_joints({joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]})
-        self._slow_near_collisions()
+        if self.config.ik.self_collisions:
+            self._slow_near_collisions()
         self.solver.solve(True)
         self.robot.update_kinematics()
         self.last_solve_time = time.perf_counter() - start
@@ -203,7 +205,8 @@ class WholeBodyIK:
             if distance.min_distance >= ik.collision_trigger:
                 continue
             for name in (model.geometryObjects[distance.objA].name, model.geometryObjects[distance.objB].name):
-                group = "left_arm" if name.startswith("left_") else "right_arm" if name.startswith("right_") else "torso"
+                side = name.split("_", 1)[0]
+                group = f"{side}_arm" if side in ("left", "right") else "torso"
                 nearest[group] = min(nearest[group], distance.min_distance)
         for group in MOTOR_GROUPS:
             share = (nearest[group] - ik.collision_margin) / (ik.collision_trigger - ik.collision_margin)

@@ -9,10 +9,19 @@ which the module realises with steering angle ``θ_i = atan2(v_iy, v_ix)`` (rad,
 wheel speed ``s_i = |v_i|`` (m/s at the rim). Forward kinematics inverts the stacked relation ``A·t = v`` in the
 least-squares sense; the residual ``|A·t − v|`` measures how far the modules disagree with one rigid motion
 (wheel slip, or modules still steering).
+
+The R1's steering turns only ±90°, so :meth:`SwerveKinematics.module_commands` folds every angle into that range
+by reversing the wheel (θ ± π, −s), picks between the two foldings the one nearest the current steering angle
+with hysteresis (a module driving sideways, at ±90°, never sweeps through 180° on noise), keeps the current angle
+when a module barely moves, limits the steering rate, scales each wheel by the cosine of its steering error (a
+wheel does not push while turning) and by one common factor for every wheel (so that while the modules turn the
+wheel speeds keep the proportions of one rigid twist), and desaturates: when a wheel would exceed the maximum
+speed, all wheels slow by the same ratio.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +50,18 @@ class SwerveModuleState:
     speed: float
 
 
+@dataclass(frozen=True)
+class SteeringLimits:
+    """Steering range ±``angle`` (rad), ``rate`` (rad/s), maximum wheel speed (m/s), and the switching rules:
+    ``hysteresis`` (rad) of the fold choice, ``stopped_speed`` (m/s) below which a module keeps its angle."""
+
+    angle: float = math.pi / 2
+    rate: float = math.pi
+    max_wheel_speed: float = 2.0
+    hysteresis: float = math.radians(10.0)
+    stopped_speed: float = 1e-3
+
+
 class SwerveKinematics:
     """Inverse and forward kinematics for modules at ``positions`` ((x, y) in m, in ``base_link``)."""
 
@@ -56,6 +77,10 @@ class SwerveKinematics:
         self._a[0::2, 2] = -self.positions[:, 1]
         self._a[1::2, 2] = self.positions[:, 0]
         self._a_pinv = np.linalg.pinv(self._a)
+
+    @property
+    def count(self) -> int:
+        return len(self.positions)
 
     def module_velocities(self, speeds: ChassisSpeeds) -> np.ndarray:
         """Each module's velocity vector (n × 2, m/s, base frame) under the rigid twist ``speeds``."""
@@ -77,3 +102,54 @@ class SwerveKinematics:
         twist = self._a_pinv @ v
         residual = float(np.linalg.norm(self._a @ twist - v))
         return ChassisSpeeds(float(twist[0]), float(twist[1]), float(twist[2])), residual
+
+    def module_commands(self, speeds: ChassisSpeeds, current: np.ndarray, measured: np.ndarray,
+                        limits: SteeringLimits, dt: float) -> list[SwerveModuleState]:
+        """Module set points for ``speeds`` within the R1's steering limits, for one control period ``dt`` (s).
+
+        ``current``: the steering angles commanded last tick (rad), from which the rate limit counts;
+        ``measured``: the measured steering angles (rad), against which each wheel's cosine scaling counts.
+        """
+        targets = [fold(state, float(angle), limits)
+                   for state, angle in zip(self.to_module_states(speeds), current)]
+        step = limits.rate * dt
+        angles = np.array([float(np.clip(t.angle, a - step, a + step)) for t, a in zip(targets, current)])
+        angles = np.clip(angles, -limits.angle, limits.angle)
+        speeds_out = np.array([t.speed for t in targets])
+        alignment = np.clip(np.cos(np.array([t.angle for t in targets]) - np.asarray(measured, float)), 0.0, 1.0)
+        moving = np.abs(speeds_out) > 0.0
+        common = float(alignment[moving].min()) if np.any(moving) else 1.0
+        speeds_out = speeds_out * common
+        fastest = float(np.abs(speeds_out).max())
+        if fastest > limits.max_wheel_speed:
+            speeds_out *= limits.max_wheel_speed / fastest
+        return [SwerveModuleState(float(a), float(s)) for a, s in zip(angles, speeds_out)]
+
+
+def fold(state: SwerveModuleState, current: float, limits: SteeringLimits) -> SwerveModuleState:
+    """Fold a desired module state into ±``limits.angle`` near the ``current`` steering angle.
+
+    The two realisations of a wheel velocity are (θ, s) and (θ ± π, −s); one always lies within ±90°. A module
+    already at an edge of its range keeps it while the wanted angle is less than the hysteresis beyond that edge
+    (clamped, its speed scaled by the cosine of the clamp), rather than sweeping through 180° to the other edge;
+    otherwise the exact realisation inside the range nearest ``current`` wins. A module that barely moves keeps
+    ``current``.
+    """
+    if abs(state.speed) < limits.stopped_speed:
+        return SwerveModuleState(current, 0.0)
+    best: tuple[float, SwerveModuleState] | None = None
+    for angle, speed in ((state.angle, state.speed), (_wrap(state.angle + math.pi), -state.speed)):
+        clamped = min(max(angle, -limits.angle), limits.angle)
+        error = abs(angle - clamped)
+        if error > 0.0 and (error > limits.hysteresis or abs(clamped - current) > limits.hysteresis):
+            continue
+        cost = abs(clamped - current) + (0.0 if error == 0.0 else limits.hysteresis)
+        if best is None or cost < best[0]:
+            best = (cost, SwerveModuleState(clamped, speed * math.cos(error)))
+    assert best is not None  # one of θ, θ ± π always lies within ±π/2
+    return best[1]
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` wrapped into (−π, π]."""
+    return math.atan2(math.sin(angle), math.cos(angle))

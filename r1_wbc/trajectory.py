@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from ruckig import InputParameter, OutputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Trajectory
 
 
 class TrajectoryError(RuntimeError):
@@ -161,3 +161,48 @@ class PoseSmoother:
     def twist(self) -> tuple[np.ndarray, np.ndarray]:
         """Linear velocity (m/s) and angular velocity (rad/s, in the reference frame's axes) of the smoothed pose."""
         return self.velocity[:3].copy(), self.reference @ (pin.Jexp3(self.state[3:]) @ self.velocity[3:])
+
+
+class VelocityRamp:
+    """Jerk-limited velocity changes (Ruckig's velocity interface): base twists, per DoF (m/s or rad/s).
+
+    :meth:`set_target` sets the velocity to reach; each :meth:`step` advances one period along a time-optimal
+    profile under the acceleration and jerk limits, from the current velocity and acceleration.
+    """
+
+    def __init__(self, dofs: int, dt: float, max_acceleration: np.ndarray, max_jerk: np.ndarray) -> None:
+        self.dofs = dofs
+        self.otg = Ruckig(dofs, dt)
+        self.inp = InputParameter(dofs)
+        self.out = OutputParameter(dofs)
+        self.inp.control_interface = ControlInterface.Velocity
+        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+        self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+        self.inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest, with zero target."""
+        self.inp.current_position = [0.0] * self.dofs
+        self.inp.current_velocity = [0.0] * self.dofs
+        self.inp.current_acceleration = [0.0] * self.dofs
+        self.inp.target_velocity = [0.0] * self.dofs
+        self.inp.target_acceleration = [0.0] * self.dofs
+
+    def set_target(self, velocity: np.ndarray) -> None:
+        self.inp.target_velocity = np.asarray(velocity, dtype=float).tolist()
+
+    def set_max_acceleration(self, max_acceleration: np.ndarray) -> None:
+        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return np.array(self.inp.current_velocity)
+
+    def step(self) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one period; returns the new velocity and acceleration."""
+        result = self.otg.update(self.inp, self.out)
+        if result not in (Result.Working, Result.Finished):
+            raise TrajectoryError(f"Ruckig failed to plan the velocity ramp: {result.name}")
+        self.out.pass_to_input(self.inp)
+        return np.array(self.out.new_velocity), np.array(self.out.new_acceleration)

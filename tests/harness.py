@@ -91,9 +91,10 @@ class Stack:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("e2e_observer", context=self.context)
         for group, topic in FEEDBACK.items():
-            self.node.create_subscription(JointState, topic, lambda m, g=group: self._on_feedback(g, m), 50)
+            self.node.create_subscription(JointState, topic, lambda m, g=group: self._on_feedback(g, m), 1000)
         for group, topic in COMMANDS.items():
-            self.node.create_subscription(MotorControl, topic, lambda m, g=group: self._on_command(g, m), 50)
+            # Deep queues: a test thread busy with geometry must not make the observer drop commands.
+            self.node.create_subscription(MotorControl, topic, lambda m, g=group: self._on_command(g, m), 1000)
         for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
             self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
                                           lambda m, g=group: self.status.__setitem__(g, m), 10)

@@ -52,7 +52,8 @@ def _write(tmp_path, overrides):
     ({"torso": {"position_lower": [2.0, -2.7925, -1.8326, -3.0543]}}, "torso", "must be below position_upper[0]"),
     ({"payloads": {"left_arm": {"mass": 9.0, "com": [0, 0, 0]}}}, "payloads.left_arm.mass", "less than or equal to 5"),
     ({"chassis": {"max_linear_speed": 2.0}}, "chassis.max_linear_speed", "less than or equal to 1.5"),
-    ({"ready_pose": {"left_arm": [1.56, 3.3, -2.54, 0, 0, 0]}}, "ready_pose.left_arm[1]", "allowed range [0.0, 3.1416]"),
+    ({"ready_pose": {"left_arm": [1.56, 3.3, -2.54, 0, 0, 0]}}, "ready_pose.left_arm[1]",
+     "allowed range [0.0, 3.1416]"),
     ({"typo_key": 1}, "typo_key", "Extra inputs are not permitted"),
     ({"topics": {"names": {"control_thing": "/x"}}}, "topics", "unknown topic keys ['control_thing']"),
 ])

@@ -8,6 +8,9 @@ User side (names in ``configs/r1.yaml``; the vendor's by default): hand pose tar
 (``/motion_target/target_pose_arm_*``, PoseStamped), joint targets (``/motion_target/target_joint_state_*``,
 JointState), gripper strokes (``/r1_wbc/target_gripper_*``, Float32 mm). Outputs: the measured hand poses
 (``/motion_control/pose_ee_arm_*``, frame ``torso_link4``) and a status (``/r1_wbc/status``, DiagnosticArray).
+The base: twists on ``/motion_target/target_speed_chassis`` and ``/cmd_vel``, acceleration limits on
+``/motion_target/chassis_acc_limit``, ``/motion_target/brake_mode``, ``/controller`` (mode 2: hands off the
+chassis) → ``/motion_control/control_chassis``; odometry on ``/odom``.
 Rejected commands are logged with their reason, reported in the status, and change nothing.
 
 Services (std_srvs/SetBool): ``/r1_wbc/free_drive_left`` and ``/r1_wbc/free_drive_right`` (true: free-drive,
@@ -17,20 +20,23 @@ false: hold where the arm is). Parameters ``payload_{left,right}_mass`` (kg) and
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
-from hdas_msg.msg import MotorControl
+from geometry_msgs.msg import PoseStamped, Twist
+from hdas_msg.msg import ControllerSignalStamped, MotorControl
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float32
+from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool
 
+from r1_wbc.chassis import ChassisController
 from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
 from r1_wbc.config import R1Config
 from r1_wbc.controller import WholeBodyController
@@ -56,11 +62,13 @@ class ControllerNode(Node):
         self.topics = config.topics
         self.state = RobotState(robot)
         self.controller = WholeBodyController(robot, config)
+        self.chassis = ChassisController(config, 1.0 / config.control_rate_hz)
         self.robot = robot
         self._last_wait_log = 0.0
         self._last_status = 0.0
         self._clamp_reported: set[str] = set()
         self.rejected: list[str] = []
+        self.chassis_warnings: list[str] = []
         self._modes: dict[str, str] = {}
         self.tick_times: list[float] = []
 
@@ -91,6 +99,14 @@ class ControllerNode(Node):
                                      lambda msg, g=f"{side}_gripper": self._on_stroke_target(g, msg), 10)
         self.create_subscription(JointState, self.topics.name("target_joint_state_torso"),
                                  lambda msg: self._on_joint_target("torso", msg), 10)
+        for key in ("target_speed_chassis", "cmd_vel"):
+            self.create_subscription(Twist, self.topics.name(key), lambda msg, k=key: self._on_twist(k, msg), 10)
+        self.create_subscription(Twist, self.topics.name("chassis_acc_limit"), self._on_acceleration_limit, 10)
+        self.create_subscription(Bool, self.topics.name("brake_mode"), lambda msg: self.chassis.set_brake(msg.data),
+                                 10)
+        self.create_subscription(ControllerSignalStamped, self.topics.name("controller"), self._on_controller, 10)
+        self.chassis_pub = self.create_publisher(MotorControl, self.topics.name("control_chassis"), 10)
+        self.odom_pub = self.create_publisher(Odometry, self.topics.name("odom"), 10)
 
         for side, arm in SIDES.items():
             self.create_service(SetBool, f"/r1_wbc/free_drive_{side}",
@@ -131,6 +147,15 @@ class ControllerNode(Node):
         feedback = self._decode(codec.decode_chassis_feedback, "feedback_chassis", msg)
         if feedback is not None:
             self.state.update_chassis(feedback)
+            self.chassis.update_odometry(feedback)
+            self._publish_odometry(feedback.stamp)
+
+    def _on_controller(self, msg: ControllerSignalStamped) -> None:
+        remote = msg.data.mode == codec.MODE_REMOTE
+        if remote != self.chassis.remote:
+            self.get_logger().info("remote controller drives the chassis (mode 2): not commanding it" if remote
+                                   else "host drives the chassis again (mode 5): resuming from zero speed")
+        self.chassis.set_remote(remote)
 
     # --- user commands ----------------------------------------------------------------------------------
 
@@ -168,6 +193,22 @@ class ControllerNode(Node):
                       f"{group} joint target")
             target = joint_target(self.config, group, list(msg.name), list(msg.position), list(msg.velocity))
             self.controller.set_joint_target(target)
+        except CommandError as exc:
+            self._reject(str(exc))
+
+    def _on_twist(self, key: str, msg: Twist) -> None:
+        try:
+            self.chassis.command_twist(msg.linear.x, msg.linear.y, msg.angular.z, self._now())
+        except CommandError as exc:
+            self._reject(f"{self.topics.name(key)}: {exc}")
+        for warning in self.chassis.warnings:
+            self.get_logger().warning(warning, throttle_duration_sec=1.0)
+        self.chassis_warnings = (self.chassis_warnings + self.chassis.warnings)[-3:]
+        self.chassis.warnings.clear()
+
+    def _on_acceleration_limit(self, msg: Twist) -> None:
+        try:
+            self.chassis.set_acceleration_limits(msg.linear.x, msg.linear.y, msg.angular.z)
         except CommandError as exc:
             self._reject(str(exc))
 
@@ -237,6 +278,9 @@ class ControllerNode(Node):
             self.motor_pubs[group].publish(codec.encode_motor_command(command, stamp, name=group))
         for gripper, stroke in result.strokes_mm.items():
             self.stroke_pubs[gripper].publish(codec.encode_stroke(stroke))
+        chassis = self.chassis.step(self.state.chassis, stamp)
+        if chassis is not None:
+            self.chassis_pub.publish(codec.encode_chassis_command(chassis, stamp))
         self._publish_hand_poses(stamp)
         self._report_clamps(result.clamped)
         if self.controller.ik_error:
@@ -271,6 +315,7 @@ class ControllerNode(Node):
                         level, message = DiagnosticStatus.WARN, f"target not reached: {hand.reason}"
                         values["limited_by"] = hand.reason
             statuses.append(_diagnostic(f"r1_wbc/{group}", level, message, values))
+        statuses.append(self._chassis_status())
         ticks = np.array(self.tick_times) if self.tick_times else np.zeros(1)
         statuses.append(_diagnostic("r1_wbc/ik", DiagnosticStatus.OK, "whole-body IK", {
             "solve_time_s": f"{ik.solve_time:.6f}", "min_collision_distance_m": f"{ik.min_distance:.4f}",
@@ -283,6 +328,40 @@ class ControllerNode(Node):
         msg = DiagnosticArray(status=statuses)
         msg.header.stamp = codec.seconds_to_stamp(stamp)
         self.status_pub.publish(msg)
+
+    def _chassis_status(self) -> DiagnosticStatus:
+        chassis = self.chassis
+        odometry = chassis.odometry
+        if chassis.remote:
+            level, message = DiagnosticStatus.WARN, "remote controller (mode 2): not commanding the chassis"
+        elif chassis.brake and not np.any(chassis.commanded_twist):
+            level, message = DiagnosticStatus.OK, "braking"
+        elif chassis.timed_out:
+            level, message = DiagnosticStatus.OK, "no twist command: stopped"
+        else:
+            level, message = DiagnosticStatus.OK, "driving"
+        if self.chassis_warnings:
+            level = DiagnosticStatus.WARN
+        values = {"commanded_twist": np.array2string(chassis.commanded_twist, precision=4),
+                  "target_twist": np.array2string(chassis.target, precision=4),
+                  "measured_twist": np.array2string(odometry.twist.as_array(), precision=4),
+                  "slip_residual_m_s": f"{odometry.slip:.4f}",
+                  "odom_pose": f"{odometry.x:.4f} {odometry.y:.4f} {odometry.yaw:.4f}"}
+        values.update({f"warning_{i}": w for i, w in enumerate(self.chassis_warnings)})
+        return _diagnostic("r1_wbc/chassis", level, message, values)
+
+    def _publish_odometry(self, stamp: float) -> None:
+        odometry = self.chassis.odometry
+        msg = Odometry()
+        msg.header.stamp = codec.seconds_to_stamp(stamp)
+        msg.header.frame_id = "odom"
+        msg.child_frame_id = "base_link"
+        msg.pose.pose.position.x, msg.pose.pose.position.y = odometry.x, odometry.y
+        msg.pose.pose.orientation.z = math.sin(odometry.yaw / 2.0)
+        msg.pose.pose.orientation.w = math.cos(odometry.yaw / 2.0)
+        msg.twist.twist.linear.x, msg.twist.twist.linear.y = odometry.twist.vx, odometry.twist.vy
+        msg.twist.twist.angular.z = odometry.twist.omega
+        self.odom_pub.publish(msg)
 
     def _report_clamps(self, clamped: dict[str, tuple[float, float]]) -> None:
         for joint, (asked, sent) in clamped.items():

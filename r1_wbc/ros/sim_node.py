@@ -41,9 +41,6 @@ from r1_wbc.sim.config import SimConfig
 from r1_wbc.sim.plant import R1Plant
 from r1_wbc.state import ChassisCommand, StatusReport
 
-MODE_REMOTE = 2
-MODE_HOST = 5
-
 # Driver group names (topic suffixes) → the plant's groups.
 STATUS_GROUPS = {"arm_left": "left_arm", "arm_right": "right_arm", "torso": "torso", "chassis": "steering",
                  "gripper_left": "left_gripper", "gripper_right": "right_gripper"}
@@ -84,7 +81,7 @@ class SimNode(Node):
         self.topics = config.topics
         self.lock = threading.Lock()
         self.rng = np.random.default_rng(sim_config.seed)
-        self.controller_mode = MODE_HOST
+        self.controller_mode = codec.MODE_HOST
         self.errors: dict[str, dict[str, int]] = {g: {} for g in STATUS_GROUPS}
         self.disabled: set[str] = set()
         self.delays: dict[str, float] = {}
@@ -163,7 +160,7 @@ class SimNode(Node):
             self.plant.set_stroke_target(gripper, stroke)
 
     def _on_chassis_command(self, msg: MotorControl) -> None:
-        if self.controller_mode == MODE_REMOTE:
+        if self.controller_mode == codec.MODE_REMOTE:
             self._warn_once("chassis_remote", "chassis commands from the host are ignored in remote-control mode")
             return
         try:
@@ -233,7 +230,7 @@ class SimNode(Node):
 
     def _srv_remote_control(self, request: SetBool.Request, response: SetBool.Response):
         with self.lock:
-            self.controller_mode = MODE_REMOTE if request.data else MODE_HOST
+            self.controller_mode = codec.MODE_REMOTE if request.data else codec.MODE_HOST
             if request.data:
                 self.plant.set_chassis_command(ChassisCommand(self.plant.steering.copy(), np.zeros(3)))
         response.success = True

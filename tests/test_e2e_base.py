@@ -1,0 +1,176 @@
+"""The swerve base over real ROS 2 against the simulated R1: steps, a square, odometry, timeout, brake, mode 2.
+
+The truth is the simulator's own base pose (``/sim/base_pose``); the stack sees only the driver's chassis feedback.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped, Twist
+from hdas_msg.msg import MotorControl
+from nav_msgs.msg import Odometry
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
+
+from harness import Stack, stamp_seconds
+from r1_wbc.chassis import ChassisController
+from r1_wbc.config import load_config
+
+CONFIG = load_config()
+
+
+class BaseWatch:
+    """True base poses, odometry and chassis commands, recorded by the observer node."""
+
+    def __init__(self, stack: Stack) -> None:
+        self.lock = threading.Lock()
+        self.truth: list[tuple[float, float, float, float]] = []
+        self.odom: list[tuple[float, float, float, float]] = []
+        self.commands: list[tuple[float, MotorControl]] = []
+        stack.node.create_subscription(PoseStamped, "/sim/base_pose", self._on_truth, 100)
+        stack.node.create_subscription(Odometry, "/odom", self._on_odom, 100)
+        stack.node.create_subscription(MotorControl, "/motion_control/control_chassis",
+                                       lambda m: self.commands.append((time.monotonic(), m)), 1000)
+
+    def _on_truth(self, msg: PoseStamped) -> None:
+        q = msg.pose.orientation
+        with self.lock:
+            self.truth.append((stamp_seconds(msg), msg.pose.position.x, msg.pose.position.y,
+                               2.0 * math.atan2(q.z, q.w)))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        q = msg.pose.pose.orientation
+        with self.lock:
+            self.odom.append((stamp_seconds(msg), msg.pose.pose.position.x, msg.pose.pose.position.y,
+                              2.0 * math.atan2(q.z, q.w)))
+
+    def true_twist(self, window: float = 1.0) -> np.ndarray:
+        """The base twist in its own frame over the last ``window`` seconds of true poses (m/s, rad/s)."""
+        with self.lock:
+            samples = np.array(self.truth[-int(window * 200):])
+        t, x, y, yaw = samples.T
+        dt = t[-1] - t[0]
+        heading = np.unwrap(yaw)
+        omega = (heading[-1] - heading[0]) / dt
+        vx_world, vy_world = (x[-1] - x[0]) / dt, (y[-1] - y[0]) / dt
+        mid = 0.5 * (heading[-1] + heading[0])
+        return np.array([math.cos(mid) * vx_world + math.sin(mid) * vy_world,
+                         -math.sin(mid) * vx_world + math.cos(mid) * vy_world, omega])
+
+    def last(self, which: str) -> np.ndarray:
+        with self.lock:
+            return np.array(getattr(self, which)[-1][1:])
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    with Stack(tmp_path_factory.mktemp("base")) as stack:
+        watch = BaseWatch(stack)
+        stack.wait_for_commands()
+        stack.wait_until(lambda: watch.truth and watch.odom, 10.0, "base poses and odometry")
+        yield stack, watch
+
+
+def drive(stack: Stack, twist: tuple[float, float, float], seconds: float, topic: str = "/cmd_vel") -> None:
+    """Stream ``twist`` at 20 Hz for ``seconds``."""
+    msg = Twist()
+    msg.linear.x, msg.linear.y, msg.angular.z = twist
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        stack.publish(Twist, topic, msg)
+        time.sleep(0.05)
+
+
+def stop(stack: Stack, watch: BaseWatch) -> None:
+    drive(stack, (0.0, 0.0, 0.0), 0.2)
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.3)).max() < 1e-3, 10.0, "the base to stop")
+
+
+@pytest.mark.parametrize("twist", [(0.5, 0.0, 0.0), (0.0, 0.5, 0.0), (0.0, 0.0, 1.0), (0.4, -0.3, 0.5)],
+                         ids=["forward", "sideways", "rotation", "combined"])
+def test_steps_are_tracked_at_steady_state(base, twist):
+    stack, watch = base
+    stop(stack, watch)
+    drive(stack, twist, 3.0, topic="/motion_target/target_speed_chassis")
+    measured = watch.true_twist(1.0)
+    expected = np.array(twist)
+    # Within 2 % of the commanded magnitude, per component.
+    assert np.all(np.abs(measured - expected) <= 0.02 * np.abs(expected).max()), (measured, expected)
+    stop(stack, watch)
+
+
+def test_a_square_and_back_odometry_agrees_with_the_true_pose(base):
+    stack, watch = base
+    stop(stack, watch)
+    start_truth, start_odom = watch.last("truth"), watch.last("odom")
+    distance = 0.0
+    for twist in ((0.5, 0.0, 0.0), (0.0, 0.5, 0.0), (-0.5, 0.0, 0.0), (0.0, -0.5, 0.0)):
+        drive(stack, twist, 4.0)  # 2 m at 0.5 m/s, plus the ramps
+        stop(stack, watch)
+        distance += 2.0
+    truth = watch.last("truth") - start_truth
+    odom = watch.last("odom") - start_odom
+    # Both pose changes are compared in their own start frames: rotate by each start heading.
+    def local(delta, heading):
+        c, s = math.cos(heading), math.sin(heading)
+        return np.array([c * delta[0] + s * delta[1], -s * delta[0] + c * delta[1]])
+    error = np.linalg.norm(local(truth, start_truth[2]) - local(odom, start_odom[2]))
+    assert error < 0.01 * distance, f"odometry off by {error * 1e3:.1f} mm over {distance:.1f} m"
+    assert abs(math.remainder(truth[2] - odom[2], math.tau)) < 0.01
+
+
+def test_no_twist_ramps_to_zero_and_keeps_the_wheel_angles(base):
+    stack, watch = base
+    stop(stack, watch)
+    drive(stack, (0.3, 0.3, 0.0), 1.5)
+    angles = np.array(watch.commands[-1][1].p_des)
+    time.sleep(CONFIG.chassis.command_timeout + 1.5)
+    assert np.abs(watch.true_twist(0.3)).max() < 1e-3
+    np.testing.assert_allclose(np.array(watch.commands[-1][1].p_des), angles, atol=1e-3)
+    assert "stopped" in stack.diagnostics["r1_wbc/chassis"]["message"]
+
+
+def test_brake_turns_the_modules_to_the_locking_pattern_at_rest(base):
+    stack, watch = base
+    stop(stack, watch)
+    lock = ChassisController(CONFIG, 0.005).lock_angles
+    stack.publish(Bool, "/motion_target/brake_mode", Bool(data=True))
+    stack.wait_until(lambda: np.abs(np.array(watch.commands[-1][1].p_des) - lock).max() < 1e-3, 5.0, "the lock")
+    stack.publish(Bool, "/motion_target/brake_mode", Bool(data=False))
+
+
+def test_remote_control_mode_leaves_the_chassis_alone_and_resumes_from_zero(base):
+    stack, watch = base
+    stop(stack, watch)
+    assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=True)).success
+    stack.wait_until(lambda: "remote" in stack.diagnostics.get("r1_wbc/chassis", {}).get("message", ""), 5.0,
+                     "the remote-control status")
+    time.sleep(0.3)
+    count = len(watch.commands)
+    drive(stack, (0.5, 0.0, 0.0), 1.0)
+    assert len(watch.commands) == count, "commands were sent on control_chassis in mode 2"
+    assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=False)).success
+    stack.wait_until(lambda: len(watch.commands) > count + 20, 5.0, "commands again in mode 5")
+    assert all(abs(v) < 1e-9 for v in watch.commands[count][1].v_des), "did not resume from zero speed"
+    drive(stack, (0.5, 0.0, 0.0), 2.0)
+    assert watch.true_twist(0.5)[0] > 0.3
+    stop(stack, watch)
+
+
+def test_bad_twists_are_rejected_and_over_limit_twists_clamped(base):
+    stack, watch = base
+    stop(stack, watch)
+    drive(stack, (float("nan"), 0.0, 0.0), 0.3)
+    assert "non-finite" in stack.diagnostics["r1_wbc/commands"]["message"]
+    assert np.abs(watch.true_twist(0.3)).max() < 1e-3
+    drive(stack, (50.0, 0.0, 0.0), 0.3)
+    stack.wait_until(lambda: "absurd" in stack.diagnostics["r1_wbc/commands"]["message"], 2.0, "the rejection")
+    drive(stack, (2.5, 0.0, 0.0), 2.5)
+    assert watch.true_twist(0.5)[0] == pytest.approx(1.5, rel=0.02)
+    assert "clamped" in stack.diagnostics["r1_wbc/chassis"].get("warning_0", "")
+    stop(stack, watch)

@@ -1,0 +1,110 @@
+"""The whole-body IK on its own (placo): reaching, limits, self-collision margin, and the status it reports.
+
+Collision distances are checked with Pinocchio and coal, independently of placo.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from r1_wbc.config import load_config
+from r1_wbc.ik import WholeBodyIK
+from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+
+CONFIG = load_config()
+READY = {g: np.array(v) for g, v in CONFIG.ready_pose.items()}
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return RobotModel()
+
+
+@pytest.fixture
+def ik(robot):
+    solver = WholeBodyIK(robot, CONFIG, 1.0 / CONFIG.control_rate_hz)
+    solver.reset(READY)
+    return solver
+
+
+def _positions(ik):
+    return {g: np.array([ik.robot.get_joint(j) for j in GROUP_JOINTS[g]]) for g in MOTOR_GROUPS}
+
+
+def _min_distance(robot, q):
+    geometry = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.COLLISION)
+    for a, b in json.loads((REPO_ROOT / "urdf" / "collisions.json").read_text()):
+        geometry.addCollisionPair(pin.CollisionPair(geometry.getGeometryId(f"{a}_0"), geometry.getGeometryId(f"{b}_0")))
+    data = pin.GeometryData(geometry)
+    pin.computeDistances(robot.model, robot.model.createData(), geometry, data, q)
+    return min(r.min_distance for r in data.distanceResults)
+
+
+def test_reaches_the_pose_of_another_configuration(robot, ik):
+    arm_q = READY["left_arm"] + np.array([-0.4, -0.3, 0.5, 0.3, 0.4, -0.2])
+    target = robot.frame_pose(robot.configuration({**READY, "left_arm": arm_q}), "left_gripper_link").homogeneous
+    ik.set_hand_target("left_arm", target)
+    for _ in range(400):
+        ik.step()
+    position_error, orientation_error = ik.hand_error("left_arm")
+    assert position_error < 5e-4 and orientation_error < 2e-3
+    assert ik.status().hands["left_arm"].reason == ""
+
+
+def test_every_step_stays_inside_joint_and_velocity_limits(ik):
+    target = ik.hand_pose("right_arm").copy()
+    target[:3, 3] += [1.5, -1.0, 0.5]  # far out of reach
+    ik.set_hand_target("right_arm", target)
+    previous = _positions(ik)
+    dt = 1.0 / CONFIG.control_rate_hz
+    for _ in range(300):
+        ik.step()
+        now = _positions(ik)
+        for group in MOTOR_GROUPS:
+            limits = CONFIG.group(group)
+            assert np.all(now[group] >= np.array(limits.position_lower) - 1e-6)
+            assert np.all(now[group] <= np.array(limits.position_upper) + 1e-6)
+            assert np.all(np.abs(now[group] - previous[group]) <= np.array(limits.velocity) * dt * (1 + 1e-6))
+        previous = now
+    hand = ik.status().hands["right_arm"]
+    assert hand.position_error > 0.5
+    assert hand.reason == "out of reach" or hand.reason.startswith("joint limit"), hand.reason
+
+
+def test_a_hand_driven_into_the_chest_stops_at_the_margin(robot, ik):
+    chest = robot.frame_pose(robot.configuration(READY), "torso_link4").translation + [0.0, 0.0, 0.15]
+    target = ik.hand_pose("left_arm").copy()
+    target[:3, 3] = chest
+    ik.set_hand_target("left_arm", target)
+    worst = np.inf
+    for k in range(600):
+        ik.step()
+        if k % 10 == 0:
+            worst = min(worst, _min_distance(robot, robot.configuration(_positions(ik))))
+    assert worst >= CONFIG.ik.collision_margin - 1e-4, f"came within {worst * 1e3:.2f} mm"
+    assert ik.status().hands["left_arm"].reason.startswith("self-collision")
+
+
+def test_a_hand_without_target_keeps_its_pose_while_the_other_reaches(ik):
+    still = ik.hand_pose("right_arm").copy()
+    target = ik.hand_pose("left_arm").copy()
+    target[:3, 3] += [0.2, 0.1, 0.2]
+    ik.set_hand_target("left_arm", target)
+    for _ in range(300):
+        ik.step()
+    np.testing.assert_allclose(ik.hand_pose("right_arm"), still, atol=1e-4)
+
+
+def test_an_external_group_follows_what_it_is_given(ik):
+    torso = READY["torso"] + np.array([0.05, -0.05, 0.05, 0.1])
+    ik.set_external("torso", torso)
+    target = ik.hand_pose("left_arm").copy()
+    target[:3, 3] += [0.0, 0.0, 0.1]
+    ik.set_hand_target("left_arm", target)
+    for _ in range(100):
+        ik.step()
+    np.testing.assert_allclose(_positions(ik)["torso"], torso, atol=1e-9)

@@ -1,0 +1,103 @@
+"""Ruckig wrappers: joint moves and pose smoothing respect their limits, arrive, and stay continuous."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from r1_wbc.trajectory import JointMotion, PoseSmoother
+
+DT = 0.005
+V = np.array([3.0, 3.0, 3.0, 5.0, 5.0, 5.0])
+A = 1.5 * V
+J = 1.5 * V
+LOWER, UPPER = np.full(6, -2.0), np.full(6, 2.0)
+
+
+def _run(motion: JointMotion, limit: int = 5000):
+    samples = []
+    for _ in range(limit):
+        sample = motion.step()
+        samples.append(sample)
+        if sample.finished:
+            return samples
+    raise AssertionError("the motion did not finish")
+
+
+def test_joint_move_arrives_inside_its_limits_in_the_planned_time():
+    motion = JointMotion(6, DT, V, A, J, LOWER, UPPER)
+    target = np.array([1.0, -0.5, 0.3, 1.5, -1.2, 0.7])
+    duration = motion.start(np.zeros(6), np.zeros(6), np.zeros(6), target)
+    samples = _run(motion)
+    np.testing.assert_allclose(samples[-1].position, target, atol=1e-9)
+    assert len(samples) * DT == pytest.approx(duration, abs=DT)
+    velocity = np.array([s.velocity for s in samples])
+    acceleration = np.array([s.acceleration for s in samples])
+    assert np.all(np.abs(velocity) <= V + 1e-9) and np.all(np.abs(acceleration) <= A + 1e-9)
+    jerk = np.abs(np.diff(acceleration, axis=0)) / DT
+    assert np.all(jerk <= J + 1e-6)
+    # Synchronised: every joint finishes together, none earlier than the slowest.
+    moving = np.abs(velocity) > 1e-9
+    assert np.all(moving[-2][np.abs(target) > 0.1])
+
+
+def test_velocity_cap_lowers_the_speed_of_one_move():
+    motion = JointMotion(6, DT, V, A, J, LOWER, UPPER)
+    caps = np.array([0.5, 3.0, 3.0, 5.0, 5.0, 5.0])
+    motion.start(np.zeros(6), np.zeros(6), np.zeros(6), np.full(6, 1.5), caps)
+    velocity = np.array([s.velocity for s in _run(motion)])
+    assert np.abs(velocity[:, 0]).max() == pytest.approx(0.5, abs=1e-6)
+
+
+def test_a_move_started_at_speed_never_overshoots_a_limit():
+    motion = JointMotion(1, DT, [3.0], [4.5], [4.5], [-2.0], [2.0])
+    # Moving at 3 rad/s toward the upper limit, 0.2 rad from it: braking would overshoot it.
+    motion.start(np.array([1.8]), np.array([3.0]), np.array([0.0]), np.array([1.9]))
+    positions = np.array([s.position[0] for s in _run(motion)])
+    assert positions.max() <= 2.0 + 1e-9
+    assert positions[-1] == pytest.approx(1.9)
+
+
+def _pose(rotation_vector, position):
+    pose = np.eye(4)
+    pose[:3, :3] = pin.exp3(np.asarray(rotation_vector, float))
+    pose[:3, 3] = position
+    return pose
+
+
+def test_pose_smoother_arrives_and_respects_its_limits():
+    smoother = PoseSmoother(DT, (0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
+    smoother.reset(_pose([0.1, 0.0, 0.0], [0.2, 0.1, 0.5]))
+    target = _pose([0.4, -0.6, 1.2], [0.5, -0.1, 0.3])
+    smoother.set_target(target)
+    velocities = []
+    for _ in range(2000):
+        done = smoother.step()
+        velocities.append(smoother.velocity.copy())
+        if done:
+            break
+    assert done
+    np.testing.assert_allclose(smoother.pose(), target, atol=1e-9)
+    velocities = np.array(velocities)
+    assert np.abs(velocities[:, :3]).max() <= 0.5 + 1e-9 and np.abs(velocities[:, 3:]).max() <= 1.5 + 1e-9
+
+
+def test_streamed_targets_keep_velocity_and_acceleration_continuous():
+    smoother = PoseSmoother(DT, (0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
+    smoother.reset(_pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+    positions, linear, angular = [], [], []
+    for k in range(1200):
+        if k % 7 == 0:  # about 30 Hz of new targets on a 200 Hz loop
+            t = k * DT
+            smoother.set_target(_pose([0.0, 0.0, 0.5 * np.sin(t)], [0.1 * np.cos(t), 0.1 * np.sin(t), 0.0]))
+        smoother.step()
+        positions.append(smoother.pose()[:3, 3])
+        v, w = smoother.twist()
+        linear.append(v)
+        angular.append(w)
+    linear, angular = np.array(linear), np.array(angular)
+    # Accelerations stay inside the limits across every re-targeting: no velocity jumps.
+    assert np.abs(np.diff(linear, axis=0)).max() / DT <= 1.0 * 1.01
+    assert np.linalg.norm(np.diff(angular, axis=0), axis=1).max() / DT <= 3.0 * np.sqrt(3) * 1.05
+    assert np.abs(np.diff(np.array(positions), axis=0)).max() / DT <= 0.5 + 1e-6
