@@ -23,6 +23,7 @@ left_arm: &arm
   kp: [140.0, 200.0, 120.0, 20.0, 20.0, 20.0]
   kd: [10.0, 50.0, 5.0, 1.0, 1.0, 0.4]
   free_drive_kd: [3.0, 3.0, 1.5, 0.3, 0.3, 0.1]   # viscous feel in free-drive: a guided arm settles when let go
+  rotor_inertia: [0.02, 0.02, 0.015, 0.005, 0.005, 0.003]  # kg*m^2, reflected rotor inertia (estimated; identify it)
 right_arm: *arm
 
 # Torso (no published gains). kp: 800 Nm/rad on the lower pitch joints keeps a 10 Nm unmodelled load under
@@ -39,6 +40,7 @@ torso:
   torque: [100.0, 100.0, 100.0, 100.0]
   kp: [800.0, 800.0, 600.0, 300.0]
   kd: [80.0, 80.0, 60.0, 20.0]
+  rotor_inertia: [0.3, 0.3, 0.2, 0.1]   # kg*m^2 (estimated, as the simulated R1's)
 
 chassis:
   max_linear_speed: 1.5       # m/s (documented)

@@ -26,8 +26,13 @@ class ConfigError(ValueError):
     """A configuration file is unreadable or holds a value outside its allowed range."""
 
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+def bounded(gt: float | None = None, ge: float | None = None, le: float | None = None) -> Any:
+    """A finite float type within the given bounds (a load error names them)."""
+    return Annotated[float, Field(gt=gt, ge=ge, le=le, allow_inf_nan=False)]
+
+
+PositiveFloat = bounded(gt=0.0)
+NonNegativeFloat = bounded(ge=0.0)
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 
@@ -52,6 +57,8 @@ class JointGroupConfig(_Strict):
     kd: list[NonNegativeFloat]
     free_drive_kd: list[NonNegativeFloat] = Field(
         default_factory=list, description="damping in free-drive (Nm·s/rad); arms only")
+    rotor_inertia: list[NonNegativeFloat] = Field(
+        default_factory=list, description="reflected rotor inertia per joint (kg·m²), in the M(q)·a feedforward")
 
     @model_validator(mode="after")
     def _lower_below_upper(self) -> JointGroupConfig:
@@ -67,8 +74,8 @@ class JointGroupConfig(_Strict):
 class PayloadConfig(_Strict):
     """A load held in a hand: mass (kg) and centre of mass in the gripper link frame (m)."""
 
-    mass: Annotated[float, Field(ge=0.0, le=5.0, allow_inf_nan=False)] = 0.0
-    com: tuple[Annotated[float, Field(ge=-0.5, le=0.5, allow_inf_nan=False)], ...] = (0.0, 0.0, 0.0)
+    mass: bounded(ge=0.0, le=5.0) = 0.0
+    com: tuple[bounded(ge=-0.5, le=0.5), ...] = (0.0, 0.0, 0.0)
 
     @model_validator(mode="after")
     def _three_coordinates(self) -> PayloadConfig:
@@ -80,25 +87,25 @@ class PayloadConfig(_Strict):
 class ChassisConfig(_Strict):
     """Swerve base limits: speeds (m/s, rad/s), accelerations (m/s², rad/s²), steering (rad, rad/s)."""
 
-    max_linear_speed: Annotated[float, Field(gt=0.0, le=1.5, allow_inf_nan=False)] = 1.5
-    max_angular_speed: Annotated[float, Field(gt=0.0, le=3.0, allow_inf_nan=False)] = 3.0
+    max_linear_speed: bounded(gt=0.0, le=1.5) = 1.5
+    max_angular_speed: bounded(gt=0.0, le=3.0) = 3.0
     acceleration_x: PositiveFloat = 2.5
     acceleration_y: PositiveFloat = 1.0
     acceleration_yaw: PositiveFloat = 1.0
     jerk_linear: PositiveFloat = 10.0
     jerk_angular: PositiveFloat = 10.0
-    max_wheel_speed: Annotated[float, Field(gt=0.0, le=3.0, allow_inf_nan=False)] = 2.0
-    steering_limit: Annotated[float, Field(gt=0.0, le=1.5708, allow_inf_nan=False)] = 1.5708
-    steering_rate: Annotated[float, Field(gt=0.0, le=3.1416, allow_inf_nan=False)] = 3.1416
-    command_timeout: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.5
+    max_wheel_speed: bounded(gt=0.0, le=3.0) = 2.0
+    steering_limit: bounded(gt=0.0, le=1.5708) = 1.5708
+    steering_rate: bounded(gt=0.0, le=3.1416) = 3.1416
+    command_timeout: bounded(gt=0.0, le=10.0) = 0.5
 
 
 class GripperConfig(_Strict):
     """Gripper stroke commands: stroke range (mm) and rate limit (mm/s)."""
 
-    stroke_min_mm: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)] = 0.0
-    stroke_max_mm: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)] = 100.0
-    stroke_rate_mm_s: Annotated[float, Field(gt=0.0, le=500.0, allow_inf_nan=False)] = 200.0
+    stroke_min_mm: bounded(ge=0.0, le=100.0) = 0.0
+    stroke_max_mm: bounded(ge=0.0, le=100.0) = 100.0
+    stroke_rate_mm_s: bounded(gt=0.0, le=500.0) = 200.0
 
 
 DRIVER_TOPICS: dict[str, str] = {
@@ -159,11 +166,11 @@ class IKConfig(_Strict):
     arm_posture_weight: NonNegativeFloat = 1e-6
     torso_motion_weight: NonNegativeFloat = 0.5
     balance_weight: NonNegativeFloat = 1.0
-    torso_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.7
-    arm_static_torque_share: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.9
-    regularization: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 1e-3
-    collision_margin: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.02
-    collision_trigger: Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)] = 0.08
+    torso_static_torque_share: bounded(gt=0.0, le=1.0) = 0.7
+    arm_static_torque_share: bounded(gt=0.0, le=1.0) = 0.9
+    regularization: bounded(gt=0.0, le=1.0) = 1e-3
+    collision_margin: bounded(ge=0.0, le=0.1) = 0.02
+    collision_trigger: bounded(gt=0.0, le=0.5) = 0.08
     collision_pairs: str = "urdf/collisions.json"
     self_collisions: bool = True  # false: no self-collision avoidance (benchmarks, a URDF without geometry)
 
@@ -178,13 +185,13 @@ class IKConfig(_Strict):
 class CartesianConfig(_Strict):
     """Limits of hand target smoothing, per Cartesian axis: m/s, m/s², m/s³ and rad/s, rad/s², rad/s³."""
 
-    linear_velocity: Annotated[float, Field(gt=0.0, le=2.0, allow_inf_nan=False)] = 0.5
-    linear_acceleration: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 1.0
-    linear_jerk: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 5.0
-    angular_velocity: Annotated[float, Field(gt=0.0, le=5.0, allow_inf_nan=False)] = 1.5
-    angular_acceleration: Annotated[float, Field(gt=0.0, le=20.0, allow_inf_nan=False)] = 3.0
-    angular_jerk: Annotated[float, Field(gt=0.0, le=200.0, allow_inf_nan=False)] = 15.0
-    max_target_age: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 0.5  # s; zero stamps are "now"
+    linear_velocity: bounded(gt=0.0, le=2.0) = 0.5
+    linear_acceleration: bounded(gt=0.0, le=10.0) = 1.0
+    linear_jerk: bounded(gt=0.0, le=100.0) = 5.0
+    angular_velocity: bounded(gt=0.0, le=5.0) = 1.5
+    angular_acceleration: bounded(gt=0.0, le=20.0) = 3.0
+    angular_jerk: bounded(gt=0.0, le=200.0) = 15.0
+    max_target_age: bounded(gt=0.0, le=10.0) = 0.5  # s; zero stamps are "now"
 
 
 class TopicsConfig(_Strict):
@@ -210,7 +217,7 @@ class TopicsConfig(_Strict):
 class R1Config(_Strict):
     """The whole stack's configuration. ``control_rate_hz`` is the controller's loop rate (Hz)."""
 
-    control_rate_hz: Annotated[float, Field(ge=10.0, le=1000.0, allow_inf_nan=False)] = 200.0
+    control_rate_hz: bounded(ge=10.0, le=1000.0) = 200.0
     motor_mode: Annotated[int, Field(ge=0, le=255)] = 0
     gravity_feedforward: bool = Field(
         True, description="send t_ff = g(q); false exists only to show what the feedforward does (tests)")
@@ -250,8 +257,10 @@ def _check_against_model(config: R1Config, model: RobotModel) -> list[str]:
             values = getattr(section, key)
             if len(values) != n:
                 problems.append(f"{group}.{key}: needs {n} values (one per joint of {group}), got {len(values)}")
-        if section.free_drive_kd and len(section.free_drive_kd) != n:
-            problems.append(f"{group}.free_drive_kd: needs {n} values or none, got {len(section.free_drive_kd)}")
+        for key in ("free_drive_kd", "rotor_inertia"):
+            values = getattr(section, key)
+            if values and len(values) != n:
+                problems.append(f"{group}.{key}: needs {n} values or none, got {len(values)}")
         if problems:
             continue
         for i, joint in enumerate(GROUP_JOINTS[group]):

@@ -60,7 +60,9 @@ class WholeBodyController:
         self.robot = robot
         self.config = config
         self.dt = 1.0 / config.control_rate_hz
-        self.dynamics = RigidBodyDynamics(robot, {g: config.group(g).array("torque") for g in MOTOR_GROUPS})
+        self.dynamics = RigidBodyDynamics(robot, {g: config.group(g).array("torque") for g in MOTOR_GROUPS},
+                                          {g: config.group(g).array("rotor_inertia") for g in MOTOR_GROUPS
+                                           if config.group(g).rotor_inertia})
         for arm, payload in config.payloads.items():
             self.dynamics.set_payload(arm, Payload(payload.mass, tuple(payload.com)))
         self.ik = WholeBodyIK(robot, config, self.dt)

@@ -42,13 +42,19 @@ class ClampReport:
 class RigidBodyDynamics:
     """Gravity and inverse-dynamics torques of the R1 with payloads, on a private copy of the model.
 
+    ``rotor_inertia`` (kg·m² per joint, per motor group) is the motors' reflected inertia: it adds to the
+    diagonal of M(q), so the acceleration feedforward carries the rotors too (gravity is unaffected).
+
     ``torque_limits`` maps each motor group (torso, left_arm, right_arm) to its limits (Nm, driver order);
     :meth:`group_torques` clamps into them and reports every clamp.
     """
 
-    def __init__(self, robot: RobotModel, torque_limits: dict[str, np.ndarray]) -> None:
+    def __init__(self, robot: RobotModel, torque_limits: dict[str, np.ndarray],
+                 rotor_inertia: dict[str, np.ndarray] | None = None) -> None:
         self.robot = robot
         self.model = robot.model.copy()
+        for group, inertia in (rotor_inertia or {}).items():
+            self.model.armature[robot.v_index[group]] = inertia  # adds to M(q)'s diagonal: M·a sees the rotors
         self.data = self.model.createData()
         self._base_inertias = {arm: self.model.inertias[self._gripper_joint(arm)].copy() for arm in GRIPPER_FRAMES}
         self.payloads = {arm: Payload() for arm in GRIPPER_FRAMES}

@@ -250,6 +250,8 @@ class SimNode(Node):
         dt = self.plant.model.opt.timestep
         period = 1.0 / self.sim_config.publish.joint_rate_hz
         start = time.monotonic()
+        # Stamps say when the state was true: the ROS time of the physics step, not of the publishing.
+        ros_offset = self.get_clock().now().nanoseconds * 1e-9 - start
         steps = 0
         next_publish = {key: 0.0 for key in FEEDBACK_KEYS}
         rates = self._rates()
@@ -264,7 +266,7 @@ class SimNode(Node):
             with self.lock:
                 self.plant.step(max(behind, 0))
                 steps += max(behind, 0)
-                now = self.get_clock().now().nanoseconds * 1e-9
+                now = ros_offset + start + steps * dt
                 sim_time = self.plant.time
                 for key in FEEDBACK_KEYS:
                     if sim_time + 1e-9 >= next_publish[key]:

@@ -6,8 +6,6 @@ Units: s, Hz, rad, Nm, N·m·s/rad (damping), kg·m² (armature: reflected rotor
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
-
 from pydantic import Field, model_validator
 
 from r1_wbc.config import (
@@ -16,6 +14,7 @@ from r1_wbc.config import (
     NonNegativeFloat,
     PositiveFloat,
     _Strict,
+    bounded,
     read_yaml,
     validate,
 )
@@ -40,19 +39,19 @@ class ChassisPhysics(_Strict):
 
 
 class PublishConfig(_Strict):
-    joint_rate_hz: Annotated[float, Field(ge=1.0, le=1000.0, allow_inf_nan=False)] = 200.0
-    imu_rate_hz: Annotated[float, Field(ge=1.0, le=1000.0, allow_inf_nan=False)] = 200.0
-    status_rate_hz: Annotated[float, Field(ge=0.1, le=100.0, allow_inf_nan=False)] = 10.0
-    bms_rate_hz: Annotated[float, Field(ge=0.1, le=100.0, allow_inf_nan=False)] = 1.0
-    controller_rate_hz: Annotated[float, Field(ge=1.0, le=200.0, allow_inf_nan=False)] = 50.0
-    delay: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.0          # s, every feedback topic
-    position_noise: Annotated[float, Field(ge=0.0, le=0.01, allow_inf_nan=False)] = 0.0  # rad, std dev
-    velocity_noise: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] = 0.0   # rad/s, std dev
+    joint_rate_hz: bounded(ge=1.0, le=1000.0) = 200.0
+    imu_rate_hz: bounded(ge=1.0, le=1000.0) = 200.0
+    status_rate_hz: bounded(ge=0.1, le=100.0) = 10.0
+    bms_rate_hz: bounded(ge=0.1, le=100.0) = 1.0
+    controller_rate_hz: bounded(ge=1.0, le=200.0) = 50.0
+    delay: bounded(ge=0.0, le=1.0) = 0.0          # s, every feedback topic
+    position_noise: bounded(ge=0.0, le=0.01) = 0.0  # rad, std dev
+    velocity_noise: bounded(ge=0.0, le=0.1) = 0.0   # rad/s, std dev
 
 
 class BatteryConfig(_Strict):
     capacity_wh: PositiveFloat = 1000.0
-    initial_charge: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 95.0  # %
+    initial_charge: bounded(gt=0.0, le=100.0) = 95.0  # %
     full_voltage: PositiveFloat = 54.6          # V
     empty_voltage: PositiveFloat = 42.0         # V
     idle_power_w: NonNegativeFloat = 80.0       # W drawn by computers and drivers
@@ -60,9 +59,9 @@ class BatteryConfig(_Strict):
 
 
 class SimConfig(_Strict):
-    physics_step: Annotated[float, Field(ge=1e-4, le=0.005, allow_inf_nan=False)] = 0.001  # s
+    physics_step: bounded(ge=1e-4, le=0.005) = 0.001  # s
     initial_pose: dict[str, list[FiniteFloat]]
-    initial_stroke_mm: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)] = 0.0
+    initial_stroke_mm: bounded(ge=0.0, le=100.0) = 0.0
     gripper_speed_mm_s: PositiveFloat = 100.0
     torso: JointPhysics
     arm: JointPhysics
