@@ -126,17 +126,18 @@ def test_hand_payload_is_settable_while_running(tmp_path):
     gripper_com = [-0.031107, 0.0, 0.0]
     with Stack(tmp_path) as stack:
         stack.wait_for_commands()
-        _free_drive(stack, "left_arm", True)
         before = stack.command_arrays("left_arm", "t_ff")[-1]
+        # While holding (the gains ride out the moment between the two), declare the payload and let the sim
+        # carry the same 2 kg: its weight pushes the gripper link down from now on.
         results = set_parameters(payload_left_mass=2.0, payload_left_com=gripper_com)
         assert all(r.successful for r in results), [r.reason for r in results]
-        # The sim carries the same 2 kg: its weight pushes the gripper link down from now on.
         stack.push("left_gripper_link", (0.0, 0.0, -2.0 * 9.81), duration=30.0)
-        count = len(stack.commands["left_arm"])
-        stack.wait_until(lambda: len(stack.commands["left_arm"]) > count + 10, 5.0, "new commands")
+        time.sleep(1.0)
         after = stack.command_arrays("left_arm", "t_ff")[-1]
         assert np.abs(after - before).max() > 0.5, "a 2 kg payload did not change the arm's feedforward"
         # Floating in free-drive with the payload: the feedforward carries it, the hand does not sink.
+        _free_drive(stack, "left_arm", True)
+        time.sleep(0.5)
         start = stack.hand_position("left_arm")
         time.sleep(3.0)
         sink = np.linalg.norm(stack.hand_position("left_arm") - start)

@@ -368,3 +368,33 @@ def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
     time.sleep(0.5)
     np.testing.assert_allclose(stack.positions("left_arm"), before, atol=2e-3)
     assert all_holding(stack)
+
+
+def test_gripper_strokes_are_rate_limited_and_reach_the_gripper(stack):
+    from std_msgs.msg import Float32
+
+    strokes, feedback = [], []
+    stack.node.create_subscription(Float32, "/motion_control/position_control_gripper_left",
+                                   lambda m: strokes.append(m.data), 100)
+    stack.node.create_subscription(JointState, "/hdas/feedback_gripper_left",
+                                   lambda m: feedback.append(m.position[0]), 100)
+    stack.wait_until(lambda: strokes and feedback, 5.0, "gripper commands and feedback")
+    count = len(strokes)
+    stack.publish(Float32, "/r1_wbc/target_gripper_left", Float32(data=60.0))
+    stack.wait_until(lambda: abs(feedback[-1] - 60.0) < 0.5, 10.0, "the gripper at 60 mm")
+    steps = np.abs(np.diff(strokes[count - 1:]))
+    assert steps.max() <= CONFIG.gripper.stroke_rate_mm_s * DT * 1.01 + 1e-4
+    stack.publish(Float32, "/r1_wbc/target_gripper_left", Float32(data=150.0))
+    stack.wait_until(lambda: "150.0 mm is outside" in stack.diagnostics.get("r1_wbc/commands", {}).get("message", ""),
+                     5.0, "the rejected stroke")
+
+
+def test_measured_hand_poses_are_published_in_torso_link4(stack, robot):
+    poses = []
+    stack.node.create_subscription(PoseStamped, "/motion_control/pose_ee_arm_right", poses.append, 10)
+    stack.wait_until(lambda: len(poses) > 3, 5.0, "hand poses")
+    msg = poses[-1]
+    assert msg.header.frame_id == "torso_link4"
+    expected = stack.robot.frame_pose(stack.configuration(), "right_gripper_link", "torso_link4")
+    position = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
+    np.testing.assert_allclose(position, expected.translation, atol=2e-3)
