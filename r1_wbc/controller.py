@@ -281,7 +281,3 @@ class WholeBodyController:
 
     def ik_status(self) -> IKStatus:
         return self.ik.status(self.torque_limited)
-
-    def hand_target_pose(self, arm: str) -> np.ndarray | None:
-        """The smoothed target the IK tracks for ``arm`` now (4×4, base_link), or None without a target."""
-        return self.smoothers[arm].pose() if self.hand_targets[arm] is not None else None
