@@ -264,8 +264,7 @@ class WholeBodyController:
             self._a_full[index] = self.a_c[group]
         if self.config.gravity_feedforward:
             tau = self.dynamics.inverse_dynamics(state.q, self._v_full, self._a_full)
-            torques, report = self.dynamics.group_torques(tau)
-            clamped = report.clamped
+            torques, clamped = self.dynamics.group_torques(tau)
         else:
             torques, clamped = self._zeros, {}
         commands = {}

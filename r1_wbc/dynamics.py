@@ -32,13 +32,6 @@ class Payload:
             raise ValueError(f"payload com {self.com} must be 3 finite coordinates within ±0.5 m")
 
 
-@dataclass
-class ClampReport:
-    """Joints whose feedforward exceeded its torque limit: joint name → (requested, sent) torque in Nm."""
-
-    clamped: dict[str, tuple[float, float]]
-
-
 class RigidBodyDynamics:
     """Gravity and inverse-dynamics torques of the R1 with payloads, on a private copy of the model.
 
@@ -81,8 +74,9 @@ class RigidBodyDynamics:
         """τ = M(q)·a + C(q, v)·v + g(q) (Nm); ``v`` in rad/s, ``a`` in rad/s², ``nv`` entries each."""
         return pin.rnea(self.model, self.data, q, v, a)
 
-    def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], ClampReport]:
-        """Split a full torque vector into motor groups (driver order), clamped to the torque limits."""
+    def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, tuple[float, float]]]:
+        """Split a full torque vector into motor groups (driver order), clamped to the torque limits; also returns
+        the joints whose torque exceeded its limit: joint name → (requested, sent) torque in Nm."""
         out: dict[str, np.ndarray] = {}
         clamped: dict[str, tuple[float, float]] = {}
         for group in MOTOR_GROUPS:
@@ -92,4 +86,4 @@ class RigidBodyDynamics:
             for i in np.flatnonzero(sent != requested):
                 clamped[GROUP_JOINTS[group][i]] = (float(requested[i]), float(sent[i]))
             out[group] = sent
-        return out, ClampReport(clamped)
+        return out, clamped

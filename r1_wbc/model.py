@@ -140,10 +140,13 @@ class RobotModel:
 
     def frame_pose(self, q: np.ndarray, frame: str, reference: str = BASE_FRAME) -> pin.SE3:
         """Pose of ``frame`` expressed in ``reference`` at configuration ``q`` (metres, rotation matrix)."""
-        if not self.model.existFrame(frame) or not self.model.existFrame(reference):
-            unknown = frame if not self.model.existFrame(frame) else reference
-            raise ModelError(f"unknown frame {unknown!r}")
+        return self.frame_poses(q, [frame], reference)[frame]
+
+    def frame_poses(self, q: np.ndarray, frames: list[str], reference: str = BASE_FRAME) -> dict[str, pin.SE3]:
+        """Poses of several ``frames`` in ``reference`` at ``q``, from one forward-kinematics pass."""
+        for name in (*frames, reference):
+            if not self.model.existFrame(name):
+                raise ModelError(f"unknown frame {name!r}")
         pin.framesForwardKinematics(self.model, self.data, q)
-        world_frame = self.data.oMf[self.model.getFrameId(frame)]
         world_reference = self.data.oMf[self.model.getFrameId(reference)]
-        return world_reference.actInv(world_frame)
+        return {name: world_reference.actInv(self.data.oMf[self.model.getFrameId(name)]) for name in frames}

@@ -87,7 +87,6 @@ class RobotState:
         self.robot = robot
         self.joints: dict[str, JointFeedback] = {}
         self.stroke_mm: dict[str, float] = {}
-        self.stroke_stamp: dict[str, float] = {}
         self.chassis: ChassisFeedback | None = None
         self.q = robot.neutral()
         self.v = np.zeros(robot.nv)
@@ -95,9 +94,8 @@ class RobotState:
     def update_joints(self, group: str, feedback: JointFeedback) -> None:
         self.joints[group] = feedback
 
-    def update_stroke(self, gripper: str, stroke_mm: float, stamp: float) -> None:
+    def update_stroke(self, gripper: str, stroke_mm: float) -> None:
         self.stroke_mm[gripper] = stroke_mm
-        self.stroke_stamp[gripper] = stamp
 
     def update_chassis(self, feedback: ChassisFeedback) -> None:
         self.chassis = feedback

@@ -116,9 +116,9 @@ def test_feedforward_beyond_a_limit_is_clamped_and_reported(robot, dynamics):
     tau = np.zeros(robot.nv)
     tau[robot.v_index["left_arm"][1]] = 35.0   # J2 rated 20 Nm
     tau[robot.v_index["torso"][0]] = -150.0     # torso 100 Nm
-    sent, report = dynamics.group_torques(tau)
+    sent, clamped = dynamics.group_torques(tau)
     assert sent["left_arm"][1] == 20.0 and sent["torso"][0] == -100.0
-    assert report.clamped == {"left_arm_joint2": (35.0, 20.0), "torso_joint1": (-150.0, -100.0)}
+    assert clamped == {"left_arm_joint2": (35.0, 20.0), "torso_joint1": (-150.0, -100.0)}
 
 
 def test_bad_payloads_are_refused():

@@ -141,7 +141,7 @@ class ControllerNode(Node):
     def _on_gripper(self, gripper: str, key: str, msg: JointState) -> None:
         stroke = self._decode(codec.decode_gripper_feedback, key, msg)
         if stroke is not None:
-            self.state.update_stroke(gripper, stroke, codec.stamp_to_seconds(msg.header.stamp))
+            self.state.update_stroke(gripper, stroke)
 
     def _on_chassis(self, msg: JointState) -> None:
         feedback = self._decode(codec.decode_chassis_feedback, "feedback_chassis", msg)
@@ -256,6 +256,7 @@ class ControllerNode(Node):
 
     def _tick(self) -> None:
         start = time.perf_counter()
+        self.state.assemble()
         if not self.controller.started:
             missing = self.state.missing()
             if missing:
@@ -264,10 +265,8 @@ class ControllerNode(Node):
                     self._last_wait_log = now
                     self.get_logger().info(f"waiting for feedback from: {', '.join(missing)}")
                 return
-            self.state.assemble()
             self.controller.start(self.state)
             self.get_logger().info("feedback from every group: holding the measured pose")
-        self.state.assemble()
         result = self.controller.step(self.state)
         modes = {group: mode.value for group, mode in self.controller.modes.items()}
         if modes != self._modes:
@@ -292,9 +291,9 @@ class ControllerNode(Node):
         self.tick_times = (self.tick_times + [time.perf_counter() - start])[-1000:]
 
     def _publish_hand_poses(self, stamp: float) -> None:
+        poses = self.robot.frame_poses(self.state.q, [GRIPPER_FRAMES[arm] for arm in ARMS], TORSO_FRAME)
         for arm in ARMS:
-            pose = self.robot.frame_pose(self.state.q, GRIPPER_FRAMES[arm], TORSO_FRAME)
-            self.pose_pubs[arm].publish(_pose_stamped(pose.homogeneous, TORSO_FRAME, stamp))
+            self.pose_pubs[arm].publish(_pose_stamped(poses[GRIPPER_FRAMES[arm]].homogeneous, TORSO_FRAME, stamp))
 
     def _publish_status(self, stamp: float) -> None:
         controller = self.controller
