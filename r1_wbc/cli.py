@@ -159,6 +159,12 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                              help="config file (default: %(default)s)")
         command.set_defaults(func=func)
+
+    from r1_wbc import ui
+
+    ui_parser = sub.add_parser("ui", help="serve the operator web page: the robot live, draggable hands, controls")
+    ui.add_arguments(ui_parser)
+    ui_parser.set_defaults(func=ui.run)
     return parser
 
 

@@ -41,6 +41,7 @@ from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
 from r1_wbc.config import R1Config
 from r1_wbc.controller import WholeBodyController
 from r1_wbc.dynamics import Payload
+from r1_wbc.loop_timing import LoopTiming
 from r1_wbc.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.state import RobotState
@@ -70,7 +71,7 @@ class ControllerNode(Node):
         self.rejected: list[str] = []
         self.chassis_warnings: list[str] = []
         self._modes: dict[str, str] = {}
-        self.tick_times: list[float] = []
+        self.loop_timing = LoopTiming(1.0 / config.control_rate_hz)
 
         for group, (feedback, _command) in ARM_TOPICS.items():
             self.create_subscription(JointState, self.topics.name(feedback),
@@ -256,6 +257,7 @@ class ControllerNode(Node):
 
     def _tick(self) -> None:
         start = time.perf_counter()
+        start_monotonic = time.monotonic()
         self.state.assemble()
         if not self.controller.started:
             missing = self.state.missing()
@@ -288,7 +290,7 @@ class ControllerNode(Node):
         if time.monotonic() - self._last_status >= STATUS_PERIOD:
             self._last_status = time.monotonic()
             self._publish_status(stamp)
-        self.tick_times = (self.tick_times + [time.perf_counter() - start])[-1000:]
+        self.loop_timing.record(start_monotonic, time.perf_counter() - start)
 
     def _publish_hand_poses(self, stamp: float) -> None:
         poses = self.robot.frame_poses(self.state.q, [GRIPPER_FRAMES[arm] for arm in ARMS], TORSO_FRAME)
@@ -315,12 +317,14 @@ class ControllerNode(Node):
                         values["limited_by"] = hand.reason
             statuses.append(_diagnostic(f"r1_wbc/{group}", level, message, values))
         statuses.append(self._chassis_status())
-        ticks = np.array(self.tick_times) if self.tick_times else np.zeros(1)
         statuses.append(_diagnostic("r1_wbc/ik", DiagnosticStatus.OK, "whole-body IK", {
             "solve_time_s": f"{ik.solve_time:.6f}", "min_collision_distance_m": f"{ik.min_distance:.4f}",
             "closest_pair": ik.closest_pair}))
-        statuses.append(_diagnostic("r1_wbc/loop", DiagnosticStatus.OK, "control loop", {
-            "tick_p50_s": f"{np.percentile(ticks, 50):.6f}", "tick_p99_s": f"{np.percentile(ticks, 99):.6f}"}))
+        loop = self.loop_timing.report()
+        statuses.append(_diagnostic("r1_wbc/loop", DiagnosticStatus.OK,
+                                    f"control loop at {loop.rate_hz:.1f} Hz of {self.config.control_rate_hz:g}",
+                                    {key: f"{value:.6f}" if isinstance(value, float) else str(value)
+                                     for key, value in loop.as_dict().items()}))
         statuses.append(_diagnostic("r1_wbc/commands", DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK,
                                     self.rejected[-1] if self.rejected else "no rejected command",
                                     {f"rejected_{i}": r for i, r in enumerate(self.rejected)}))
