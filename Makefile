@@ -44,7 +44,7 @@ test: setup browser
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/pytest $(PYTEST_ARGS)
 
 demo: setup
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/r1-wbc check
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/r1-wbc demo
 
 clean:
 	rm -rf $(VENV) build

@@ -8,6 +8,9 @@ kinematics within the steering limits (:mod:`r1_wbc.swerve`) → ``control_chass
   and the wheels keep their angles.
 - **Brake**: while braking is requested and the base is at rest, the modules turn radially (each wheel pointing
   at the base's centre), a pattern in which no rigid motion can roll the wheels.
+- **Safe stop** (:meth:`stop`, from the safety supervisor): the ramp goes to zero at the configured maximum
+  deceleration (a lower limit set on ``chassis_acc_limit`` no longer applies) and twists are refused with the
+  reason until :meth:`release`.
 - **Remote control**: while ``/controller`` reports mode 2 the remote drives the chassis and :meth:`step`
   returns no command; on return to mode 5 the base resumes from zero speed.
 
@@ -75,6 +78,7 @@ class ChassisController:
         self.brake = False
         self.remote = False
         self.timed_out = True
+        self.locked: str | None = None  # why twists are refused (a safe stop), or None
         self.odometry = Odometry()
         self.warnings: list[str] = []
         # The locking pattern: every wheel radial (pointing at the base origin), folded into the steering range.
@@ -87,6 +91,8 @@ class ChassisController:
         Raises :class:`CommandError` for non-finite or absurd values (nothing changes); clamps values beyond
         the configured limits, with a warning in :attr:`warnings`."""
         request = np.array([vx, vy, omega], dtype=float)
+        if self.locked is not None:
+            raise CommandError(f"base twist refused: {self.locked}")
         if not np.all(np.isfinite(request)):
             raise CommandError(f"base twist {request.tolist()} has non-finite values")
         if abs(vx) > ABSURD_LINEAR or abs(vy) > ABSURD_LINEAR or abs(omega) > ABSURD_ANGULAR:
@@ -105,9 +111,21 @@ class ChassisController:
     def set_acceleration_limits(self, ax: float, ay: float, ayaw: float) -> None:
         """Acceleration limits of the ramp (m/s², m/s², rad/s²): finite and positive, at most the configured."""
         request = np.array([ax, ay, ayaw], dtype=float)
+        if self.locked is not None:
+            raise CommandError(f"chassis acceleration limits refused: {self.locked}")
         if not (np.all(np.isfinite(request)) and np.all(request > 0.0)):
             raise CommandError(f"chassis acceleration limits {request.tolist()} must be finite and > 0")
         self.ramp.set_max_acceleration(np.minimum(request, self.max_acceleration))
+
+    def stop(self, reason: str) -> None:
+        """Safe stop: ramp to zero at the configured maximum deceleration; refuse twists, saying ``reason``."""
+        self.locked = reason
+        self.target = np.zeros(3)
+        self.ramp.set_max_acceleration(self.max_acceleration)
+
+    def release(self) -> None:
+        """End a safe stop: twists are accepted again (the base is at rest or still ramping to it)."""
+        self.locked = None
 
     def set_brake(self, enabled: bool) -> None:
         self.brake = bool(enabled)

@@ -12,6 +12,7 @@ from pathlib import Path
 from r1_wbc.config import DEFAULT_CONFIG, DRIVER_TOPICS, ConfigError, load_config
 from r1_wbc.model import DEFAULT_URDF, ModelError, RobotModel
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
+from r1_wbc.tasks import DEMO_TASK
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -73,8 +74,9 @@ def _print_graph(wait_s: float) -> None:
         rclpy.shutdown()
 
 
-def _spin(node_factory) -> int:
-    """Create a node with ``node_factory()``, spin it until SIGINT or SIGTERM, then stop it cleanly.
+def _spin(node_factory, duration: float | None = None) -> int:
+    """Create a node with ``node_factory()``, spin it until SIGINT or SIGTERM (or for ``duration`` seconds), then
+    stop it cleanly.
 
     rclpy's own signal handlers are off: they would invalidate the context under a running callback.
     """
@@ -93,7 +95,8 @@ def _spin(node_factory) -> int:
         node = node_factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop:
+        end = time.monotonic() + duration if duration is not None else float("inf")
+        while not stop and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
         node.get_logger().info("shutting down")
     finally:
@@ -140,6 +143,46 @@ def _run(args: argparse.Namespace) -> int:
     return _spin(make)
 
 
+def _record(args: argparse.Namespace) -> int:
+    """Record every topic on the graph (or ``--topics``) to an MCAP file until Ctrl-C or ``--duration``."""
+    from r1_wbc.ros.recorder import RecorderNode
+
+    path = args.output if args.output.suffix == ".mcap" else args.output / "recording.mcap"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _spin(lambda: RecorderNode(path, args.topics), duration=args.duration)
+
+
+def _session_options(args: argparse.Namespace, **extra):
+    from r1_wbc.ros.task_session import SessionOptions
+
+    return SessionOptions(runs_dir=args.runs_dir, config_path=args.config, urdf_path=args.urdf,
+                          record=not args.no_record, ready_timeout=args.ready_timeout, **extra)
+
+
+def _task(args: argparse.Namespace) -> int:
+    """Run a task file against the controller on the ROS graph (the simulated R1 or a robot)."""
+    from r1_wbc.ros.task_session import run_task
+    from r1_wbc.tasks import load_task
+
+    model, config = _load(args)
+    task = load_task(args.file, config, model)
+    return run_task(task, model, config, _session_options(args))
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """Start the simulated R1 and the controller, run the demo task, stop everything, print the summary."""
+    from r1_wbc.ros.task_session import run_task
+    from r1_wbc.tasks import load_task
+
+    model, config = _load(args)
+    task = load_task(args.task, config, model)
+    ui_args = ["--port", str(args.ui_port)] if args.ui else []
+    if args.ui:
+        print(f"operator page (while the demo runs): http://127.0.0.1:{args.ui_port}", flush=True)
+    return run_task(task, model, config, _session_options(args, start_stack=True, sim_config_path=args.sim_config,
+                                                         ui_args=ui_args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="r1-wbc", description="Whole-body control for the Galaxea R1.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -165,6 +208,32 @@ def build_parser() -> argparse.ArgumentParser:
     ui_parser = sub.add_parser("ui", help="serve the operator web page: the robot live, draggable hands, controls")
     ui.add_arguments(ui_parser)
     ui_parser.set_defaults(func=ui.run)
+
+    task = sub.add_parser("task", help="run a task file against the controller on the ROS graph (sim or robot)")
+    task.add_argument("file", type=Path, help="task file (YAML, see tasks/ and the README)")
+    demo = sub.add_parser("demo", help="start the simulated R1 and the controller, run the demo task, summarise")
+    demo.add_argument("--task", type=Path, default=DEMO_TASK, help="task file to run (default: %(default)s)")
+    demo.add_argument("--sim-config", type=Path, default=DEFAULT_SIM_CONFIG,
+                      help="simulator config (default: %(default)s)")
+    demo.add_argument("--ui", action="store_true", help="also serve the operator web UI (r1-wbc ui)")
+    demo.add_argument("--ui-port", type=int, default=8080, help="port of the web UI with --ui (default 8080)")
+    for command, func in ((task, _task), (demo, _demo)):
+        command.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="robot URDF (default: %(default)s)")
+        command.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                             help="config file (default: %(default)s)")
+        command.add_argument("--runs-dir", type=Path, default=Path("runs"),
+                             help="where run folders are written (default: ./runs)")
+        command.add_argument("--no-record", action="store_true", help="no recording, figure or topic census")
+        command.add_argument("--ready-timeout", type=float, default=60.0,
+                             help="seconds to wait for the controller to be ready (default 60)")
+        command.set_defaults(func=func)
+
+    record = sub.add_parser("record", help="record every topic on the ROS graph to MCAP (Ctrl-C stops it)")
+    record.add_argument("--output", type=Path, default=Path("runs") / time.strftime("%Y%m%d-%H%M%S-record"),
+                        help="an .mcap file, or a folder for recording.mcap (default: runs/<date-time>-record)")
+    record.add_argument("--topics", nargs="+", metavar="TOPIC", help="record only these topics")
+    record.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    record.set_defaults(func=_record)
     return parser
 
 

@@ -154,7 +154,36 @@ USER_TOPICS: dict[str, str] = {
     "chassis_acc_limit": "/motion_target/chassis_acc_limit",
     "brake_mode": "/motion_target/brake_mode",
     "odom": "/odom",
+    "estop": "/r1_wbc/emergency_stop",
 }
+
+
+class SafetyConfig(_Strict):
+    """The safety supervisor's watchdogs and safe states (:mod:`r1_wbc.safety`). Times in s.
+
+    ``feedback_timeout``: a group without fresh feedback for this long holds its last commanded pose; a message
+    counts as fresh when it arrives within ``feedback_max_latency`` of its driver stamp (same clock);
+    ``feedback_lost_timeout``: past this the whole stack enters a damped hold (kp × ``damped_kp_scale``, kd and
+    gravity kept); ``gain_ramp_time``: time for kp to go between full and damped; ``stream_timeout``: a stream of
+    targets (two or more within this interval) that stops for this long brakes to a stop;
+    ``foreign_command_quiet``: after another node's last command on one of our motor topics, how long it must stay
+    silent before we command that group again (from its measured pose).
+    """
+
+    feedback_timeout: bounded(gt=0.0, le=1.0) = 0.05
+    feedback_max_latency: bounded(gt=0.0, le=10.0) = 0.3
+    feedback_lost_timeout: bounded(gt=0.0, le=10.0) = 0.5
+    damped_kp_scale: bounded(ge=0.0, le=1.0) = 0.1
+    gain_ramp_time: bounded(gt=0.0, le=5.0) = 0.5
+    stream_timeout: bounded(gt=0.0, le=10.0) = 0.5
+    foreign_command_quiet: bounded(gt=0.0, le=10.0) = 1.0
+
+    @model_validator(mode="after")
+    def _lost_after_stale(self) -> "SafetyConfig":
+        if self.feedback_lost_timeout <= self.feedback_timeout:
+            raise ValueError(f"feedback_lost_timeout = {self.feedback_lost_timeout} s must exceed feedback_timeout = "
+                             f"{self.feedback_timeout} s")
+        return self
 
 
 class IKConfig(_Strict):
@@ -229,6 +258,7 @@ class R1Config(_Strict):
     ik: IKConfig = Field(default_factory=IKConfig)
     cartesian: CartesianConfig = Field(default_factory=CartesianConfig)
     gripper: GripperConfig = Field(default_factory=GripperConfig)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
     payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
         default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})
     ready_pose: dict[Literal["torso", "left_arm", "right_arm"], list[FiniteFloat]]
@@ -315,7 +345,9 @@ def validate(schema: type[SchemaT], data: Any, source: str) -> SchemaT:
         lines = []
         for error in exc.errors():
             value = f" (got {error['input']!r})" if error["type"] != "missing" else ""
-            lines.append(f"{source}: {_format_location(error['loc'])}: {error['msg']}{value}")
+            where = _format_location(error["loc"])
+            message = error["msg"].removeprefix("Value error, ")
+            lines.append(f"{source}: {where + ': ' if where else ''}{message}{value}")
         raise ConfigError("\n".join(lines)) from None
 
 

@@ -13,6 +13,11 @@ Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: 
 ``t_ff = M(q)·a_c + C(q, v_c)·v_c + g(q)`` at the measured ``q`` (just g(q) at rest), clamped to the torque
 limits with every clamp reported. Transitions start from the current commanded state, so ``p_des``, ``v_des`` and
 ``t_ff`` stay continuous; hold entered from free-drive captures the measured pose, which free-drive was sending.
+
+Safe states (driven by :class:`r1_wbc.safety.Supervisor`): :meth:`freeze` pauses a group at its commanded ``p_des``
+(``v_des`` = 0) and :meth:`unfreeze` resumes its motion, re-planned from rest there; :meth:`safe_hold` stops a group
+where it is commanded; :meth:`brake` ends its motion along a jerk-limited stop; :meth:`rehold` moves ``p_des`` from
+where it is held to the measured pose (after a damped hold); :attr:`locked` refuses new targets with a reason.
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+import pinocchio as pin
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
 from r1_wbc.commands import CommandError, JointTarget, PoseTarget
 from r1_wbc.config import R1Config
@@ -28,13 +35,37 @@ from r1_wbc.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.ik import IKStatus, WholeBodyIK
 from r1_wbc.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.state import MotorCommand, RobotState
-from r1_wbc.trajectory import JointMotion, PoseSmoother
+from r1_wbc.trajectory import JointMotion, PoseSmoother, TrajectoryError
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TICKS ticks (what remains is slow posture drift in the null space, not worth the motion).
 SETTLED_POSITION = 5e-4   # m
 SETTLED_ORIENTATION = 2e-3  # rad
 SETTLED_TICKS = 50
+
+
+def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
+                   max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
+    """Where the time-optimal jerk-limited stop from ``(position, velocity, acceleration)`` comes to rest, per DoF.
+
+    The stop is Ruckig's velocity interface to a target velocity of 0 under ``max_acceleration`` and ``max_jerk``
+    (units of the DoF: m or rad, per s, s², s³); the returned position is the end of that trajectory."""
+    dofs = len(position)
+    inp = InputParameter(dofs)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position = np.asarray(position, dtype=float).tolist()
+    inp.current_velocity = np.asarray(velocity, dtype=float).tolist()
+    inp.current_acceleration = np.asarray(acceleration, dtype=float).tolist()
+    inp.target_velocity = [0.0] * dofs
+    inp.target_acceleration = [0.0] * dofs
+    inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
+    inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+    inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+    trajectory = Trajectory(dofs)
+    if Ruckig(dofs).calculate(inp, trajectory) not in (Result.Working, Result.Finished):
+        return np.asarray(position, dtype=float).copy()  # no valid stop: stay where it is
+    end, _velocity, _acceleration = trajectory.at_time(trajectory.duration)
+    return np.array(end, dtype=float)
 
 
 class Mode(str, Enum):
@@ -96,6 +127,9 @@ class WholeBodyController:
         self.ik_error = ""
         self.stroke_mm: dict[str, float] = {}
         self.stroke_target_mm: dict[str, float] = {}
+        # Groups (motor groups and grippers) refusing new targets, with the reason (set by the safety supervisor).
+        self.locked: dict[str, str] = {}
+        self.frozen: set[str] = set()
         self.started = False
 
     # --- modes ------------------------------------------------------------------------------------------
@@ -114,10 +148,95 @@ class WholeBodyController:
         self.a_c[group][:] = 0.0
         self.modes[group] = Mode.HOLD
 
+    def _check_unlocked(self, group: str, what: str) -> None:
+        if group in self.locked:
+            raise CommandError(f"{what} refused: {self.locked[group]}")
+
+    def freeze(self, group: str) -> None:
+        """Pause ``group`` at its commanded ``p_des``, ``v_des`` = 0; its mode and target stay for :meth:`unfreeze`."""
+        self.frozen.add(group)
+        self.v_c[group][:] = 0.0
+        self.a_c[group][:] = 0.0
+
+    def unfreeze(self, group: str) -> None:
+        """Resume a frozen ``group``: a joint move is re-planned from rest at ``p_des`` to its target, a hand's
+        smoothed target restarts from rest at the hand's commanded pose (``p_des`` and ``v_des`` continuous)."""
+        if group not in self.frozen:
+            return
+        self.frozen.discard(group)
+        if self.modes[group] == Mode.JOINT_MOVE:
+            self._replan(group, np.array(self.motions[group].inp.target_position))
+        elif self.modes[group] == Mode.IK:
+            self.ik.set_external(group, None)
+            if group in ARMS and self.hand_targets[group] is not None:
+                self.smoothers[group].reset(self.ik.hand_pose(group))
+                self._retarget(group, self.hand_targets[group].pose)
+
+    def _replan(self, group: str, target: np.ndarray) -> None:
+        """Joint move of ``group`` from its commanded state to ``target``; if Ruckig cannot plan it, hold."""
+        try:
+            self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], target)
+            self.modes[group] = Mode.JOINT_MOVE
+        except TrajectoryError:
+            self.safe_hold(group)
+
+    def _retarget(self, arm: str, pose: np.ndarray) -> None:
+        """New smoothed target for ``arm``'s hand; if Ruckig cannot plan it, hold the arm."""
+        try:
+            self.smoothers[arm].set_target(pose)
+        except TrajectoryError:
+            self.safe_hold(arm)
+
+    def safe_hold(self, group: str) -> None:
+        """Stop ``group`` where it is commanded: its motion, hand target or free-drive ends, ``p_des`` stays."""
+        self.frozen.discard(group)
+        if group in ARMS:
+            self.hand_targets[group] = None
+        self._hold(group, self.q_c[group])
+
+    def hold_measured(self, group: str, state: RobotState) -> None:
+        """Hold ``group`` at its measured pose (clipped into the joint limits), as at start."""
+        limits = self.config.group(group)
+        self._hold(group, np.clip(state.position(group), limits.position_lower, limits.position_upper))
+
+    def rehold(self, group: str, state: RobotState) -> None:
+        """Move the held ``p_des`` to the measured pose along a jerk-limited move (after a damped hold, where the
+        group may have sagged): nothing pulls the arm back, and ``p_des`` stays continuous."""
+        limits = self.config.group(group)
+        target = np.clip(state.position(group), limits.position_lower, limits.position_upper)
+        self.safe_hold(group)
+        self._replan(group, target)
+
+    def brake(self, group: str) -> None:
+        """End ``group``'s motion along the time-optimal jerk-limited stop from its commanded state.
+
+        A joint move is re-planned to the point where the stop comes to rest (clipped into the joint limits); a
+        hand under the IK gets, as its new target, the pose where its smoothed target comes to rest."""
+        if self.modes[group] == Mode.JOINT_MOVE:
+            limits = self.config.group(group)
+            stop = stopping_point(self.q_c[group], self.v_c[group], self.a_c[group], self.accel_limit[group],
+                                  np.asarray(self.motions[group].inp.max_jerk))
+            self._replan(group, np.clip(stop, limits.position_lower, limits.position_upper))
+        elif group in ARMS and self.modes[group] == Mode.IK and self.hand_targets[group] is not None:
+            smoother = self.smoothers[group]
+            inp = smoother.motion.inp
+            stop = stopping_point(smoother.state, smoother.velocity, smoother.acceleration,
+                                  np.asarray(inp.max_acceleration), np.asarray(inp.max_jerk))
+            pose = np.eye(4)
+            pose[:3, :3] = smoother.reference @ pin.exp3(stop[3:])
+            pose[:3, 3] = stop[:3]
+            self.hand_targets[group] = PoseTarget(group, pose, self.hand_targets[group].position_only)
+            self._retarget(group, pose)
+
+    def hold_stroke(self, gripper: str) -> None:
+        """Stop ``gripper`` at its current commanded stroke."""
+        self.stroke_target_mm[gripper] = self.stroke_mm[gripper]
+
     def set_free_drive(self, arm: str, enabled: bool, state: RobotState) -> str:
         """Free-drive ``arm`` (True) or hold it where it is (False); returns a sentence for the log."""
         if arm not in ARMS:
             raise CommandError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
+        self._check_unlocked(arm, f"{arm} free-drive")
         previous = self.modes[arm]
         self.hand_targets[arm] = None
         if enabled:
@@ -130,6 +249,7 @@ class WholeBodyController:
         """Open or close ``gripper`` to ``stroke_mm`` (clipped to the configured range) at the configured rate."""
         if gripper not in self.stroke_target_mm:
             raise CommandError(f"unknown gripper {gripper!r}; grippers: {', '.join(self.stroke_target_mm)}")
+        self._check_unlocked(gripper, f"{gripper} stroke")
         limits = self.config.gripper
         self.stroke_target_mm[gripper] = float(np.clip(stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
 
@@ -140,30 +260,41 @@ class WholeBodyController:
     def set_joint_target(self, target: JointTarget) -> float:
         """Move a group to a joint target along a jerk-limited trajectory; returns its duration (s)."""
         group = target.group
+        self._check_unlocked(group, f"{group} joint target")
         if self.modes[group] == Mode.FREE_DRIVE:
             raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
         if group in ARMS:
             self.hand_targets[group] = None
-        duration = self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], target.positions,
-                                             target.velocity_cap)
+        try:
+            duration = self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group],
+                                                 target.positions, target.velocity_cap)
+        except TrajectoryError as exc:
+            self.safe_hold(group)
+            raise CommandError(f"{group} joint target: {exc}; holding") from None
         self.modes[group] = Mode.JOINT_MOVE
         return duration
 
     def set_hand_target(self, target: PoseTarget) -> None:
         """Approach a hand pose (base_link) along a jerk-limited path, solved by the whole-body IK each tick."""
         arm = target.arm
+        self._check_unlocked(arm, f"{arm} pose target")
         if self.modes[arm] == Mode.FREE_DRIVE:
             raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
         if not any(mode == Mode.IK for mode in self.modes.values()):
             self.ik.reset(self.q_c)
         for group in MOTOR_GROUPS:
-            if self.modes[group] != Mode.IK and (self.modes[group] == Mode.HOLD or group == arm):
+            if self.modes[group] != Mode.IK and group not in self.locked and (self.modes[group] == Mode.HOLD
+                                                                              or group == arm):
                 self.modes[group] = Mode.IK
                 self.ik.set_external(group, None)
                 if group in ARMS:  # a hand joining the IK starts smoothing from where it is
                     self.smoothers[group].reset(self.ik.hand_pose(group))
         self.hand_targets[arm] = target
-        self.smoothers[arm].set_target(target.pose)
+        try:
+            self.smoothers[arm].set_target(target.pose)
+        except TrajectoryError as exc:
+            self.safe_hold(arm)
+            raise CommandError(f"{arm} pose target: {exc}; holding") from None
         self._settled_ticks = 0
 
     # --- the tick ---------------------------------------------------------------------------------------
@@ -174,6 +305,8 @@ class WholeBodyController:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
         for group in MOTOR_GROUPS:
             mode = self.modes[group]
+            if group in self.frozen:
+                continue
             if mode == Mode.FREE_DRIVE:
                 self.q_c[group] = state.position(group).copy()
                 self.v_c[group][:] = 0.0
@@ -193,12 +326,12 @@ class WholeBodyController:
 
     def _step_ik(self) -> None:
         for group in MOTOR_GROUPS:
-            if self.modes[group] != Mode.IK:
+            if self.modes[group] != Mode.IK or group in self.frozen:
                 self.ik.set_external(group, self.q_c[group])
         hands_done = True
         for arm in ARMS:
             target = self.hand_targets[arm]
-            if target is None or self.modes[arm] != Mode.IK:
+            if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
                 continue
             hands_done &= self.smoothers[arm].step()
             self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
@@ -225,14 +358,14 @@ class WholeBodyController:
                 self.hand_targets[arm] = None
             return
         for group in MOTOR_GROUPS:
-            if self.modes[group] != Mode.IK:
+            if self.modes[group] != Mode.IK or group in self.frozen:
                 continue
             velocity = (solved[group] - self.q_c[group]) / self.dt
             acceleration = np.clip((velocity - self.v_c[group]) / self.dt, -self.accel_limit[group],
                                    self.accel_limit[group])
             self.q_c[group], self.v_c[group], self.a_c[group] = solved[group], velocity, acceleration
         for arm in ARMS:
-            if self.modes[arm] == Mode.IK:
+            if self.modes[arm] == Mode.IK and arm not in self.frozen:
                 position_error, orientation_error = self.ik.hand_error(arm)
                 hands_done &= position_error < SETTLED_POSITION and orientation_error < SETTLED_ORIENTATION
         self._settled_ticks = self._settled_ticks + 1 if hands_done else 0

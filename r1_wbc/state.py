@@ -91,14 +91,24 @@ class RobotState:
         self.q = robot.neutral()
         self.v = np.zeros(robot.nv)
 
-    def update_joints(self, group: str, feedback: JointFeedback) -> None:
+    def update_joints(self, group: str, feedback: JointFeedback) -> bool:
+        """Keep ``feedback`` as the group's latest, unless it is older (by stamp) than the one held; returns
+        whether it was kept (a delayed message arriving after a newer one must not move the state back)."""
+        held = self.joints.get(group)
+        if held is not None and feedback.stamp < held.stamp:
+            return False
         self.joints[group] = feedback
+        return True
 
     def update_stroke(self, gripper: str, stroke_mm: float) -> None:
         self.stroke_mm[gripper] = stroke_mm
 
-    def update_chassis(self, feedback: ChassisFeedback) -> None:
+    def update_chassis(self, feedback: ChassisFeedback) -> bool:
+        """As :meth:`update_joints`, for the chassis modules."""
+        if self.chassis is not None and feedback.stamp < self.chassis.stamp:
+            return False
         self.chassis = feedback
+        return True
 
     def missing(self) -> list[str]:
         """Groups from which no feedback has arrived yet."""

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError, Trajectory
 
 
 class TrajectoryError(RuntimeError):
@@ -27,6 +27,9 @@ class MotionSample:
     velocity: np.ndarray
     acceleration: np.ndarray
     finished: bool
+
+
+SNAP = 1e-9  # m, rad (and per second, per second²): below this a DoF counts as at its target and at rest
 
 
 class _RuckigPositionMotion:
@@ -47,16 +50,26 @@ class _RuckigPositionMotion:
 
     def plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
              max_velocity: np.ndarray | None = None) -> float:
-        """Plan from the given state to ``target`` at rest; returns the motion's duration (s)."""
-        self.inp.current_position = np.asarray(position, dtype=float).tolist()
+        """Plan from the given state to ``target`` at rest; returns the motion's duration (s).
+
+        A DoF at rest within ``SNAP`` of its target is planned as already there: Ruckig's step 2 can fail on
+        differences of 1e-13 (a client re-sending the pose it is resting at)."""
+        position = np.asarray(position, dtype=float)
+        target = np.asarray(target, dtype=float).copy()
+        at_rest = (np.abs(velocity) < SNAP) & (np.abs(acceleration) < SNAP) & (np.abs(target - position) < SNAP)
+        target[at_rest] = position[at_rest]
+        self.inp.current_position = position.tolist()
         self.inp.current_velocity = np.asarray(velocity, dtype=float).tolist()
         self.inp.current_acceleration = np.asarray(acceleration, dtype=float).tolist()
-        self.inp.target_position = np.asarray(target, dtype=float).tolist()
+        self.inp.target_position = target.tolist()
         self.inp.target_velocity = [0.0] * self.dofs
         self.inp.target_acceleration = [0.0] * self.dofs
         limit = self.max_velocity if max_velocity is None else np.minimum(self.max_velocity, max_velocity)
         self.inp.max_velocity = limit.tolist()
-        result = self.otg.calculate(self.inp, self.trajectory)
+        try:
+            result = self.otg.calculate(self.inp, self.trajectory)
+        except RuckigError as exc:
+            raise TrajectoryError(f"Ruckig failed to plan the motion: {exc}") from None
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
         self.finished = False

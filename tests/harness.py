@@ -22,16 +22,22 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3
 from hdas_msg.msg import FeedbackStatus, MotorControl
-from r1_wbc_msgs.srv import ApplyWrench
+from r1_wbc_msgs.srv import ApplyWrench, InjectError, SetFeedback
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from r1_wbc.config import DEFAULT_CONFIG, merge
 from r1_wbc.model import GRIPPER_FRAMES, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
+# The simulated driver on this shared 2-core machine stalls at times (its log: "simulation 930 ms behind real
+# time"; gaps of 0.25-1.5 s under load), which the feedback watchdog rightly takes for a lost driver. End-to-end tests
+# run with the watchdog's thresholds raised above such stalls (tests/test_safety.py shows the configured 50 ms and
+# 0.5 s in closed loop with the plant, where nothing stalls).
+STALL_TOLERANT = {"safety": {"feedback_timeout": 1.0, "feedback_lost_timeout": 3.0}}
 FEEDBACK = {"torso": "/hdas/feedback_torso", "left_arm": "/hdas/feedback_arm_left",
             "right_arm": "/hdas/feedback_arm_right"}
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
@@ -45,7 +51,7 @@ class Stack:
                  sim: bool = True, controller: bool = True) -> None:
         self.tmp_path = tmp_path
         self.robot = RobotModel()
-        self.config_path = self._write(DEFAULT_CONFIG, config_overrides, "r1.yaml")
+        self.config_path = self._write(DEFAULT_CONFIG, merge(STALL_TOLERANT, config_overrides or {}), "r1.yaml")
         self.sim_config_path = self._write(DEFAULT_SIM_CONFIG, sim_overrides, "sim.yaml")
         self.with_sim = sim
         self.with_controller = controller
@@ -54,6 +60,8 @@ class Stack:
         self.feedback: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.commands: dict[str, list[tuple[float, MotorControl]]] = {g: [] for g in COMMANDS}
         self.status: dict[str, FeedbackStatus] = {}
+        # (driver stamp, positions) per feedback message: the history in the robot's order, delayed messages included
+        self.stamped: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         # (receipt time, driver stamp, velocities) per feedback message
         self.velocity: dict[str, list[tuple[float, float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.diagnostics: dict[str, dict[str, str]] = {}
@@ -68,7 +76,7 @@ class Stack:
     # --- processes --------------------------------------------------------------------------------------
 
     def start_process(self, name: str, *args: str) -> subprocess.Popen:
-        log = open(self.tmp_path / f"{name}.log", "w")
+        log = open(self.tmp_path / f"{name}.log", "a")  # a restarted process's log follows its predecessor's
         process = subprocess.Popen([sys.executable, "-m", "r1_wbc.cli", *args], stdout=log, stderr=subprocess.STDOUT,
                                    env=dict(os.environ))
         self.processes[name] = process
@@ -83,6 +91,12 @@ class Stack:
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
+
+    def kill_process(self, name: str) -> None:
+        """Kill a process without warning (SIGKILL): no shutdown code of it runs."""
+        process = self.processes.pop(name)
+        process.kill()
+        process.wait()
 
     def log(self, name: str) -> str:
         return (self.tmp_path / f"{name}.log").read_text()
@@ -130,6 +144,7 @@ class Stack:
         with self.lock:
             now = time.monotonic()
             self.feedback[group].append((now, np.asarray(msg.position, float)))
+            self.stamped[group].append((codec.stamp_to_seconds(msg.header.stamp), np.asarray(msg.position, float)))
             self.velocity[group].append((now, codec.stamp_to_seconds(msg.header.stamp),
                                          np.asarray(msg.velocity, float)))
 
@@ -205,6 +220,44 @@ class Stack:
                                       duration=duration)
         response = self.call(ApplyWrench, "/sim/apply_wrench", request)
         assert response.success, response.message
+
+
+    # --- the simulated R1's test API and the controller's safety services -----------------------------------
+
+    def set_feedback(self, topic: str, enabled: bool = True, delay: float = 0.0) -> None:
+        response = self.call(SetFeedback, "/sim/set_feedback", SetFeedback.Request(topic=topic, enabled=enabled,
+                                                                                    delay=delay))
+        assert response.success, response.message
+
+    def inject_error(self, group: str, joint: str, code: int) -> None:
+        response = self.call(InjectError, "/sim/inject_error", InjectError.Request(group=group, joint=joint,
+                                                                                    error_code=code))
+        assert response.success, response.message
+
+    def trigger(self, name: str) -> Trigger.Response:
+        return self.call(Trigger, name, Trigger.Request())
+
+    def safety(self) -> dict[str, str]:
+        """The latest ``r1_wbc/safety`` status values (and its ``message``)."""
+        with self.lock:
+            return dict(self.diagnostics.get("r1_wbc/safety", {}))
+
+    def hand_heights(self, arm: str, since_stamp: float) -> np.ndarray:
+        """Heights (m, base_link) of the arm's gripper link over the fed-back history stamped after ``since_stamp``,
+        in stamp order (delayed messages included), each with the torso sample nearest in stamp."""
+        with self.lock:
+            arm_history = sorted(self.stamped[arm])
+            torso = sorted(self.stamped["torso"])
+        torso_stamps = np.array([t for t, _p in torso])
+        other = "right_arm" if arm == "left_arm" else "left_arm"
+        heights = []
+        for stamp, position in arm_history:
+            if stamp <= since_stamp:
+                continue
+            nearest = torso[int(np.argmin(np.abs(torso_stamps - stamp)))][1]
+            q = self.robot.configuration({"torso": nearest, arm: position[:6], other: self.positions(other)})
+            heights.append(self.robot.frame_pose(q, GRIPPER_FRAMES[arm]).translation[2])
+        return np.array(heights)
 
 
 def assert_commands_within_limits(stack: Stack, config) -> None:

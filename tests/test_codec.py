@@ -97,3 +97,13 @@ def test_non_finite_values_are_refused():
         codec.decode_stroke(Float32(data=math.nan))
     with pytest.raises(codec.CodecError, match=r"150.0 mm is outside"):
         codec.encode_stroke(150.0)
+
+
+def test_the_header_stamp_is_read_from_serialized_bytes():
+    from rclpy.serialization import serialize_message
+
+    command = MotorCommand(np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6))
+    msg = codec.encode_motor_command(command, 1234.5678, name="left_arm")
+    assert codec.raw_header_stamp(serialize_message(msg)) == (msg.header.stamp.sec, msg.header.stamp.nanosec)
+    with pytest.raises(codec.CodecError, match="not a CDR message"):
+        codec.raw_header_stamp(b"\x07\x01\x00\x00")

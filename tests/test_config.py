@@ -25,6 +25,7 @@ def test_default_config_loads(model):
     assert config.left_arm.position_upper[1] == pytest.approx(3.1416)
     assert config.left_arm.position_upper[5] == pytest.approx(1.8326)
     assert config.topics.name("control_arm_left") == "/motion_control/control_arm_left"
+    assert config.safety.feedback_timeout == 0.05 and config.safety.damped_kp_scale == 0.1
 
 
 def test_topic_prefix_applies_to_every_name(model):
@@ -54,6 +55,9 @@ def _write(tmp_path, overrides):
     ({"chassis": {"max_linear_speed": 2.0}}, "chassis.max_linear_speed", "less than or equal to 1.5"),
     ({"ready_pose": {"left_arm": [1.56, 3.3, -2.54, 0, 0, 0]}}, "ready_pose.left_arm[1]",
      "allowed range [0.0, 3.1416]"),
+    ({"safety": {"feedback_timeout": 0.0}}, "safety.feedback_timeout", "greater than 0"),
+    ({"safety": {"damped_kp_scale": 1.5}}, "safety.damped_kp_scale", "less than or equal to 1"),
+    ({"safety": {"feedback_lost_timeout": 0.04}}, "safety", "must exceed feedback_timeout = 0.05 s"),
     ({"typo_key": 1}, "typo_key", "Extra inputs are not permitted"),
     ({"topics": {"names": {"control_thing": "/x"}}}, "topics", "unknown topic keys ['control_thing']"),
 ])

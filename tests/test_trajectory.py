@@ -101,3 +101,21 @@ def test_streamed_targets_keep_velocity_and_acceleration_continuous():
     assert np.abs(np.diff(linear, axis=0)).max() / DT <= 1.0 * 1.01
     assert np.linalg.norm(np.diff(angular, axis=0), axis=1).max() / DT <= 3.0 * np.sqrt(3) * 1.05
     assert np.abs(np.diff(np.array(positions), axis=0)).max() / DT <= 0.5 + 1e-6
+
+
+def test_a_target_resent_at_the_resting_pose_is_already_reached():
+    """A client re-sending the pose the smoother rests at (within 1e-13) gets no motion and no planning error."""
+    smoother = PoseSmoother(0.005, (0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
+    pose = np.eye(4)
+    pose[:3, :3] = pin.exp3(np.array([0.3, -1.2, 0.5]))
+    pose[:3, 3] = [0.1, 0.2, 0.3]
+    smoother.reset(pose)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        again = pose.copy()
+        again[:3, :3] = pose[:3, :3] @ pin.exp3(rng.normal(size=3) * 1e-13)
+        again[:3, 3] += rng.normal(size=3) * 1e-13
+        smoother.set_target(again)
+        assert smoother.step()
+    assert np.allclose(smoother.pose(), pose, atol=1e-12)
+    assert not np.any(smoother.velocity)

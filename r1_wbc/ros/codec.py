@@ -34,6 +34,16 @@ class CodecError(ValueError):
     """A message does not have the driver's layout, or holds a non-finite value."""
 
 
+def raw_header_stamp(data: bytes) -> tuple[int, int]:
+    """``(sec, nanosec)`` of the ``std_msgs/Header`` that opens a serialized (CDR) message, without deserializing it:
+    after the 4-byte encapsulation header (``00 01``: little-endian, ``00 00``: big-endian) come int32 sec and
+    uint32 nanosec."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise CodecError(f"not a CDR message with a header: {bytes(data[:4]).hex()}")
+    order = "little" if data[1] == 1 else "big"
+    return int.from_bytes(data[4:8], order, signed=True), int.from_bytes(data[8:12], order)
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 

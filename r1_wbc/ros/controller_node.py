@@ -14,27 +14,35 @@ chassis) → ``/motion_control/control_chassis``; odometry on ``/odom``.
 Rejected commands are logged with their reason, reported in the status, and change nothing.
 
 Services (std_srvs/SetBool): ``/r1_wbc/free_drive_left`` and ``/r1_wbc/free_drive_right`` (true: free-drive,
-false: hold where the arm is). Parameters ``payload_{left,right}_mass`` (kg) and ``payload_{left,right}_com``
-(m, gripper frame) change the hand payloads while running.
+false: hold where the arm is).
+
+Safety (:mod:`r1_wbc.safety`): every command passes the supervisor before it is encoded. Its inputs here: the
+driver's feedback times, ``/hdas/feedback_status_*`` error codes, commands on our own motor topics that we did not
+publish (another controller), the emergency stop (topic ``/r1_wbc/emergency_stop``, std_msgs/Bool: true engages;
+service ``/r1_wbc/estop``, std_srvs/Trigger) and ``/r1_wbc/reset`` (std_srvs/Trigger: releases the e-stop and the
+driver faults the driver no longer reports). Its state is in the status under ``r1_wbc/safety``.
+Parameters ``payload_{left,right}_mass`` (kg) and ``payload_{left,right}_com`` (m, gripper frame) change the hand
+payloads while running.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
-from hdas_msg.msg import ControllerSignalStamped, MotorControl
+from hdas_msg.msg import ControllerSignalStamped, FeedbackStatus, MotorControl
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 from r1_wbc.chassis import ChassisController
 from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
@@ -44,6 +52,7 @@ from r1_wbc.dynamics import Payload
 from r1_wbc.loop_timing import LoopTiming
 from r1_wbc.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
+from r1_wbc.safety import CHASSIS, SafeState, Supervisor
 from r1_wbc.state import RobotState
 
 ARM_TOPICS = {"left_arm": ("feedback_arm_left", "control_arm_left"),
@@ -52,6 +61,13 @@ GRIPPER_TOPICS = {"left_gripper": ("feedback_gripper_left", "position_control_gr
                   "right_gripper": ("feedback_gripper_right", "position_control_gripper_right")}
 SIDES = {"left": "left_arm", "right": "right_arm"}
 STATUS_PERIOD = 0.1  # s
+# Driver status topics (feedback_status_<key>) → our groups.
+STATUS_GROUPS = {"arm_left": "left_arm", "arm_right": "right_arm", "torso": "torso", "chassis": "chassis",
+                 "gripper_left": "left_gripper", "gripper_right": "right_gripper"}
+# Our motor topics, watched for commands that another node publishes.
+MOTOR_TOPICS = {"left_arm": "control_arm_left", "right_arm": "control_arm_right", "torso": "control_torso",
+                CHASSIS: "control_chassis"}
+SENT_STAMPS = 400  # stamps of our own recent commands per topic, to tell them from another node's
 
 
 class ControllerNode(Node):
@@ -64,23 +80,32 @@ class ControllerNode(Node):
         self.state = RobotState(robot)
         self.controller = WholeBodyController(robot, config)
         self.chassis = ChassisController(config, 1.0 / config.control_rate_hz)
+        self.supervisor = Supervisor(self.controller, self.chassis, config)
+        self._sent: dict[str, tuple[deque, set]] = {group: (deque(), set()) for group in MOTOR_TOPICS}
         self.robot = robot
         self._last_wait_log = 0.0
         self._last_status = 0.0
         self._clamp_reported: set[str] = set()
         self.rejected: list[str] = []
         self.chassis_warnings: list[str] = []
+        self.violations: list[str] = []
         self._modes: dict[str, str] = {}
         self.loop_timing = LoopTiming(1.0 / config.control_rate_hz)
 
         for group, (feedback, _command) in ARM_TOPICS.items():
             self.create_subscription(JointState, self.topics.name(feedback),
-                                     lambda msg, g=group, k=feedback: self._on_arm(g, k, msg), 10)
+                                     lambda msg, info, g=group, k=feedback: self._on_arm(g, k, msg, info), 10)
         self.create_subscription(JointState, self.topics.name("feedback_torso"), self._on_torso, 10)
         for gripper, (feedback, _command) in GRIPPER_TOPICS.items():
             self.create_subscription(JointState, self.topics.name(feedback),
                                      lambda msg, g=gripper, k=feedback: self._on_gripper(g, k, msg), 10)
         self.create_subscription(JointState, self.topics.name("feedback_chassis"), self._on_chassis, 10)
+        for key, group in STATUS_GROUPS.items():
+            self.create_subscription(FeedbackStatus, self.topics.name(f"feedback_status_{key}"),
+                                     lambda msg, g=group: self._on_status(g, msg), 10)
+        for group, key in MOTOR_TOPICS.items():  # raw: only the stamp is read, no deserialization at 200 Hz
+            self.create_subscription(MotorControl, self.topics.name(key),
+                                     lambda data, g=group: self._on_motor_topic(g, data), 50, raw=True)
 
         self.motor_pubs = {group: self.create_publisher(MotorControl, self.topics.name(command), 10)
                            for group, (_feedback, command) in ARM_TOPICS.items()}
@@ -116,6 +141,9 @@ class ControllerNode(Node):
             self.declare_parameter(f"payload_{side}_mass", float(payload.mass))
             self.declare_parameter(f"payload_{side}_com", [float(c) for c in payload.com])
         self.add_on_set_parameters_callback(self._on_parameters)
+        self.create_subscription(Bool, self.topics.name("estop"), self._on_estop, 10)
+        self.create_service(Trigger, "/r1_wbc/estop", self._srv_estop)
+        self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
 
         self.timer = self.create_timer(1.0 / config.control_rate_hz, self._tick)
         self.get_logger().info(f"controller at {config.control_rate_hz:g} Hz; waiting for driver feedback")
@@ -129,27 +157,61 @@ class ControllerNode(Node):
             self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
             return None
 
-    def _on_arm(self, group: str, key: str, msg: JointState) -> None:
-        decoded = self._decode(codec.decode_arm_feedback, key, msg)
-        if decoded is not None:
-            self.state.update_joints(group, decoded[0])
+    def _receipt(self, info: dict) -> float:
+        """When DDS received a message (s, ROS time; system clock), or now when the middleware does not say."""
+        received = info.get("received_timestamp") or 0
+        return received * 1e-9 if received > 0 else self._now()
 
-    def _on_torso(self, msg: JointState) -> None:
+    def _on_arm(self, group: str, key: str, msg: JointState, info: dict) -> None:
+        decoded = self._decode(codec.decode_arm_feedback, key, msg)
+        if decoded is not None and self.state.update_joints(group, decoded[0]):
+            self.supervisor.feedback(group, self._receipt(info), decoded[0].stamp)
+
+    def _on_torso(self, msg: JointState, info: dict) -> None:
         feedback = self._decode(codec.decode_torso_feedback, "feedback_torso", msg)
-        if feedback is not None:
-            self.state.update_joints("torso", feedback)
+        if feedback is not None and self.state.update_joints("torso", feedback):
+            self.supervisor.feedback("torso", self._receipt(info), feedback.stamp)
 
     def _on_gripper(self, gripper: str, key: str, msg: JointState) -> None:
         stroke = self._decode(codec.decode_gripper_feedback, key, msg)
         if stroke is not None:
             self.state.update_stroke(gripper, stroke)
 
-    def _on_chassis(self, msg: JointState) -> None:
+    def _on_chassis(self, msg: JointState, info: dict) -> None:
         feedback = self._decode(codec.decode_chassis_feedback, "feedback_chassis", msg)
-        if feedback is not None:
-            self.state.update_chassis(feedback)
+        if feedback is not None and self.state.update_chassis(feedback):
+            self.supervisor.feedback(CHASSIS, self._receipt(info), feedback.stamp)
             self.chassis.update_odometry(feedback)
             self._publish_odometry(feedback.stamp)
+
+    def _on_status(self, group: str, msg: FeedbackStatus) -> None:
+        self.supervisor.driver_status(group, codec.decode_status(msg, group).errors)
+
+    def _on_motor_topic(self, group: str, data: bytes) -> None:
+        """A command (serialized) on one of our motor topics: ours (its stamp is one we sent) or another node's."""
+        try:
+            stamp = codec.raw_header_stamp(data)
+        except codec.CodecError as exc:
+            self.get_logger().error(f"{self.topics.name(MOTOR_TOPICS[group])}: {exc}", throttle_duration_sec=1.0)
+            return
+        if stamp not in self._sent[group][1]:
+            self.supervisor.foreign_command(group, self._now())
+
+    def _publish_command(self, group: str, msg: MotorControl) -> None:
+        stamps, lookup = self._sent[group]
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        stamps.append(key)
+        lookup.add(key)
+        if len(stamps) > SENT_STAMPS:
+            lookup.discard(stamps.popleft())
+        (self.chassis_pub if group == CHASSIS else self.motor_pubs[group]).publish(msg)
+
+    def _on_estop(self, msg: Bool) -> None:
+        if msg.data:
+            self.supervisor.engage_estop(f"{self.topics.name('estop')} true")  # logged with the safety events
+        elif self.supervisor.estop:
+            self.get_logger().info("estop false received: the emergency stop stays latched until /r1_wbc/reset",
+                                   throttle_duration_sec=2.0)
 
     def _on_controller(self, msg: ControllerSignalStamped) -> None:
         remote = msg.data.mode == codec.MODE_REMOTE
@@ -172,6 +234,9 @@ class ControllerNode(Node):
             self._reject(f"{what}: not commanding yet, waiting for driver feedback")
         return self.controller.started
 
+    def _accepted(self, group: str, kind: str) -> None:
+        self.supervisor.target_accepted(group, kind, self._now())
+
     def _on_pose_target(self, arm: str, msg: PoseStamped) -> None:
         if not self._ready(f"{arm} pose target"):
             return
@@ -183,6 +248,7 @@ class ControllerNode(Node):
             target = pose_target(self.robot, self.state.q, arm, msg.header.frame_id, np.array([p.x, p.y, p.z]),
                                  np.array([o.x, o.y, o.z, o.w]))
             self.controller.set_hand_target(target)
+            self._accepted(arm, "pose")
         except CommandError as exc:
             self._reject(str(exc))
 
@@ -194,6 +260,7 @@ class ControllerNode(Node):
                       f"{group} joint target")
             target = joint_target(self.config, group, list(msg.name), list(msg.position), list(msg.velocity))
             self.controller.set_joint_target(target)
+            self._accepted(group, "joints")
         except CommandError as exc:
             self._reject(str(exc))
 
@@ -228,9 +295,27 @@ class ControllerNode(Node):
             response.success, response.message = False, "not commanding yet: waiting for driver feedback"
             return response
         self.state.assemble()
-        response.message = self.controller.set_free_drive(arm, request.data, self.state)
+        try:
+            response.message = self.controller.set_free_drive(arm, request.data, self.state)
+        except CommandError as exc:
+            response.success, response.message = False, str(exc)
+            self._reject(str(exc))
+            return response
         response.success = True
         self.get_logger().info(response.message)
+        return response
+
+    def _srv_estop(self, _request: Trigger.Request, response: Trigger.Response):
+        response.message = self.supervisor.engage_estop("/r1_wbc/estop")
+        response.success = True
+        return response
+
+    def _srv_reset(self, _request: Trigger.Request, response: Trigger.Response):
+        response.success, response.message = self.supervisor.reset()
+        if response.success:
+            self.get_logger().info(f"reset: {response.message}")
+        else:
+            self.get_logger().warning(f"reset refused: {response.message}")
         return response
 
     def _on_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -267,21 +352,23 @@ class ControllerNode(Node):
                     self._last_wait_log = now
                     self.get_logger().info(f"waiting for feedback from: {', '.join(missing)}")
                 return
-            self.controller.start(self.state)
+            self.supervisor.start(self.state, self._now())
             self.get_logger().info("feedback from every group: holding the measured pose")
-        result = self.controller.step(self.state)
+        output = self.supervisor.step(self.state, self._now())
+        result = output.result
+        self._log_safety()
         modes = {group: mode.value for group, mode in self.controller.modes.items()}
         if modes != self._modes:
             self.get_logger().info("modes: " + ", ".join(f"{g} {m}" for g, m in modes.items()))
             self._modes = modes
         stamp = self._now()
-        for group, command in result.commands.items():
-            self.motor_pubs[group].publish(codec.encode_motor_command(command, stamp, name=group))
-        for gripper, stroke in result.strokes_mm.items():
+        for group, command in output.commands.items():
+            if command is not None:
+                self._publish_command(group, codec.encode_motor_command(command, stamp, name=group))
+        for gripper, stroke in output.strokes_mm.items():
             self.stroke_pubs[gripper].publish(codec.encode_stroke(stroke))
-        chassis = self.chassis.step(self.state.chassis, stamp)
-        if chassis is not None:
-            self.chassis_pub.publish(codec.encode_chassis_command(chassis, stamp))
+        if output.chassis is not None:
+            self._publish_command(CHASSIS, codec.encode_chassis_command(output.chassis, stamp))
         self._publish_hand_poses(stamp)
         self._report_clamps(result.clamped)
         if self.controller.ik_error:
@@ -291,6 +378,31 @@ class ControllerNode(Node):
             self._last_status = time.monotonic()
             self._publish_status(stamp)
         self.loop_timing.record(start_monotonic, time.perf_counter() - start)
+
+    def _log_safety(self) -> None:
+        supervisor = self.supervisor
+        for event in supervisor.events:
+            self.get_logger().warning(f"safety: {event}")
+        supervisor.events.clear()
+        for report in supervisor.guard.reports:
+            self.get_logger().warning(f"safety: corrected an outgoing command: {report}")
+        self.violations = (self.violations + supervisor.guard.reports)[-5:]
+        supervisor.guard.reports.clear()
+
+    def _safety_status(self, stamp: float) -> DiagnosticStatus:
+        supervisor = self.supervisor
+        values = supervisor.report(stamp)
+        values.update({f"violation_{i}": v for i, v in enumerate(self.violations)})
+        unsafe = {g: s.state.value for g, s in supervisor.groups.items() if s.state != SafeState.OK}
+        if supervisor.estop:
+            level, message = DiagnosticStatus.ERROR, supervisor.estop
+        elif unsafe:
+            faulted = any(s.fault for s in supervisor.groups.values())
+            level = DiagnosticStatus.ERROR if faulted else DiagnosticStatus.WARN
+            message = ", ".join(f"{g} {s}" for g, s in unsafe.items())
+        else:
+            level, message = DiagnosticStatus.OK, "all groups ok"
+        return _diagnostic("r1_wbc/safety", level, message, values)
 
     def _publish_hand_poses(self, stamp: float) -> None:
         poses = self.robot.frame_poses(self.state.q, [GRIPPER_FRAMES[arm] for arm in ARMS], TORSO_FRAME)
@@ -303,7 +415,8 @@ class ControllerNode(Node):
         statuses = []
         for group in MOTOR_GROUPS:
             tracking = np.abs(self.state.position(group) - controller.q_c[group]).max()
-            values = {"mode": controller.modes[group].value, "tracking_error_max_rad": f"{tracking:.5f}"}
+            values = {"mode": controller.modes[group].value, "tracking_error_max_rad": f"{tracking:.5f}",
+                      "safety": self.supervisor.groups[group].state.value}
             level, message = DiagnosticStatus.OK, controller.modes[group].value
             if group in ARMS:
                 target = controller.hand_targets[group]
@@ -317,6 +430,7 @@ class ControllerNode(Node):
                         values["limited_by"] = hand.reason
             statuses.append(_diagnostic(f"r1_wbc/{group}", level, message, values))
         statuses.append(self._chassis_status())
+        statuses.append(self._safety_status(stamp))
         statuses.append(_diagnostic("r1_wbc/ik", DiagnosticStatus.OK, "whole-body IK", {
             "solve_time_s": f"{ik.solve_time:.6f}", "min_collision_distance_m": f"{ik.min_distance:.4f}",
             "closest_pair": ik.closest_pair}))

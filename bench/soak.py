@@ -1,0 +1,156 @@
+"""Soak run: the simulated R1 and the controller for a while under random valid commands.
+
+Starts ``r1-wbc sim`` and ``r1-wbc run`` (the test harness's processes, configured watchdog thresholds), then sends
+random valid commands (joint targets, hand targets, base twists, gripper strokes, free-drive on and off) and checks
+every motor command the controller publishes against the supervisor's invariants as it arrives. Prints the commands
+sent, the invariant violations (must be 0), the loop's missed deadlines, rate and tick p99 (from ``r1_wbc/loop``),
+the safety events the controller logged, and the controller process's memory growth.
+
+    .venv/bin/python bench/soak.py --duration 150
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(101 + os.getpid() % 100))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+import numpy as np  # noqa: E402
+import psutil  # noqa: E402
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from harness import Stack  # noqa: E402
+from hdas_msg.msg import MotorControl  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float32  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from r1_wbc.config import load_config  # noqa: E402
+from r1_wbc.model import MOTOR_GROUPS  # noqa: E402
+from r1_wbc.ros import codec  # noqa: E402
+from r1_wbc.safety import GroupBounds, motor_violations  # noqa: E402
+from r1_wbc.state import MotorCommand  # noqa: E402
+
+CONFIG = load_config()
+DT = 1.0 / CONFIG.control_rate_hz
+JOINT_TOPICS = {"torso": "/motion_target/target_joint_state_torso",
+                "left_arm": "/motion_target/target_joint_state_arm_left",
+                "right_arm": "/motion_target/target_joint_state_arm_right"}
+
+
+class SoakStack(Stack):
+    """The harness's stack, checking each motor command on arrival instead of keeping it (hours of messages)."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        configured = CONFIG.safety.model_dump(include={"feedback_timeout", "feedback_lost_timeout"})
+        super().__init__(tmp_path, config_overrides={"safety": configured})
+        self.bounds = {g: GroupBounds.from_config(CONFIG, g) for g in MOTOR_GROUPS}
+        self.last: dict[str, tuple[float, np.ndarray]] = {}
+        self.received = 0
+        self.violations: list[str] = []
+
+    def _on_command(self, group: str, msg: MotorControl) -> None:
+        command = MotorCommand(*(np.array(list(getattr(msg, key)), float)
+                                 for key in ("p_des", "v_des", "kp", "kd", "t_ff")))
+        stamp = codec.stamp_to_seconds(msg.header.stamp)
+        problems = motor_violations(self.bounds[group], command, None, tolerance=1e-5)
+        if group in self.last:  # |Δp_des| ≤ v_max·dt per tick; a gap in the stamps allows its ticks
+            previous_stamp, previous = self.last[group]
+            ticks = max(round((stamp - previous_stamp) / DT), 1)
+            step = np.abs(command.p_des - previous) - ticks * self.bounds[group].max_step * 1.0001
+            problems += [f"{self.bounds[group].joints[i]}: |Δp_des| beyond {ticks} × v_max·dt"
+                         for i in np.flatnonzero(step > 1e-5)]
+        self.last[group] = (stamp, command.p_des)
+        with self.lock:
+            self.received += 1
+            self.violations += [f"{group} at {stamp:.3f}: {p}" for p in problems]
+
+    def _on_feedback(self, group: str, msg: JointState) -> None:
+        with self.lock:  # keep only the latest sample: hand positions need no history here
+            self.feedback[group] = [(time.monotonic(), np.asarray(msg.position, float))]
+
+
+def random_command(stack: SoakStack, rng: np.random.Generator) -> str:
+    """Send one random valid command; returns what it was."""
+    kind = rng.choice(["joints", "joints", "hand", "twist", "stroke", "free_drive"])
+    if kind == "joints":
+        group = str(rng.choice(MOTOR_GROUPS))
+        limits = CONFIG.group(group)
+        spread = 0.1 if group == "torso" else 0.4
+        target = np.clip(np.array(CONFIG.ready_pose[group]) + rng.uniform(-spread, spread, len(limits.kp)),
+                         limits.position_lower, limits.position_upper)
+        stack.publish(JointState, JOINT_TOPICS[group], JointState(position=[float(x) for x in target]))
+        return f"{group} joint target"
+    if kind == "hand":
+        arm = str(rng.choice(["left_arm", "right_arm"]))
+        msg = PoseStamped()
+        msg.header.frame_id = "base_link"
+        position = stack.hand_position(arm) + rng.uniform(-0.08, 0.08, 3)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in position)
+        msg.pose.orientation.w = 0.0  # position only
+        stack.publish(PoseStamped, f"/motion_target/target_pose_arm_{arm.split('_')[0]}", msg)
+        return f"{arm} hand target"
+    if kind == "twist":
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = (float(x) for x in rng.uniform(-0.4, 0.4, 3))
+        stack.publish(Twist, "/cmd_vel", twist)
+        return "base twist"
+    if kind == "stroke":
+        side = str(rng.choice(["left", "right"]))
+        stack.publish(Float32, f"/r1_wbc/target_gripper_{side}", Float32(data=float(rng.uniform(0.0, 100.0))))
+        return "gripper stroke"
+    side = str(rng.choice(["left", "right"]))
+    stack.call(SetBool, f"/r1_wbc/free_drive_{side}", SetBool.Request(data=bool(rng.random() < 0.3)))
+    return "free-drive switch"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=600.0, help="seconds of random commands (default 600)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--interval", type=float, default=0.5, help="mean seconds between commands (default 0.5)")
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    sent: dict[str, int] = {}
+    with tempfile.TemporaryDirectory() as tmp, SoakStack(Path(tmp)) as stack:
+        stack.wait_until(lambda: stack.received > 0 and all(stack.feedback.values()), 120.0,
+                         "the controller's first commands and the driver's feedback")
+        controller = psutil.Process(stack.processes["controller"].pid)
+        time.sleep(5.0)  # past start-up allocations
+        rss_start = controller.memory_info().rss
+        start = time.monotonic()
+        while time.monotonic() - start < args.duration:
+            what = random_command(stack, rng)
+            sent[what] = sent.get(what, 0) + 1
+            time.sleep(float(rng.exponential(args.interval)))
+        elapsed = time.monotonic() - start
+        rss_end = controller.memory_info().rss
+        time.sleep(0.5)
+        loop = dict(stack.diagnostics.get("r1_wbc/loop", {}))
+        log = stack.log("controller")
+        with stack.lock:
+            received, violations = stack.received, list(stack.violations)
+    events = [line for line in log.splitlines() if "safety:" in line]
+    print(f"soak: {elapsed:.0f} s of random valid commands (seed {args.seed})")
+    print(f"commands sent: {sum(sent.values())} ({', '.join(f'{k} {v}' for k, v in sorted(sent.items()))})")
+    print(f"motor commands checked: {received}; invariant violations: {len(violations)}")
+    for line in violations[:10]:
+        print(f"  {line}")
+    print(f"loop: rate {float(loop.get('rate_hz', 'nan')):.1f} Hz, "
+          f"tick p99 {float(loop.get('tick_p99_s', 'nan')) * 1e3:.2f} ms, "
+          f"missed deadlines {loop.get('missed_deadlines', '?')} of {loop.get('ticks', '?')} ticks")
+    print(f"controller memory: {rss_start / 2**20:.1f} -> {rss_end / 2**20:.1f} MiB "
+          f"({(rss_end - rss_start) / 2**20:+.1f} MiB, {(rss_end - rss_start) / 2**20 / (elapsed / 60):+.2f} MiB/min)")
+    print(f"safety events logged by the controller: {len(events)}"
+          + (f" (e.g. {events[0].split('safety: ', 1)[1]})" if events else ""))
+    return 1 if violations else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

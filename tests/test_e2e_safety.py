@@ -1,0 +1,299 @@
+"""Fault injection over real ROS 2 against the simulated R1: every watchdog and fault reaches its safe state within
+its deadline, and the arms do not drop (gripper link falls less than 1 cm).
+
+Deadlines are the thresholds plus a generous allowance for this shared machine (the status is published at 10 Hz
+and the processes stall for up to 1 s). Other transient safe states can coexist (a stall of the simulated driver is
+a lost driver to the watchdog), so the tests wait for the reason they cause, not for a quiet status.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped, Twist
+from hdas_msg.msg import MotorControl
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
+from r1_wbc.config import load_config, merge
+from r1_wbc.model import GRIPPER_FRAMES, MOTOR_GROUPS
+from r1_wbc.safety import GroupBounds, motor_violations
+from test_e2e_base import BaseWatch
+
+# The harness's stall-tolerant feedback thresholds (this machine's simulated driver stalls for up to 1 s; the
+# configured 50 ms / 0.5 s are shown in tests/test_safety.py, in closed loop with the plant), a short stream timeout.
+OVERRIDES = merge(STALL_TOLERANT, {"safety": {"stream_timeout": 0.2}})
+CONFIG = load_config(overrides=OVERRIDES)
+SAFETY = CONFIG.safety
+DT = 1.0 / CONFIG.control_rate_hz
+ALLOWANCE = 3.0  # s: status period, process stalls (up to 1 s seen here), service round trips
+DROP = 0.01      # m: the most a gripper link may fall in any fault
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    with Stack(tmp_path_factory.mktemp("safety"), config_overrides=OVERRIDES) as stack:
+        watch = BaseWatch(stack)
+        stack.wait_for_commands()
+        stack.wait_until(lambda: stack.safety().get("message") == "all groups ok", 10.0, "the safety status")
+        stack.watch = watch
+        yield stack
+        assert_commands_within_limits(stack, CONFIG)
+        assert_invariants(stack)
+
+
+def assert_invariants(stack: Stack) -> None:
+    """Every command our controller published satisfies the supervisor's invariants (gaps in the stamps, from
+    messages the observer missed or from yielding, allow their ticks of p_des motion)."""
+    for group in MOTOR_GROUPS:
+        bounds = GroupBounds.from_config(CONFIG, group)
+        with stack.lock:
+            messages = [msg for _t, msg in stack.commands[group] if msg.name == group]
+        previous, previous_stamp = None, None
+        for msg in messages:
+            command = _as_command(msg)
+            stamp = stamp_seconds(msg)
+            ticks = 1.0 if previous_stamp is None else max(round((stamp - previous_stamp) / DT), 1)
+            problems = motor_violations(bounds, command, None, tolerance=1e-5)
+            if previous is not None:
+                step = np.abs(command.p_des - previous) - ticks * bounds.max_step * 1.0001
+                problems += [f"{bounds.joints[i]}: p_des step" for i in np.flatnonzero(step > 1e-5)]
+            assert not problems, f"{group} at {stamp:.3f}: {problems}"
+            previous, previous_stamp = command.p_des, stamp
+
+
+def _as_command(msg: MotorControl):
+    from r1_wbc.state import MotorCommand
+
+    return MotorCommand(*(np.array(list(getattr(msg, k)), float) for k in ("p_des", "v_des", "kp", "kd", "t_ff")))
+
+
+def wait_state(stack: Stack, groups, state: str, deadline: float, what: str) -> float:
+    """Wait until every group in ``groups`` reports ``state``; returns the seconds it took."""
+    start = time.monotonic()
+    stack.wait_until(lambda: all(stack.safety().get(f"{g}.state") == state for g in groups), deadline + ALLOWANCE,
+                     what)
+    return time.monotonic() - start
+
+
+def our_commands(stack: Stack, group: str) -> list[MotorControl]:
+    with stack.lock:
+        return [msg for _t, msg in stack.commands[group] if msg.name == group]
+
+
+def assert_no_drop(stack: Stack, since: float) -> None:
+    for arm in ("left_arm", "right_arm"):
+        heights = stack.hand_heights(arm, since - 0.5)
+        assert heights.size > 20, f"{arm}: too few feedback samples ({heights.size})"
+        drop = heights[:5].mean() - heights.min()
+        assert drop < DROP, f"{arm}: the gripper link fell {drop * 1e3:.1f} mm"
+
+
+def wait_kp(stack: Stack, groups, scale: float) -> None:
+    """Wait (the gain ramp's time and the allowance) until the groups' kp is ``scale`` × the configured kp."""
+    def reached() -> bool:
+        return all(np.allclose(np.array(list(our_commands(stack, g)[-1].kp)), scale * np.array(CONFIG.group(g).kp),
+                               rtol=1e-4, atol=1e-4) for g in groups)
+    stack.wait_until(reached, SAFETY.gain_ramp_time + ALLOWANCE, f"kp at {scale} of the configured gains")
+
+
+def test_stale_feedback_holds_then_damps_and_resumes_without_a_jump(stack):
+    since = time.time()
+    start_index = len(our_commands(stack, "left_arm"))
+    stack.set_feedback("feedback_arm_left", enabled=True, delay=1.0)  # every message arrives 1 s old
+    took = wait_state(stack, ["left_arm"], "hold", SAFETY.feedback_timeout, "left_arm hold on stale feedback")
+    assert took < SAFETY.feedback_timeout + ALLOWANCE
+    wait_state(stack, MOTOR_GROUPS, "damped_hold", SAFETY.feedback_lost_timeout, "the damped hold of the stack")
+    assert "left_arm feedback" in stack.safety()["left_arm.reason"]
+    wait_kp(stack, MOTOR_GROUPS, SAFETY.damped_kp_scale)
+    assert np.any(np.array(list(our_commands(stack, "left_arm")[-1].t_ff)) != 0.0), "gravity must be kept"
+    stack.set_feedback("feedback_arm_left", enabled=True, delay=0.0)
+    wait_state(stack, MOTOR_GROUPS, "ok", 1.0, "the stack to resume")
+    wait_kp(stack, MOTOR_GROUPS, 1.0)
+    messages = our_commands(stack, "left_arm")[start_index:]
+    p_des = np.array([list(m.p_des) for m in messages])
+    assert np.abs(np.diff(p_des, axis=0)).max() < 3.0 * DT * 1.01, "p_des jumped"
+    assert_no_drop(stack, since)
+
+
+def test_a_driver_error_damps_the_group_refuses_targets_until_reset(stack):
+    since = time.time()
+    stack.inject_error("arm_right", "right_arm_joint2", 5)
+    stack.wait_until(lambda: "excessive torque" in stack.safety().get("right_arm.driver_error", "")
+                     and stack.safety()["right_arm.state"] == "damped_hold", 0.1 + ALLOWANCE,
+                     "right_arm damped hold on a driver error")
+    assert "driver error" not in stack.safety().get("left_arm.reason", ""), "the fault is the right arm's only"
+    publish_until(stack, JointState, "/motion_target/target_joint_state_arm_right",
+                  JointState(position=list(CONFIG.ready_pose["right_arm"])),
+                  lambda: "excessive torque" in stack.diagnostics.get("r1_wbc/commands", {}).get("message", ""),
+                  "the refusal naming the error")
+    refused = stack.trigger("/r1_wbc/reset")
+    assert not refused.success and "still reports 5 (excessive torque)" in refused.message
+    stack.inject_error("arm_right", "right_arm_joint2", 0)
+    time.sleep(0.5)  # the driver's status (10 Hz) reports no error
+    assert "excessive torque" in stack.safety()["right_arm.reason"], "a driver fault must stay latched until reset"
+    released = stack.trigger("/r1_wbc/reset")
+    assert released.success, released.message
+    wait_state(stack, ["right_arm"], "ok", 0.1, "right_arm released")
+    wait_kp(stack, ["right_arm"], 1.0)
+    assert_no_drop(stack, since)
+
+
+def _hand_target(stack: Stack, arm: str, offset) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = "base_link"
+    target = stack.hand_position(arm) + np.asarray(offset)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in target)
+    msg.pose.orientation.w = 0.0  # position only
+    return msg
+
+
+def test_a_stopped_command_stream_stops_the_hand_and_ramps_the_base_down(stack):
+    watch = stack.watch
+    twist = Twist()
+    twist.linear.x = 0.4
+    topic = "/motion_target/target_pose_arm_left"
+    stack.publish(PoseStamped, topic, _hand_target(stack, "left_arm", (0.0, 0.0, 0.0)))  # one target: no stream
+    drive_until_moving(stack, twist)
+    target = _hand_target(stack, "left_arm", (0.1, 0.0, -0.2))
+    start = stack.hand_position("left_arm")
+    for _ in range(5):  # a stream at 20 Hz of a far target
+        stack.publish(PoseStamped, topic, target)
+        stack.publish(Twist, "/cmd_vel", twist)
+        time.sleep(0.05)
+    for _ in range(10):  # the hand stream has stopped; the base's goes on
+        stack.publish(Twist, "/cmd_vel", twist)
+        time.sleep(0.05)
+    drive_until_moving(stack, twist)  # still driving on its own stream (a driver stall may have paused it)
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.2)).max() < 1e-3,
+                     CONFIG.chassis.command_timeout + 0.4 / CONFIG.chassis.acceleration_x + 0.3 + ALLOWANCE,
+                     "the base to ramp to zero once its twists stop")
+    # The hand braked when its stream stopped, well short of the target it would otherwise have reached.
+    stack.wait_until(lambda: hand_speed(stack, "left_arm") < 5e-3, 2.0 + ALLOWANCE, "the hand at rest")
+    goal = np.array([target.pose.position.x, target.pose.position.y, target.pose.position.z])
+    travelled = np.linalg.norm(stack.hand_position("left_arm") - start)
+    assert travelled > 0.005, f"the hand moved only {travelled * 1e3:.1f} mm"
+    assert np.linalg.norm(stack.hand_position("left_arm") - goal) > 0.08, "the hand went on to the target"
+    assert "target stream silent" in stack.log("controller")
+    rested = time.time()
+    time.sleep(1.0)
+    assert_no_drop(stack, rested + 0.5)  # once at rest after its own (commanded) move down
+
+
+def publish_until(stack: Stack, msg_type, topic: str, msg, predicate, what: str) -> None:
+    """Publish ``msg`` at 10 Hz until ``predicate()`` (a single message can be lost while a publisher is matched)."""
+    deadline = time.monotonic() + ALLOWANCE
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        stack.publish(msg_type, topic, msg)
+        time.sleep(0.1)
+
+
+def drive_until_moving(stack: Stack, twist: Twist, timeout: float = 10.0) -> None:
+    """Stream ``twist`` at 20 Hz until the true base speed is over 0.3 m/s."""
+    deadline = time.monotonic() + timeout
+    while stack.watch.true_twist(0.3)[0] < 0.3:
+        assert time.monotonic() < deadline, "the base did not reach 0.3 m/s"
+        stack.publish(Twist, "/cmd_vel", twist)
+        time.sleep(0.05)
+
+
+def hand_speed(stack: Stack, arm: str, window: float = 0.3) -> float:
+    """Speed (m/s) of the arm's gripper link over the last ``window`` s of its feedback (torso as it is now)."""
+    with stack.lock:
+        history = list(stack.stamped[arm])
+    latest_stamp, latest = history[-1]
+    older = next(p for t, p in reversed(history) if t <= latest_stamp - window)
+    other = "right_arm" if arm == "left_arm" else "left_arm"
+    hands = [stack.robot.frame_pose(stack.robot.configuration({"torso": stack.positions("torso"), arm: q[:6],
+                                                                other: stack.positions(other)}),
+                                    GRIPPER_FRAMES[arm]).translation for q in (older, latest)]
+    return float(np.linalg.norm(hands[1] - hands[0]) / window)
+
+
+def test_another_controller_on_our_topic_makes_us_yield_then_resume(stack):
+    since = time.time()
+    last = our_commands(stack, "left_arm")[-1]
+    foreign = MotorControl(name="other_controller", p_des=last.p_des, v_des=last.v_des, kp=last.kp, kd=last.kd,
+                           t_ff=last.t_ff, mode=last.mode)
+    stop = threading.Event()
+
+    def other_controller():
+        while not stop.is_set():
+            foreign.header.stamp = stack.node.get_clock().now().to_msg()
+            stack.publish(MotorControl, "/motion_control/control_arm_left", foreign)
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=other_controller, daemon=True)
+    thread.start()
+    try:
+        wait_state(stack, ["left_arm"], "yielded", 0.1, "left_arm yields to the other controller")
+        assert "another node" in stack.safety()["left_arm.reason"]
+        count = len(our_commands(stack, "left_arm"))
+        time.sleep(1.0)
+        assert len(our_commands(stack, "left_arm")) == count, "we kept publishing against another controller"
+        assert "another node" not in stack.safety().get("right_arm.reason", "")
+    finally:
+        stop.set()
+        thread.join()
+    wait_state(stack, ["left_arm"], "ok", SAFETY.foreign_command_quiet, "left_arm resumes")
+    stack.wait_until(lambda: len(our_commands(stack, "left_arm")) > count + 10, ALLOWANCE, "our commands again")
+    first = np.array(list(our_commands(stack, "left_arm")[count].p_des))
+    np.testing.assert_allclose(first, stack.positions("left_arm"), atol=5e-3)
+    assert_no_drop(stack, since)
+
+
+def test_emergency_stop_ramps_the_base_down_damps_the_arms_and_latches(stack):
+    since = time.time()
+    watch = stack.watch
+    twist = Twist()
+    twist.linear.x = 0.5
+    drive_until_moving(stack, twist)
+    publish_until(stack, Bool, "/r1_wbc/emergency_stop", Bool(data=True),  # a button's topic, repeated at 10 Hz
+                  lambda: "emergency stop" in stack.safety().get("estop", ""), "the e-stop latched from the topic")
+    latched = time.monotonic()
+    for _ in range(10):  # twists during the e-stop are refused
+        stack.publish(Twist, "/cmd_vel", twist)
+        time.sleep(0.05)
+    # 0.5 m/s at 2.5 m/s² (jerk-limited at 10 m/s³): 0.2 s plus 0.25 s of jerk phases, from the latch.
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.2)).max() < 1e-3, latched + 0.45 + ALLOWANCE - time.monotonic(),
+                     "the base to stop")
+    wait_state(stack, [*MOTOR_GROUPS, "chassis"], "damped_hold", 0.1, "the e-stop's safe state")
+    assert "emergency stop" in stack.diagnostics["r1_wbc/commands"]["message"]
+    wait_kp(stack, MOTOR_GROUPS, SAFETY.damped_kp_scale)
+    stack.publish(Bool, "/r1_wbc/emergency_stop", Bool(data=False))
+    time.sleep(0.5)
+    assert stack.safety()["estop"] != "released", "only an explicit reset may release the e-stop"
+    assert stack.trigger("/r1_wbc/reset").success
+    wait_state(stack, [*MOTOR_GROUPS, "chassis"], "ok", 0.1, "the release")
+    response = stack.trigger("/r1_wbc/estop")  # the service engages it as well
+    assert response.success and "emergency stop" in response.message
+    wait_state(stack, MOTOR_GROUPS, "damped_hold", 0.1, "the e-stop by service")
+    assert stack.trigger("/r1_wbc/reset").success
+    wait_state(stack, MOTOR_GROUPS, "ok", 0.1, "the release")
+    time.sleep(SAFETY.gain_ramp_time + 1.0)
+    assert_no_drop(stack, since)
+
+
+def test_a_restarted_controller_enters_hold_from_the_measured_pose_without_a_jump(stack):
+    since = time.time()
+    time.sleep(0.5)
+    before = {g: our_commands(stack, g)[-1] for g in MOTOR_GROUPS}
+    counts = {g: len(our_commands(stack, g)) for g in MOTOR_GROUPS}
+    stack.kill_process("controller")
+    time.sleep(1.0)  # the driver keeps applying the last command
+    measured = {g: stack.positions(g).copy() for g in MOTOR_GROUPS}
+    stack.start_process("controller", "run", "--config", str(stack.config_path))
+    stack.wait_until(lambda: all(len(our_commands(stack, g)) > counts[g] + 10 for g in MOTOR_GROUPS), 60.0,
+                     "the restarted controller's commands")
+    for group in MOTOR_GROUPS:
+        first = our_commands(stack, group)[counts[group]]
+        np.testing.assert_allclose(np.array(list(first.p_des)), measured[group], atol=2e-3)
+        jump = np.abs(np.array(list(first.t_ff)) - np.array(list(before[group].t_ff))).max()
+        assert jump < 0.5, f"{group}: t_ff jumped {jump:.2f} Nm at the restart"
+    time.sleep(1.0)
+    assert_no_drop(stack, since)
