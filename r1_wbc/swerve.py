@@ -126,6 +126,9 @@ class SwerveKinematics:
         return [SwerveModuleState(float(a), float(s)) for a, s in zip(angles, speeds_out)]
 
 
+EDGE_TOLERANCE = 1e-9  # rad
+
+
 def fold(state: SwerveModuleState, current: float, limits: SteeringLimits) -> SwerveModuleState:
     """Fold a desired module state into ±``limits.angle`` near the ``current`` steering angle.
 
@@ -141,6 +144,8 @@ def fold(state: SwerveModuleState, current: float, limits: SteeringLimits) -> Sw
     for angle, speed in ((state.angle, state.speed), (_wrap(state.angle + math.pi), -state.speed)):
         clamped = min(max(angle, -limits.angle), limits.angle)
         error = abs(angle - clamped)
+        if error < EDGE_TOLERANCE:  # at the edge up to rounding (θ = π/2 + 2e-16): exact, not clamped
+            error = 0.0
         if error > 0.0 and (error > limits.hysteresis or abs(clamped - current) > limits.hysteresis):
             continue
         cost = abs(clamped - current) + (0.0 if error == 0.0 else limits.hysteresis)

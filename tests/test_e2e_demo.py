@@ -108,7 +108,9 @@ def test_a_failing_step_exits_non_zero_naming_the_step(tmp_path):
     ]}))
     result, folder = _demo(tmp_path, "--task", str(task))
     assert result.returncode == 1, result.stdout
-    assert "step 2 (far away) failed: timed out after 4 s" in result.stdout
+    # Out of reach: the step times out, or the controller reports why it cannot follow (both name the step).
+    assert ("step 2 (far away) failed: timed out after 4 s" in result.stdout
+            or "step 2 (far away) failed: the controller rejected a command" in result.stdout), result.stdout
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["outcome"] == "failed" and [s["passed"] for s in summary["steps"]] == [True, False]
     assert "not run" in result.stdout

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from r1_wbc.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
@@ -32,6 +32,7 @@ def test_forward_of_inverse_is_the_twist(speeds):
 
 @settings(max_examples=200)
 @given(twists, angles)
+@example(ChassisSpeeds(0.0, 1.0, 2.220446049250313e-16), np.zeros(3))  # a module at +90° up to rounding
 def test_every_command_respects_the_limits(speeds, current):
     states = KINEMATICS.module_commands(speeds, current, current, LIMITS, DT)
     commanded = np.array([s.angle for s in states])
