@@ -243,7 +243,10 @@ def test_another_controller_on_our_topic_makes_us_yield_then_resume(stack):
     wait_state(stack, ["left_arm"], "ok", SAFETY.foreign_command_quiet, "left_arm resumes")
     stack.wait_until(lambda: len(our_commands(stack, "left_arm")) > count + 10, ALLOWANCE, "our commands again")
     first = np.array(list(our_commands(stack, "left_arm")[count].p_des))
-    np.testing.assert_allclose(first, stack.positions("left_arm"), atol=5e-3)
+    # Held from the measured pose, inside the operational limits (the other node may have left a joint beyond one).
+    limits = CONFIG.left_arm
+    held = np.clip(stack.positions("left_arm"), limits.position_lower, limits.position_upper)
+    np.testing.assert_allclose(first, held, atol=5e-3)
     assert_no_drop(stack, since)
 
 
