@@ -124,7 +124,7 @@ def write_summary(path: Path, task_name: str, task_file: str, results: list[Step
     return summary
 
 
-def summary_table(results: list[StepResult], total_steps: int, steps: list[str], loop: LoopReport | None,
+def summary_table(results: list[StepResult], steps: list[str], loop: LoopReport | None,
                   control_rate_hz: float) -> str:
     """The table printed at the end of a run: each step (passed, final error, time), then the loop's timing."""
     rows = [("#", "step", "result", "final error", "time (s)")]
@@ -132,8 +132,8 @@ def summary_table(results: list[StepResult], total_steps: int, steps: list[str],
         rows.append((str(result.index), result.label, "passed" if result.passed else "FAILED",
                      format_measurement(result.measurement).split(", ")[0] if result.measurement else "-",
                      f"{result.duration_s:.1f}"))
-    for index in range(len(results) + 1, total_steps + 1):
-        rows.append((str(index), steps[index - 1], "not run", "-", "-"))
+    for index, label in enumerate(steps[len(results):], start=len(results) + 1):
+        rows.append((str(index), label, "not run", "-", "-"))
     widths = [max(len(row[i]) for row in rows) for i in range(5)]
     lines = ["  ".join(cell.ljust(widths[i]) for i, cell in enumerate(row)).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
