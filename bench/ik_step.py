@@ -16,9 +16,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.config import load_config
-from r1_wbc.ik import MASKED_GROUPS, WholeBodyIK
-from r1_wbc.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.config import load_config
+from r1_wbc.control.ik import MASKED_GROUPS, WholeBodyIK
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 
 
 def moving_targets(start: dict[str, np.ndarray], k: int, dt: float) -> dict[str, np.ndarray]:

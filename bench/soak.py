@@ -31,11 +31,11 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
-from r1_wbc.config import load_config  # noqa: E402
-from r1_wbc.model import MOTOR_GROUPS  # noqa: E402
+from r1_wbc.robot.config import load_config  # noqa: E402
+from r1_wbc.robot.model import MOTOR_GROUPS  # noqa: E402
 from r1_wbc.ros import codec  # noqa: E402
-from r1_wbc.safety import GroupBounds, motor_violations  # noqa: E402
-from r1_wbc.state import MotorCommand  # noqa: E402
+from r1_wbc.safety.supervisor import GroupBounds, motor_violations  # noqa: E402
+from r1_wbc.control.state import MotorCommand  # noqa: E402
 
 CONFIG = load_config()
 DT = 1.0 / CONFIG.control_rate_hz

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from r1_wbc.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics
+from r1_wbc.base.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics
 
 
 def per_call(function, calls: int) -> float:

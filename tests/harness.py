@@ -1,6 +1,6 @@
 """End-to-end test harness: the simulated R1 and the controller as separate processes, watched over real ROS 2.
 
-``Stack`` starts ``r1-wbc sim`` and ``r1-wbc run`` (each ``python -m r1_wbc.cli``), and an observer node in the
+``Stack`` starts ``r1-wbc sim`` and ``r1-wbc run`` (each ``python -m r1_wbc.ros.cli``), and an observer node in the
 test process that records every driver feedback message and every motor command the controller publishes.
 Hand positions are computed from the fed-back joint positions with the model's forward kinematics.
 """
@@ -28,8 +28,8 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from r1_wbc.config import DEFAULT_CONFIG, merge
-from r1_wbc.model import GRIPPER_FRAMES, RobotModel
+from r1_wbc.robot.config import DEFAULT_CONFIG, merge
+from r1_wbc.robot.model import GRIPPER_FRAMES, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
@@ -77,7 +77,7 @@ class Stack:
 
     def start_process(self, name: str, *args: str) -> subprocess.Popen:
         log = open(self.tmp_path / f"{name}.log", "a")  # a restarted process's log follows its predecessor's
-        process = subprocess.Popen([sys.executable, "-m", "r1_wbc.cli", *args], stdout=log, stderr=subprocess.STDOUT,
+        process = subprocess.Popen([sys.executable, "-m", "r1_wbc.ros.cli", *args], stdout=log, stderr=subprocess.STDOUT,
                                    env=dict(os.environ))
         self.processes[name] = process
         return process

@@ -14,7 +14,7 @@ def test_check_reports_model_config_and_seen_topics(ros_context):
     node = rclpy.create_node("fake_driver_topic", context=ros_context)
     node.create_publisher(JointState, "/hdas/feedback_torso", 10)
     time.sleep(0.5)
-    result = subprocess.run([sys.executable, "-m", "r1_wbc.cli", "check", "--wait", "2.5"],
+    result = subprocess.run([sys.executable, "-m", "r1_wbc.ros.cli", "check", "--wait", "2.5"],
                             capture_output=True, text=True, timeout=60)
     node.destroy_node()
     assert result.returncode == 0, result.stdout + result.stderr
@@ -30,7 +30,7 @@ def test_check_reports_model_config_and_seen_topics(ros_context):
 def test_check_fails_on_a_bad_config(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("control_rate_hz: 0\n")
-    result = subprocess.run([sys.executable, "-m", "r1_wbc.cli", "check", "--config", str(bad), "--wait", "0"],
+    result = subprocess.run([sys.executable, "-m", "r1_wbc.ros.cli", "check", "--config", str(bad), "--wait", "0"],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 1
     assert f"{bad}: control_rate_hz: Input should be greater than or equal to 10" in result.stdout

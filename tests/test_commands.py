@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
-from r1_wbc.config import load_config
-from r1_wbc.model import RobotModel
+from r1_wbc.control.commands import CommandError, check_age, joint_target, pose_target
+from r1_wbc.robot.config import load_config
+from r1_wbc.robot.model import RobotModel
 
 CONFIG = load_config()
 

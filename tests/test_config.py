@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from r1_wbc.config import DEFAULT_CONFIG, ConfigError, load_config
-from r1_wbc.model import RobotModel
+from r1_wbc.robot.config import DEFAULT_CONFIG, ConfigError, load_config
+from r1_wbc.robot.model import RobotModel
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def test_topic_prefix_applies_to_every_name(model):
 
 
 def _write(tmp_path, overrides):
-    from r1_wbc.config import merge
+    from r1_wbc.robot.config import merge
 
     data = merge(yaml.safe_load(DEFAULT_CONFIG.read_text()), overrides)
     path = tmp_path / "bad.yaml"

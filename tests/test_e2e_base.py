@@ -18,8 +18,8 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from harness import Stack, stamp_seconds
-from r1_wbc.chassis import ChassisController
-from r1_wbc.config import load_config
+from r1_wbc.base.chassis import ChassisController
+from r1_wbc.robot.config import load_config
 
 CONFIG = load_config()
 

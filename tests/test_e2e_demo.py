@@ -15,8 +15,8 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from r1_wbc.config import DEFAULT_CONFIG
-from r1_wbc.recording import census
+from r1_wbc.robot.config import DEFAULT_CONFIG
+from r1_wbc.records.recording import census
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
 DRIVER_FEEDBACK = ["/hdas/feedback_arm_left", "/hdas/feedback_arm_right", "/hdas/feedback_torso",
@@ -27,7 +27,7 @@ CONTROLLER_COMMANDS = ["/motion_control/control_arm_left", "/motion_control/cont
 
 def _demo(tmp_path: Path, *args: str, timeout: float = 600.0) -> tuple[subprocess.CompletedProcess, Path]:
     runs = tmp_path / "runs"
-    result = subprocess.run([sys.executable, "-m", "r1_wbc.cli", "demo", "--runs-dir", str(runs), *args],
+    result = subprocess.run([sys.executable, "-m", "r1_wbc.ros.cli", "demo", "--runs-dir", str(runs), *args],
                             capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
     folders = sorted(runs.iterdir()) if runs.exists() else []
     assert len(folders) == 1, f"expected one run folder, found {folders}\n{result.stdout}\n{result.stderr}"
@@ -120,7 +120,7 @@ def test_ctrl_c_stops_everything_and_keeps_the_records(tmp_path):
     task = tmp_path / "long.yaml"
     task.write_text(yaml.safe_dump({"name": "long", "steps": [{"wait": {"name": "a long wait", "duration_s": 300}}]}))
     runs = tmp_path / "runs"
-    process = subprocess.Popen([sys.executable, "-m", "r1_wbc.cli", "demo", "--runs-dir", str(runs), "--task",
+    process = subprocess.Popen([sys.executable, "-m", "r1_wbc.ros.cli", "demo", "--runs-dir", str(runs), "--task",
                                 str(task)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 120
     lines = []

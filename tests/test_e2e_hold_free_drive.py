@@ -8,7 +8,7 @@ import numpy as np
 from harness import Stack, assert_commands_within_limits
 from std_srvs.srv import SetBool
 
-from r1_wbc.config import load_config
+from r1_wbc.robot.config import load_config
 from r1_wbc.sim.config import load_sim_config
 
 READY = load_sim_config().initial_pose

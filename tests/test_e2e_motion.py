@@ -20,9 +20,9 @@ from ruckig import InputParameter, Ruckig, Trajectory
 from sensor_msgs.msg import JointState
 
 from harness import COMMANDS, Stack, assert_commands_within_limits, stamp_seconds
-from r1_wbc.config import load_config
-from r1_wbc.dynamics import RigidBodyDynamics
-from r1_wbc.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+from r1_wbc.robot.config import load_config
+from r1_wbc.control.dynamics import RigidBodyDynamics
+from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 CONFIG = load_config()
 READY = {g: np.array(v) for g, v in CONFIG.ready_pose.items()}

@@ -19,9 +19,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
-from r1_wbc.config import load_config, merge
-from r1_wbc.model import GRIPPER_FRAMES, MOTOR_GROUPS
-from r1_wbc.safety import GroupBounds, motor_violations
+from r1_wbc.robot.config import load_config, merge
+from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS
+from r1_wbc.safety.supervisor import GroupBounds, motor_violations
 from test_e2e_base import BaseWatch
 
 # The harness's stall-tolerant feedback thresholds (this machine's simulated driver stalls for up to 1 s; the
@@ -67,7 +67,7 @@ def assert_invariants(stack: Stack) -> None:
 
 
 def _as_command(msg: MotorControl):
-    from r1_wbc.state import MotorCommand
+    from r1_wbc.control.state import MotorCommand
 
     return MotorCommand(*(np.array(list(getattr(msg, k)), float) for k in ("p_des", "v_des", "kp", "kd", "t_ff")))
 

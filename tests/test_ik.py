@@ -11,9 +11,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from r1_wbc.config import load_config
-from r1_wbc.ik import WholeBodyIK
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+from r1_wbc.robot.config import load_config
+from r1_wbc.control.ik import WholeBodyIK
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 CONFIG = load_config()
 READY = {g: np.array(v) for g, v in CONFIG.ready_pose.items()}

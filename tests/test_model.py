@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from r1_wbc.model import DEFAULT_URDF, GRIPPER_FRAMES, GROUP_JOINTS, REPO_ROOT, ModelError, RobotModel
+from r1_wbc.robot.model import DEFAULT_URDF, GRIPPER_FRAMES, GROUP_JOINTS, REPO_ROOT, ModelError, RobotModel
 
 FIGURES = yaml.safe_load((REPO_ROOT / "urdf" / "model_figures.yaml").read_text())
 JOINTS = {j["name"]: j for j in FIGURES["joints"]}

@@ -9,7 +9,7 @@ from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 
-from r1_wbc.recording import SEPARATOR, McapWriter, RecordingError, census, message_schema, nested_types
+from r1_wbc.records.recording import SEPARATOR, McapWriter, RecordingError, census, message_schema, nested_types
 
 
 def test_nested_types_of_a_definition():

@@ -11,16 +11,16 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from r1_wbc.chassis import ChassisController
-from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
-from r1_wbc.config import load_config
-from r1_wbc.controller import Mode, WholeBodyController
-from r1_wbc.model import MOTOR_GROUPS, RobotModel
-from r1_wbc.safety import (CHASSIS, ChassisBounds, GroupBounds, OutputGuard, SafeState, Supervisor,
+from r1_wbc.base.chassis import ChassisController
+from r1_wbc.control.commands import CommandError, check_age, joint_target, pose_target
+from r1_wbc.robot.config import load_config
+from r1_wbc.control.controller import Mode, WholeBodyController
+from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
+from r1_wbc.safety.supervisor import (CHASSIS, ChassisBounds, GroupBounds, OutputGuard, SafeState, Supervisor,
                            chassis_violations, motor_violations)
 from r1_wbc.sim.config import load_sim_config
 from r1_wbc.sim.plant import R1Plant
-from r1_wbc.state import ChassisCommand, MotorCommand, RobotState
+from r1_wbc.control.state import ChassisCommand, MotorCommand, RobotState
 
 ROBOT = RobotModel()
 CONFIG = load_config(model=ROBOT)

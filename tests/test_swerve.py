@@ -9,7 +9,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from r1_wbc.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
+from r1_wbc.base.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
 
 KINEMATICS = SwerveKinematics()
 LIMITS = SteeringLimits(angle=math.pi / 2, rate=math.pi, max_wheel_speed=2.0)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from r1_wbc.config import load_config
-from r1_wbc.model import RobotModel
-from r1_wbc.task_runner import _approach_twist
-from r1_wbc.tasks import TASKS_DIR, Drive, FreeDrive, MoveHands, MoveJoints, TaskError, load_task
+from r1_wbc.robot.config import load_config
+from r1_wbc.robot.model import RobotModel
+from r1_wbc.tasks.runner import approach_twist
+from r1_wbc.tasks.schema import TASKS_DIR, Drive, FreeDrive, MoveHands, MoveJoints, TaskError, load_task
 
 
 @pytest.fixture(scope="module")
@@ -118,9 +118,9 @@ def test_the_approach_twist_points_at_the_goal_and_slows_near_it():
     """Body twist toward a goal: along the error in the body frame, capped, and smaller close to the goal."""
     import numpy as np
 
-    far = _approach_twist(np.array([0.0, 0.0, np.pi / 2]), np.array([1.0, 0.0, np.pi / 2]), 0.3, 0.5, 1.0, 1.0)
+    far = approach_twist(np.array([0.0, 0.0, np.pi / 2]), np.array([1.0, 0.0, np.pi / 2]), 0.3, 0.5, 1.0, 1.0)
     assert far[0] == pytest.approx(0.0, abs=1e-9) and far[1] == pytest.approx(-0.3)  # goal on the robot's right
-    near = _approach_twist(np.zeros(3), np.array([0.01, 0.0, 0.0]), 0.3, 0.5, 1.0, 1.0)
+    near = approach_twist(np.zeros(3), np.array([0.01, 0.0, 0.0]), 0.3, 0.5, 1.0, 1.0)
     assert 0.0 < near[0] < 0.1 and near[2] == 0.0
-    turn = _approach_twist(np.zeros(3), np.array([0.0, 0.0, -1.0]), 0.3, 0.5, 1.0, 1.0)
+    turn = approach_twist(np.zeros(3), np.array([0.0, 0.0, -1.0]), 0.3, 0.5, 1.0, 1.0)
     assert turn[2] == pytest.approx(-0.5) and not turn[:2].any()

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from r1_wbc.trajectory import JointMotion, PoseSmoother
+from r1_wbc.control.trajectory import JointMotion, PoseSmoother
 
 DT = 0.005
 V = np.array([3.0, 3.0, 3.0, 5.0, 5.0, 5.0])

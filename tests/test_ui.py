@@ -19,11 +19,11 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from r1_wbc.cli import main
-from r1_wbc.config import DEFAULT_CONFIG, load_config, merge
-from r1_wbc.model import DEFAULT_URDF, ModelError, RobotModel
+from r1_wbc.ros.cli import main
+from r1_wbc.robot.config import DEFAULT_CONFIG, load_config, merge
+from r1_wbc.robot.model import DEFAULT_URDF, ModelError, RobotModel
 from r1_wbc.ros import codec
-from r1_wbc.state import ChassisFeedback, JointFeedback
+from r1_wbc.control.state import ChassisFeedback, JointFeedback
 from r1_wbc.ui.app import OperatorNode, UIOptions
 from r1_wbc.ui.scene import RobotScene, read_visuals, rpy_to_wxyz, se3_to_wxyz_position, yaw_to_wxyz
 from r1_wbc.ui.teleop import PadLimits, StatusEntry, format_status, pad_twist, parse_vector, yaw_of

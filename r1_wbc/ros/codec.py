@@ -1,6 +1,6 @@
 """The one place that knows the driver's message layouts (``INTERFACE.md`` section 1).
 
-Decoders turn driver messages into core values (:mod:`r1_wbc.state`) and reject messages of the wrong length or
+Decoders turn driver messages into core values (:mod:`r1_wbc.control.state`) and reject messages of the wrong length or
 with non-finite values with :class:`CodecError`, naming the field and the expected layout. Encoders turn core
 values into messages. Both directions exist for every message, because the simulated R1 speaks the driver's side.
 """
@@ -15,7 +15,7 @@ from hdas_msg.msg import FeedbackStatus, FeedbackStatusDetail, MotorControl
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 
-from r1_wbc.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
+from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
 
 # Driver layouts: entries per JointState field, and what they are.
 ARM_FEEDBACK_LAYOUT = "[J1..J6, gripper_joint]"

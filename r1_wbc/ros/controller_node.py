@@ -1,7 +1,7 @@
 """The controller on ROS 2: ``r1-wbc run``.
 
 Subscribes to the driver's feedback, waits (saying so) until every group has reported, then runs
-:class:`r1_wbc.controller.WholeBodyController` at the configured rate and publishes
+:class:`r1_wbc.control.controller.WholeBodyController` at the configured rate and publishes
 ``/motion_control/control_{arm_left,arm_right,torso}`` and the grippers' position commands.
 
 User side (names in ``configs/r1.yaml``; the vendor's by default): hand pose targets
@@ -16,7 +16,7 @@ Rejected commands are logged with their reason, reported in the status, and chan
 Services (std_srvs/SetBool): ``/r1_wbc/free_drive_left`` and ``/r1_wbc/free_drive_right`` (true: free-drive,
 false: hold where the arm is).
 
-Safety (:mod:`r1_wbc.safety`): every command passes the supervisor before it is encoded. Its inputs here: the
+Safety (:mod:`r1_wbc.safety.supervisor`): every command passes the supervisor before it is encoded. Its inputs here: the
 driver's feedback times, ``/hdas/feedback_status_*`` error codes, commands on our own motor topics that we did not
 publish (another controller), the emergency stop (topic ``/r1_wbc/emergency_stop``, std_msgs/Bool: true engages;
 service ``/r1_wbc/estop``, std_srvs/Trigger) and ``/r1_wbc/reset`` (std_srvs/Trigger: releases the e-stop and the
@@ -44,16 +44,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
 
-from r1_wbc.chassis import ChassisController
-from r1_wbc.commands import CommandError, check_age, joint_target, pose_target
-from r1_wbc.config import R1Config
-from r1_wbc.controller import WholeBodyController
-from r1_wbc.dynamics import Payload
-from r1_wbc.loop_timing import LoopTiming
-from r1_wbc.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.base.chassis import ChassisController
+from r1_wbc.control.commands import CommandError, check_age, joint_target, pose_target
+from r1_wbc.robot.config import R1Config
+from r1_wbc.control.controller import WholeBodyController
+from r1_wbc.control.dynamics import Payload
+from r1_wbc.control.loop import LoopTiming
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
-from r1_wbc.safety import CHASSIS, SafeState, Supervisor
-from r1_wbc.state import RobotState
+from r1_wbc.safety.supervisor import CHASSIS, SafeState, Supervisor
+from r1_wbc.control.state import RobotState
 
 ARM_TOPICS = {"left_arm": ("feedback_arm_left", "control_arm_left"),
               "right_arm": ("feedback_arm_right", "control_arm_right")}

@@ -1,4 +1,4 @@
-"""``r1-wbc record``: record every topic on the ROS graph to an MCAP file (:mod:`r1_wbc.recording`).
+"""``r1-wbc record``: record every topic on the ROS graph to an MCAP file (:mod:`r1_wbc.records.recording`).
 
 Topics are discovered every ``DISCOVERY_PERIOD`` seconds, so those that appear later are recorded from then on.
 Subscriptions take the serialised message (no deserialisation): reliable unless a publisher of the topic is
@@ -14,7 +14,7 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from r1_wbc.recording import McapWriter, RecordingError
+from r1_wbc.records.recording import McapWriter, RecordingError
 
 DISCOVERY_PERIOD = 0.5  # s
 QUEUE_DEPTH = 1000

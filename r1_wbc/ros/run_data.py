@@ -1,7 +1,7 @@
-"""The series of a run (:class:`r1_wbc.report.RunSeries`) decoded from its MCAP recording.
+"""The series of a run (:class:`r1_wbc.tasks.report.RunSeries`) decoded from its MCAP recording.
 
 Hand errors are computed here as the controller sees them: a pose target in any frame is fixed in ``base_link`` at
-the configuration measured when it arrived (:func:`r1_wbc.commands.pose_target`), and the error is the distance of
+the configuration measured when it arrived (:func:`r1_wbc.control.commands.pose_target`), and the error is the distance of
 the gripper link (forward kinematics of the fed-back joints) to it while the controller reports the target active.
 """
 
@@ -18,10 +18,10 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from r1_wbc.commands import CommandError, pose_target
-from r1_wbc.config import R1Config
-from r1_wbc.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
-from r1_wbc.report import RunSeries, Series
+from r1_wbc.control.commands import CommandError, pose_target
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
+from r1_wbc.tasks.report import RunSeries, Series
 
 DECIMATION = 4  # keep every 4th sample of the 200 Hz streams (50 Hz is plenty for a figure)
 LOOP_KEYS = ("tick_p50_s", "tick_p99_s", "tick_max_s", "rate_hz", "ticks", "missed_deadlines")

@@ -1,4 +1,4 @@
-"""The task runner's link to a controller over ROS 2 (:class:`r1_wbc.task_runner.RobotLink`).
+"""The task runner's link to a controller over ROS 2 (:class:`r1_wbc.tasks.runner.RobotLink`).
 
 It listens to the driver's feedback (arms, torso, grippers), ``/odom`` and ``/r1_wbc/status``, publishes on the
 controller's user topics (``/motion_target/*``, ``/r1_wbc/target_gripper_*``), calls the free-drive services and,
@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool
 
-from r1_wbc.config import R1Config
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
 
 FEEDBACK_KEYS = {"left_arm": "feedback_arm_left", "right_arm": "feedback_arm_right", "torso": "feedback_torso",
@@ -39,7 +39,7 @@ class LinkError(RuntimeError):
 
 
 class RosRobotLink:
-    """A :class:`~r1_wbc.task_runner.RobotLink` over ROS 2. Use as a context manager (needs ``rclpy.init()``)."""
+    """A :class:`~r1_wbc.tasks.runner.RobotLink` over ROS 2. Use as a context manager (needs ``rclpy.init()``)."""
 
     def __init__(self, robot: RobotModel, config: R1Config) -> None:
         self.robot = robot

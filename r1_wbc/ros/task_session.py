@@ -22,14 +22,14 @@ from typing import TextIO
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from r1_wbc.config import R1Config
-from r1_wbc.model import RobotModel
-from r1_wbc.recording import RecordingError, census
-from r1_wbc.report import loop_summary, plot_run, summary_table, write_summary
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import RobotModel
+from r1_wbc.records.recording import RecordingError, census
+from r1_wbc.tasks.report import loop_summary, plot_run, summary_table, write_summary
 from r1_wbc.ros.run_data import read_run
 from r1_wbc.ros.task_link import LinkError, RosRobotLink
-from r1_wbc.task_runner import Measurement, StepResult, TaskRunner, format_measurement
-from r1_wbc.tasks import Task, _Step
+from r1_wbc.tasks.runner import Measurement, StepResult, TaskRunner, format_measurement
+from r1_wbc.tasks.schema import Task, Step
 
 STOP_TIMEOUT = 10.0  # s a child gets to exit after SIGINT
 RECORDER_NODE = "r1_wbc_recorder"
@@ -50,7 +50,7 @@ class SessionOptions:
 
 
 class Children:
-    """The child processes of a run (``python -m r1_wbc.cli ...``), each logging to ``<folder>/<name>.log``."""
+    """The child processes of a run (``python -m r1_wbc.ros.cli ...``), each logging to ``<folder>/<name>.log``."""
 
     def __init__(self, folder: Path, out: TextIO) -> None:
         self.folder = folder
@@ -60,7 +60,7 @@ class Children:
     def start(self, name: str, *args: str) -> None:
         log_path = self.folder / f"{name}.log"
         with open(log_path, "w") as log:
-            process = subprocess.Popen([sys.executable, "-m", "r1_wbc.cli", *args], stdout=log,
+            process = subprocess.Popen([sys.executable, "-m", "r1_wbc.ros.cli", *args], stdout=log,
                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=dict(os.environ),
                                        start_new_session=True)  # Ctrl-C reaches us only: we stop them in order
         self.processes[name] = process
@@ -99,7 +99,7 @@ class ProgressDisplay:
         self.period = period
         self._last = 0.0
 
-    def __call__(self, index: int, total: int, step: _Step, measurement: Measurement | None, elapsed: float) -> None:
+    def __call__(self, index: int, total: int, step: Step, measurement: Measurement | None, elapsed: float) -> None:
         line = f"[{index}/{total}] {step.label}: {format_measurement(measurement)}  {elapsed:.1f} s"
         if self.tty:
             self.out.write("\r\033[K" + line)

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from pydantic import Field, model_validator
 
-from r1_wbc.config import (
+from r1_wbc.robot.config import (
     REPO_ROOT,
     FiniteFloat,
     NonNegativeFloat,
@@ -18,7 +18,7 @@ from r1_wbc.config import (
     read_yaml,
     validate,
 )
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS
 
 DEFAULT_SIM_CONFIG = REPO_ROOT / "configs" / "sim.yaml"
 

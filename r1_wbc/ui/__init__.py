@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from r1_wbc.config import DEFAULT_CONFIG, ConfigError
-from r1_wbc.model import DEFAULT_URDF
+from r1_wbc.robot.config import DEFAULT_CONFIG, ConfigError
+from r1_wbc.robot.model import DEFAULT_URDF
 
 
 def _port(text: str) -> int:
@@ -52,9 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve the operator page until Ctrl-C."""
-    from r1_wbc.cli import _load, _spin
+    from r1_wbc.ros.runtime import load_robot, spin_node
 
-    model, config = _load(args)
+    model, config = load_robot(args.urdf, args.config)
     chassis = config.chassis
     for option, value, limit, key in (("--max-linear-speed", args.max_linear_speed, chassis.max_linear_speed,
                                        "chassis.max_linear_speed"),
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
         return OperatorNode(model, config, UIOptions(args.host, args.port, args.rate, pad))
 
     try:
-        return _spin(make)
+        return spin_node(make)
     except OSError as exc:  # the port is taken or the host is not an address of this machine
         import rclpy.logging
 

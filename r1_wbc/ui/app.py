@@ -33,8 +33,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool, Trigger
 
-from r1_wbc.config import R1Config
-from r1_wbc.model import BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.ui.scene import (CAMERA_FOV_RAD, CAMERA_LOOK_AT, CAMERA_POSITION, ROBOT_NODE, RobotScene,
                              read_visuals, se3_to_wxyz_position, yaw_to_wxyz)

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 import viser
 
-from r1_wbc.model import BASE_FRAME, ModelError, RobotModel
+from r1_wbc.robot.model import BASE_FRAME, ModelError, RobotModel
 
 ROBOT_NODE = "/robot"
 

@@ -16,10 +16,10 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.commands import CommandError, pose_target
-from r1_wbc.config import R1Config
-from r1_wbc.model import ARMS, GRIPPER_FRAMES, RobotModel
-from r1_wbc.tasks import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Task, Wait, _Step
+from r1_wbc.control.commands import CommandError, pose_target
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, RobotModel
+from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Task, Wait, Step
 
 MODE_SWITCH_TIMEOUT = 3.0  # s allowed for the controller to report a requested mode
 STOPPED_SPEED = 0.01  # m/s and rad/s under which the base counts as stopped
@@ -84,7 +84,7 @@ class StepFailed(Exception):
     """A step did not meet its criterion: timed out, rejected by the controller, or refused."""
 
 
-Progress = Callable[[int, int, _Step, Measurement | None, float], None]
+Progress = Callable[[int, int, Step, Measurement | None, float], None]
 
 
 class TaskRunner:
@@ -118,7 +118,7 @@ class TaskRunner:
                 break
         return self.results
 
-    def run_step(self, index: int, step: _Step) -> StepResult:
+    def run_step(self, index: int, step: Step) -> StepResult:
         self._index, self._step, self._start = index, step, self.link.now()
         self._rejection = self.link.last_rejection()
         self._last: Measurement | None = None
@@ -307,7 +307,7 @@ class TaskRunner:
                                f"yaw {yaw_error:.4f} rad (tolerance {step.tolerance_rad:g})")
 
         while not (measurement := measure()).ok:
-            self.link.send_twist(_approach_twist(self.link.odometry()[0], goal, step.max_speed, step.max_omega,
+            self.link.send_twist(approach_twist(self.link.odometry()[0], goal, step.max_speed, step.max_omega,
                                                  deceleration, limit.acceleration_yaw))
             self._poll(measurement)
         self._last = measurement
@@ -373,7 +373,7 @@ def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-def _approach_twist(pose: np.ndarray, goal: np.ndarray, max_speed: float, max_omega: float, deceleration: float,
+def approach_twist(pose: np.ndarray, goal: np.ndarray, max_speed: float, max_omega: float, deceleration: float,
                     angular_deceleration: float) -> np.ndarray:
     """Body twist (vx, vy, ω) that drives ``pose`` (x, y, yaw) to ``goal``: speed = min(max, k·e, √(2·a·e)) along
     the error, so the base can stop at the goal within its deceleration ``a`` (m/s², rad/s²)."""

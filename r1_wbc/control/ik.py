@@ -29,8 +29,8 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from r1_wbc.config import R1Config
-from r1_wbc.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 MASKED_GROUPS = ("steering", "wheels", "left_gripper", "right_gripper")
 REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as there

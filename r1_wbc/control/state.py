@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from r1_wbc.model import RobotModel
+    from r1_wbc.robot.model import RobotModel
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 Path of a twist: validate (finite, not absurd) → clamp to the configured limits (1.5 m/s, 3 rad/s) → jerk-limited
 velocity ramp (Ruckig, acceleration limits from config or ``/motion_target/chassis_acc_limit``) → swerve inverse
-kinematics within the steering limits (:mod:`r1_wbc.swerve`) → ``control_chassis``.
+kinematics within the steering limits (:mod:`r1_wbc.base.swerve`) → ``control_chassis``.
 
 - **Timeout**: no twist for ``chassis.command_timeout`` (0.5 s): the ramp goes to zero along the same profile,
   and the wheels keep their angles.
@@ -25,11 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from r1_wbc.commands import CommandError
-from r1_wbc.config import R1Config
-from r1_wbc.state import ChassisCommand, ChassisFeedback
-from r1_wbc.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
-from r1_wbc.trajectory import VelocityRamp
+from r1_wbc.control.commands import CommandError
+from r1_wbc.robot.config import R1Config
+from r1_wbc.control.state import ChassisCommand, ChassisFeedback
+from r1_wbc.base.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
+from r1_wbc.control.trajectory import VelocityRamp
 
 ABSURD_LINEAR = 10.0   # m/s: a twist beyond this is an error, not a request to clamp
 ABSURD_ANGULAR = 20.0  # rad/s

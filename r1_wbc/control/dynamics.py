@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 
 
 @dataclass(frozen=True)

@@ -50,12 +50,12 @@ from enum import Enum
 
 import numpy as np
 
-from r1_wbc.chassis import ChassisController
-from r1_wbc.config import R1Config
-from r1_wbc.controller import StepResult, WholeBodyController
-from r1_wbc.errors import DRIVER_ERRORS
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS
-from r1_wbc.state import ChassisCommand, MotorCommand, RobotState
+from r1_wbc.base.chassis import ChassisController
+from r1_wbc.robot.config import R1Config
+from r1_wbc.control.controller import StepResult, WholeBodyController
+from r1_wbc.robot.driver_errors import DRIVER_ERRORS
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS
+from r1_wbc.control.state import ChassisCommand, MotorCommand, RobotState
 
 CHASSIS = "chassis"
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")

@@ -14,7 +14,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "r1.yaml"
 
@@ -159,7 +159,7 @@ USER_TOPICS: dict[str, str] = {
 
 
 class SafetyConfig(_Strict):
-    """The safety supervisor's watchdogs and safe states (:mod:`r1_wbc.safety`). Times in s.
+    """The safety supervisor's watchdogs and safe states (:mod:`r1_wbc.safety.supervisor`). Times in s.
 
     ``feedback_timeout``: a group without fresh feedback for this long holds its last commanded pose; a message
     counts as fresh when it arrives within ``feedback_max_latency`` of its driver stamp (same clock);

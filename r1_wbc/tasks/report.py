@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from r1_wbc.loop_timing import LoopReport
-from r1_wbc.recording import TopicCensus
-from r1_wbc.task_runner import StepResult, format_measurement
+from r1_wbc.control.loop import LoopReport
+from r1_wbc.records.recording import TopicCensus
+from r1_wbc.tasks.runner import StepResult, format_measurement
 
 
 @dataclass

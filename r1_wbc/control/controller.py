@@ -14,7 +14,7 @@ Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: 
 limits with every clamp reported. Transitions start from the current commanded state, so ``p_des``, ``v_des`` and
 ``t_ff`` stay continuous; hold entered from free-drive captures the measured pose, which free-drive was sending.
 
-Safe states (driven by :class:`r1_wbc.safety.Supervisor`): :meth:`freeze` pauses a group at its commanded ``p_des``
+Safe states (driven by :class:`r1_wbc.safety.supervisor.Supervisor`): :meth:`freeze` pauses a group at its commanded ``p_des``
 (``v_des`` = 0) and :meth:`unfreeze` resumes its motion, re-planned from rest there; :meth:`safe_hold` stops a group
 where it is commanded; :meth:`brake` ends its motion along a jerk-limited stop; :meth:`rehold` moves ``p_des`` from
 where it is held to the measured pose (after a damped hold); :attr:`locked` refuses new targets with a reason.
@@ -29,13 +29,13 @@ import numpy as np
 import pinocchio as pin
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
-from r1_wbc.commands import CommandError, JointTarget, PoseTarget
-from r1_wbc.config import R1Config
-from r1_wbc.dynamics import Payload, RigidBodyDynamics
-from r1_wbc.ik import IKStatus, WholeBodyIK
-from r1_wbc.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
-from r1_wbc.state import MotorCommand, RobotState
-from r1_wbc.trajectory import JointMotion, PoseSmoother, TrajectoryError
+from r1_wbc.control.commands import CommandError, JointTarget, PoseTarget
+from r1_wbc.robot.config import R1Config
+from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
+from r1_wbc.control.ik import IKStatus, WholeBodyIK
+from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.control.state import MotorCommand, RobotState
+from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TICKS ticks (what remains is slow posture drift in the null space, not worth the motion).

@@ -16,7 +16,7 @@ from types import MappingProxyType
 import numpy as np
 import pinocchio as pin
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_URDF = REPO_ROOT / "urdf" / "r1.urdf"
 
 # Joint groups in driver order. Chassis order is [front-left, front-right, rear] = modules 1, 2, 3.

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.config import R1Config
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 
 QUATERNION_TOLERANCE = 1e-3
 

@@ -33,8 +33,8 @@ from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from r1_wbc.config import ConfigError, R1Config, bounded, read_yaml, validate
-from r1_wbc.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME, RobotModel
+from r1_wbc.robot.config import ConfigError, R1Config, bounded, read_yaml, validate
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME, RobotModel
 
 TASKS_DIR = REPO_ROOT / "tasks"
 DEMO_TASK = TASKS_DIR / "demo.yaml"
@@ -53,7 +53,7 @@ class _Schema(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class _Step(_Schema):
+class Step(_Schema):
     """Fields every step has. ``timeout_s`` defaults to ``DEFAULT_TIMEOUT_S`` beyond the step's own duration."""
 
     DEFAULT_TIMEOUT_S: ClassVar[float] = 20.0
@@ -102,7 +102,7 @@ class HandGoal(_Schema):
         return self
 
 
-class MoveHands(_Step):
+class MoveHands(Step):
     frame: str = TORSO_FRAME
     left: HandGoal | None = None
     right: HandGoal | None = None
@@ -120,7 +120,7 @@ class MoveHands(_Step):
         return {f"{side}_arm": goal for side, goal in (("left", self.left), ("right", self.right)) if goal}
 
 
-class MoveJoints(_Step):
+class MoveJoints(Step):
     pose: Literal["ready"] | None = None
     torso: list[bounded(ge=-7.0, le=7.0)] | None = None
     left_arm: list[bounded(ge=-7.0, le=7.0)] | None = None
@@ -146,7 +146,7 @@ class MoveJoints(_Step):
         return {group: getattr(self, group) for group in MOTOR_GROUPS if getattr(self, group) is not None}
 
 
-class Gripper(_Step):
+class Gripper(Step):
     left: bounded(ge=0.0, le=100.0) | None = None
     right: bounded(ge=0.0, le=100.0) | None = None
     tolerance_mm: bounded(gt=0.0, le=20.0) = 2.0
@@ -162,7 +162,7 @@ class Gripper(_Step):
         return {f"{side}_gripper": s for side, s in (("left", self.left), ("right", self.right)) if s is not None}
 
 
-class Drive(_Step):
+class Drive(Step):
     twist: Vector3 | None = None
     duration_s: bounded(gt=0.0, le=120.0) | None = None
     displacement: Vector3 | None = None
@@ -190,7 +190,7 @@ class Push(_Schema):
     start_s: bounded(ge=0.0, le=60.0) = 1.0
 
 
-class FreeDrive(_Step):
+class FreeDrive(Step):
     arm: Side
     duration_s: bounded(gt=0.0, le=120.0)
     push: Push | None = None
@@ -204,17 +204,17 @@ class FreeDrive(_Step):
         return self
 
 
-class Hold(_Step):
+class Hold(Step):
     duration_s: bounded(gt=0.0, le=600.0)
     tolerance_m: bounded(gt=0.0, le=0.1) = 0.003
 
 
-class Wait(_Step):
+class Wait(Step):
     duration_s: bounded(gt=0.0, le=600.0)
 
 
 Step = MoveHands | MoveJoints | Gripper | Drive | FreeDrive | Hold | Wait
-STEP_KINDS: dict[str, type[_Step]] = {"move_hands": MoveHands, "move_joints": MoveJoints, "gripper": Gripper,
+STEP_KINDS: dict[str, type[Step]] = {"move_hands": MoveHands, "move_joints": MoveJoints, "gripper": Gripper,
                                       "drive": Drive, "free_drive": FreeDrive, "hold": Hold, "wait": Wait}
 STEP_KINDS_BY_TYPE = {cls: kind for kind, cls in STEP_KINDS.items()}
 
@@ -244,7 +244,7 @@ def parse_task(data: Any, source: str, config: R1Config, robot: RobotModel) -> T
     return Task(name=name, description=str(data.get("description", "")), steps=parsed, source=source)
 
 
-def _parse_step(entry: Any, where: str, config: R1Config, robot: RobotModel) -> _Step:
+def _parse_step(entry: Any, where: str, config: R1Config, robot: RobotModel) -> Step:
     kinds = ", ".join(STEP_KINDS)
     if not isinstance(entry, dict) or len(entry) != 1:
         raise TaskError(f"{where}: a step is a mapping with exactly one key, its kind ({kinds}); got {entry!r}")
@@ -263,7 +263,7 @@ def _parse_step(entry: Any, where: str, config: R1Config, robot: RobotModel) -> 
     return step
 
 
-def _check_against_model(step: _Step, config: R1Config, robot: RobotModel) -> list[str]:
+def _check_against_model(step: Step, config: R1Config, robot: RobotModel) -> list[str]:
     """What in ``step`` lies outside the configured joint or chassis limits or names an unknown frame."""
     problems = []
     if isinstance(step, MoveHands) and not robot.model.existFrame(step.frame):

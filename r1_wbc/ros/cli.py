@@ -9,10 +9,11 @@ import sys
 import time
 from pathlib import Path
 
-from r1_wbc.config import DEFAULT_CONFIG, DRIVER_TOPICS, ConfigError, load_config
-from r1_wbc.model import DEFAULT_URDF, ModelError, RobotModel
+from r1_wbc.robot.config import DEFAULT_CONFIG, DRIVER_TOPICS, ConfigError, load_config
+from r1_wbc.robot.model import DEFAULT_URDF, ModelError, RobotModel
+from r1_wbc.ros.runtime import load_robot, spin_node
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
-from r1_wbc.tasks import DEMO_TASK
+from r1_wbc.tasks.schema import DEMO_TASK
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -74,73 +75,34 @@ def _print_graph(wait_s: float) -> None:
         rclpy.shutdown()
 
 
-def _spin(node_factory, duration: float | None = None) -> int:
-    """Create a node with ``node_factory()``, spin it until SIGINT or SIGTERM (or for ``duration`` seconds), then
-    stop it cleanly.
-
-    rclpy's own signal handlers are off: they would invalidate the context under a running callback.
-    """
-    import signal
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    stop = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.append(True))
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        node = node_factory()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        end = time.monotonic() + duration if duration is not None else float("inf")
-        while not stop and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info("shutting down")
-    finally:
-        if node is not None:
-            if hasattr(node, "stop"):
-                node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def _load(args: argparse.Namespace):
-    model = RobotModel(args.urdf)
-    return model, load_config(args.config, model)
-
-
 def _sim(args: argparse.Namespace) -> int:
     """Run the simulated R1 on the driver's topics."""
     from r1_wbc.sim.config import load_sim_config
     from r1_wbc.sim.plant import R1Plant
 
-    model, config = _load(args)
+    model, config = load_robot(args.urdf, args.config)
     sim_config = load_sim_config(args.sim_config)
 
     def make():
-        from r1_wbc.ros.sim_node import SimNode
+        from r1_wbc.sim.driver_node import SimNode
 
         node = SimNode(R1Plant(model, sim_config), config, sim_config)
         node.start()
         return node
 
-    return _spin(make)
+    return spin_node(make)
 
 
 def _run(args: argparse.Namespace) -> int:
     """Run the controller against whatever driver (robot or simulated R1) is on the ROS graph."""
-    model, config = _load(args)
+    model, config = load_robot(args.urdf, args.config)
 
     def make():
         from r1_wbc.ros.controller_node import ControllerNode
 
         return ControllerNode(model, config)
 
-    return _spin(make)
+    return spin_node(make)
 
 
 def _record(args: argparse.Namespace) -> int:
@@ -149,7 +111,7 @@ def _record(args: argparse.Namespace) -> int:
 
     path = args.output if args.output.suffix == ".mcap" else args.output / "recording.mcap"
     path.parent.mkdir(parents=True, exist_ok=True)
-    return _spin(lambda: RecorderNode(path, args.topics), duration=args.duration)
+    return spin_node(lambda: RecorderNode(path, args.topics), duration=args.duration)
 
 
 def _session_options(args: argparse.Namespace, **extra):
@@ -162,9 +124,9 @@ def _session_options(args: argparse.Namespace, **extra):
 def _task(args: argparse.Namespace) -> int:
     """Run a task file against the controller on the ROS graph (the simulated R1 or a robot)."""
     from r1_wbc.ros.task_session import run_task
-    from r1_wbc.tasks import load_task
+    from r1_wbc.tasks.schema import load_task
 
-    model, config = _load(args)
+    model, config = load_robot(args.urdf, args.config)
     task = load_task(args.file, config, model)
     return run_task(task, model, config, _session_options(args))
 
@@ -172,9 +134,9 @@ def _task(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     """Start the simulated R1 and the controller, run the demo task, stop everything, print the summary."""
     from r1_wbc.ros.task_session import run_task
-    from r1_wbc.tasks import load_task
+    from r1_wbc.tasks.schema import load_task
 
-    model, config = _load(args)
+    model, config = load_robot(args.urdf, args.config)
     task = load_task(args.task, config, model)
     ui_args = ["--port", str(args.ui_port)] if args.ui else []
     if args.ui:

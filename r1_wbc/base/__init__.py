@@ -1,0 +1,1 @@
+"""The swerve base: module kinematics, the chassis velocity path and odometry."""

@@ -1,0 +1,1 @@
+"""Run records: MCAP recordings of ROS 2 topics, written and read without ROS imports."""
