@@ -16,8 +16,8 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.robot.config import load_config
 from r1_wbc.control.ik import MASKED_GROUPS, WholeBodyIK
+from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 
 

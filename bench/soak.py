@@ -31,14 +31,13 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
+from r1_wbc.control.state import MotorCommand  # noqa: E402
 from r1_wbc.robot.config import load_config  # noqa: E402
 from r1_wbc.robot.model import MOTOR_GROUPS  # noqa: E402
 from r1_wbc.ros import codec  # noqa: E402
-from r1_wbc.safety.supervisor import GroupBounds, motor_violations  # noqa: E402
-from r1_wbc.control.state import MotorCommand  # noqa: E402
+from r1_wbc.safety.guard import GroupBounds, motor_violations  # noqa: E402
 
 CONFIG = load_config()
-DT = 1.0 / CONFIG.control_rate_hz
 JOINT_TOPICS = {"torso": "/motion_target/target_joint_state_torso",
                 "left_arm": "/motion_target/target_joint_state_arm_left",
                 "right_arm": "/motion_target/target_joint_state_arm_right"}
@@ -59,13 +58,11 @@ class SoakStack(Stack):
         command = MotorCommand(*(np.array(list(getattr(msg, key)), float)
                                  for key in ("p_des", "v_des", "kp", "kd", "t_ff")))
         stamp = codec.stamp_to_seconds(msg.header.stamp)
-        problems = motor_violations(self.bounds[group], command, None, tolerance=1e-5)
-        if group in self.last:  # |Δp_des| ≤ v_max·dt per tick; a gap in the stamps allows its ticks
-            previous_stamp, previous = self.last[group]
-            ticks = max(round((stamp - previous_stamp) / DT), 1)
-            step = np.abs(command.p_des - previous) - ticks * self.bounds[group].max_step * 1.0001
-            problems += [f"{self.bounds[group].joints[i]}: |Δp_des| beyond {ticks} × v_max·dt"
-                         for i in np.flatnonzero(step > 1e-5)]
+        previous_stamp, previous = self.last.get(group, (stamp, None))
+        # |Δp_des| ≤ v_max times the time between the stamps (taken at each tick's start)
+        # (2e-5 s: a stamp is read off the ROS clock microseconds after the loop's own clock)
+        problems = motor_violations(self.bounds[group], command, previous, (stamp - previous_stamp) * 1.0001 + 2e-5,
+                                    tolerance=1e-5)
         self.last[group] = (stamp, command.p_des)
         with self.lock:
             self.received += 1
@@ -132,7 +129,7 @@ def main() -> int:
         elapsed = time.monotonic() - start
         rss_end = controller.memory_info().rss
         time.sleep(0.5)
-        loop = dict(stack.diagnostics.get("r1_wbc/loop", {}))
+        status = stack.controller_status
         log = stack.log("controller")
         with stack.lock:
             received, violations = stack.received, list(stack.violations)
@@ -142,9 +139,11 @@ def main() -> int:
     print(f"motor commands checked: {received}; invariant violations: {len(violations)}")
     for line in violations[:10]:
         print(f"  {line}")
-    print(f"loop: rate {float(loop.get('rate_hz', 'nan')):.1f} Hz, "
-          f"tick p99 {float(loop.get('tick_p99_s', 'nan')) * 1e3:.2f} ms, "
-          f"missed deadlines {loop.get('missed_deadlines', '?')} of {loop.get('ticks', '?')} ticks")
+    if status is not None:
+        loop = status.loop
+        print(f"loop: rate {loop.rate_hz:.1f} Hz, {loop.late_ticks} late ticks and {loop.missed_deadlines} missed "
+              f"deadlines of {loop.ticks} ticks, tick p99 {loop.tick_p99 * 1e3:.2f} ms (last window)")
+        print(f"output guard: {status.guard_corrected} of {status.guard_checked} commands corrected")
     print(f"controller memory: {rss_start / 2**20:.1f} -> {rss_end / 2**20:.1f} MiB "
           f"({(rss_end - rss_start) / 2**20:+.1f} MiB, {(rss_end - rss_start) / 2**20 / (elapsed / 60):+.2f} MiB/min)")
     print(f"safety events logged by the controller: {len(events)}"

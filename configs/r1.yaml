@@ -84,7 +84,7 @@ gripper:
   stroke_max_mm: 100.0
   stroke_rate_mm_s: 200.0
 
-safety:                       # the supervisor between controller and driver (r1_wbc/safety.py); times in s
+safety:                       # the supervisor between controller and driver (r1_wbc/safety/); times in s
   feedback_timeout: 0.05      # no fresh feedback for this long: the group holds its last commanded pose (gravity kept)
   feedback_max_latency: 0.3   # a message older than this on arrival (driver stamp, same clock) is not fresh; 0.3 s
                               # lets the simulated R1 lag a loaded machine; on a robot 0.05 is the stricter choice
@@ -92,7 +92,16 @@ safety:                       # the supervisor between controller and driver (r1
   damped_kp_scale: 0.1        # damped hold: kp x this, kd and gravity feedforward kept (the arms have no brakes)
   gain_ramp_time: 0.5         # s for kp to ramp between full and damped (no step in the motor torque)
   stream_timeout: 0.5         # a target stream (targets < this apart) silent for this long brakes to a stop
-  foreign_command_quiet: 1.0  # another node commanded one of our groups: we resume after it is silent this long
+  foreign_command_quiet: 1.0  # another node published on one of our motor topics: we resume after it has been gone
+                              # from the ROS graph this long
+
+publish:                      # rates (Hz) of what the controller publishes besides its motor commands (every tick)
+  gripper_rate_hz: 100.0      # position_control_gripper_* stroke set points
+  hand_pose_rate_hz: 100.0    # /motion_control/pose_ee_arm_* (forward kinematics of the feedback)
+  odometry_rate_hz: 100.0     # /odom
+  status_rate_hz: 10.0        # /r1_wbc/status (r1_wbc_msgs/ControllerStatus)
+  diagnostics_rate_hz: 1.0    # /diagnostics (DiagnosticArray, for people and generic tools)
+  graph_check_period: 0.5     # s between looks at the ROS graph for other publishers of our motor topics
 
 payloads:                     # load held in each hand: mass (kg, 0..5), centre of mass in the gripper link frame (m)
   left_arm: {mass: 0.0, com: [0.0, 0.0, 0.0]}

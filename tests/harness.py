@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3
 from hdas_msg.msg import FeedbackStatus, MotorControl
+from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from r1_wbc_msgs.srv import ApplyWrench, InjectError, SetFeedback
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -64,7 +64,7 @@ class Stack:
         self.stamped: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         # (receipt time, driver stamp, velocities) per feedback message
         self.velocity: dict[str, list[tuple[float, float, np.ndarray]]] = {g: [] for g in FEEDBACK}
-        self.diagnostics: dict[str, dict[str, str]] = {}
+        self.controller_status: ControllerStatus | None = None
         self.context = Context()
 
     def _write(self, default: Path, overrides: dict | None, name: str) -> Path:
@@ -77,8 +77,8 @@ class Stack:
 
     def start_process(self, name: str, *args: str) -> subprocess.Popen:
         log = open(self.tmp_path / f"{name}.log", "a")  # a restarted process's log follows its predecessor's
-        process = subprocess.Popen([sys.executable, "-m", "r1_wbc.ros.cli", *args], stdout=log, stderr=subprocess.STDOUT,
-                                   env=dict(os.environ))
+        process = subprocess.Popen([sys.executable, "-m", "r1_wbc.ros.cli", *args], stdout=log,
+                                   stderr=subprocess.STDOUT, env=dict(os.environ))
         self.processes[name] = process
         return process
 
@@ -112,7 +112,7 @@ class Stack:
         for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
             self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
                                           lambda m, g=group: self.status.__setitem__(g, m), 10)
-        self.node.create_subscription(DiagnosticArray, "/r1_wbc/status", self._on_diagnostics, 10)
+        self.node.create_subscription(ControllerStatus, "/r1_wbc/status", self._on_status, 10)
         self.publishers: dict[str, object] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -148,11 +148,9 @@ class Stack:
             self.velocity[group].append((now, codec.stamp_to_seconds(msg.header.stamp),
                                          np.asarray(msg.velocity, float)))
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+    def _on_status(self, msg: ControllerStatus) -> None:
         with self.lock:
-            for status in msg.status:
-                self.diagnostics[status.name] = {"message": status.message,
-                                                 **{kv.key: kv.value for kv in status.values}}
+            self.controller_status = msg
 
     def publish(self, msg_type, topic: str, msg) -> None:
         """Publish ``msg`` on ``topic`` from the observer node (publishers are kept per topic)."""
@@ -161,9 +159,23 @@ class Stack:
             time.sleep(0.5)  # let the controller's subscription match before the first message
         self.publishers[topic].publish(msg)
 
-    def modes(self) -> dict[str, str]:
+    def group(self, name: str) -> GroupStatus:
+        """The controller's latest status of group ``name`` (an empty one before the first status)."""
         with self.lock:
-            return {g: self.diagnostics.get(f"r1_wbc/{g}", {}).get("mode", "") for g in FEEDBACK}
+            status = self.controller_status
+        for group in status.groups if status is not None else ():
+            if group.name == name:
+                return group
+        return GroupStatus(name=name)
+
+    def modes(self) -> dict[str, str]:
+        return {g: self.group(g).mode for g in FEEDBACK}
+
+    def last_rejection(self) -> str:
+        """The controller's latest rejected command with its reason ("" none)."""
+        with self.lock:
+            status = self.controller_status
+        return status.rejected[-1] if status is not None and status.rejected else ""
 
     def _on_command(self, group: str, msg: MotorControl) -> None:
         with self.lock:
@@ -237,10 +249,10 @@ class Stack:
     def trigger(self, name: str) -> Trigger.Response:
         return self.call(Trigger, name, Trigger.Request())
 
-    def safety(self) -> dict[str, str]:
-        """The latest ``r1_wbc/safety`` status values (and its ``message``)."""
+    def estop(self) -> str:
+        """The controller's engaged emergency stop ("" released, or no status yet)."""
         with self.lock:
-            return dict(self.diagnostics.get("r1_wbc/safety", {}))
+            return self.controller_status.estop if self.controller_status is not None else ""
 
     def hand_heights(self, arm: str, since_stamp: float) -> np.ndarray:
         """Heights (m, base_link) of the arm's gripper link over the fed-back history stamped after ``since_stamp``,

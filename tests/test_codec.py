@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float32
 
-from r1_wbc.ros import codec
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
+from r1_wbc.ros import codec
 
 
 def test_arm_feedback_round_trip():

@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from r1_wbc.robot.config import load_config
 from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
+from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.sim.config import load_sim_config
 from r1_wbc.sim.plant import R1Plant

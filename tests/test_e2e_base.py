@@ -12,12 +12,12 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
+from harness import Stack, stamp_seconds
 from hdas_msg.msg import MotorControl
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
-from harness import Stack, stamp_seconds
 from r1_wbc.base.chassis import ChassisController
 from r1_wbc.robot.config import load_config
 
@@ -132,13 +132,13 @@ def test_no_twist_ramps_to_zero_and_keeps_the_wheel_angles(base):
     time.sleep(CONFIG.chassis.command_timeout + 1.5)
     assert np.abs(watch.true_twist(0.3)).max() < 1e-3
     np.testing.assert_allclose(np.array(watch.commands[-1][1].p_des), angles, atol=1e-3)
-    assert "stopped" in stack.diagnostics["r1_wbc/chassis"]["message"]
+    assert stack.group("chassis").mode == "stopped"
 
 
 def test_brake_turns_the_modules_to_the_locking_pattern_at_rest(base):
     stack, watch = base
     stop(stack, watch)
-    lock = ChassisController(CONFIG, 0.005).lock_angles
+    lock = ChassisController(CONFIG).lock_angles
     stack.publish(Bool, "/motion_target/brake_mode", Bool(data=True))
     stack.wait_until(lambda: np.abs(np.array(watch.commands[-1][1].p_des) - lock).max() < 1e-3, 5.0, "the lock")
     stack.publish(Bool, "/motion_target/brake_mode", Bool(data=False))
@@ -148,7 +148,7 @@ def test_remote_control_mode_leaves_the_chassis_alone_and_resumes_from_zero(base
     stack, watch = base
     stop(stack, watch)
     assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=True)).success
-    stack.wait_until(lambda: "remote" in stack.diagnostics.get("r1_wbc/chassis", {}).get("message", ""), 5.0,
+    stack.wait_until(lambda: stack.group("chassis").mode == "remote", 5.0,
                      "the remote-control status")
     time.sleep(0.3)
     count = len(watch.commands)
@@ -166,11 +166,11 @@ def test_bad_twists_are_rejected_and_over_limit_twists_clamped(base):
     stack, watch = base
     stop(stack, watch)
     drive(stack, (float("nan"), 0.0, 0.0), 0.3)
-    assert "non-finite" in stack.diagnostics["r1_wbc/commands"]["message"]
+    assert "non-finite" in stack.last_rejection()
     assert np.abs(watch.true_twist(0.3)).max() < 1e-3
     drive(stack, (50.0, 0.0, 0.0), 0.3)
-    stack.wait_until(lambda: "absurd" in stack.diagnostics["r1_wbc/commands"]["message"], 2.0, "the rejection")
+    stack.wait_until(lambda: "absurd" in stack.last_rejection(), 2.0, "the rejection")
     drive(stack, (2.5, 0.0, 0.0), 2.5)
     assert watch.true_twist(0.5)[0] == pytest.approx(1.5, rel=0.02)
-    assert "clamped" in stack.diagnostics["r1_wbc/chassis"].get("warning_0", "")
+    assert "clamped" in " ".join(stack.controller_status.chassis.warnings)
     stop(stack, watch)

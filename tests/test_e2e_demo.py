@@ -15,8 +15,8 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from r1_wbc.robot.config import DEFAULT_CONFIG
 from r1_wbc.records.recording import census
+from r1_wbc.robot.config import DEFAULT_CONFIG
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
 DRIVER_FEEDBACK = ["/hdas/feedback_arm_left", "/hdas/feedback_arm_right", "/hdas/feedback_torso",

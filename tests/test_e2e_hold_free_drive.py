@@ -47,7 +47,6 @@ def test_free_drive_floats_follows_a_push_and_stays(tmp_path):
         torso_start = stack.positions("torso").copy()
         right_start = stack.hand_position("right_arm")
         _free_drive(stack, "left_arm", True)
-        switched = len(stack.commands["left_arm"])
         start = stack.hand_position("left_arm")
         time.sleep(10.0)
         drift = np.linalg.norm(stack.hand_position("left_arm") - start)
@@ -71,18 +70,22 @@ def test_free_drive_floats_follows_a_push_and_stays(tmp_path):
 
         # Leaving free-drive re-holds where the arm is, with no jump in p_des or t_ff.
         _free_drive(stack, "left_arm", False)
-        back = len(stack.commands["left_arm"])
         time.sleep(1.0)
         held = np.linalg.norm(stack.hand_position("left_arm") - left_at)
         assert held < 5e-3, f"re-hold moved the hand {held * 1e3:.2f} mm"
         p_des = stack.command_arrays("left_arm", "p_des")
         t_ff = stack.command_arrays("left_arm", "t_ff")
         kp = stack.command_arrays("left_arm", "kp")
+        # The mode switches, found in the commands themselves: free-drive is the only mode that sends kp = 0.
+        free = np.all(kp == 0.0, axis=1)
+        switched = int(np.argmax(free))
+        back = switched + int(np.argmax(~free[switched:]))
+        assert free[switched] and not free[back], "no free-drive commands, or free-drive never ended"
+        assert np.all(free[switched:back]) and not np.any(free[back:]), "kp left 0 during free-drive"
         for index in (switched, back):
             window = slice(index - 5, index + 5)
             assert np.abs(np.diff(p_des[window], axis=0)).max() < 5e-3, "p_des jumped at a mode switch"
             assert np.abs(np.diff(t_ff[window], axis=0)).max() < 0.2, "t_ff jumped at a mode switch"
-        assert np.all(kp[switched + 5:back - 5] == 0.0) and np.all(kp[back + 5:] > 0.0)
         assert_commands_within_limits(stack, load_config())
 
 

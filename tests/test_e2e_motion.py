@@ -16,17 +16,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from geometry_msgs.msg import PoseStamped
+from harness import COMMANDS, Stack, assert_commands_within_limits, stamp_seconds
 from ruckig import InputParameter, Ruckig, Trajectory
 from sensor_msgs.msg import JointState
 
-from harness import COMMANDS, Stack, assert_commands_within_limits, stamp_seconds
-from r1_wbc.robot.config import load_config
 from r1_wbc.control.dynamics import RigidBodyDynamics
+from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 CONFIG = load_config()
 READY = {g: np.array(v) for g, v in CONFIG.ready_pose.items()}
 DT = 1.0 / CONFIG.control_rate_hz
+CLOCK_JITTER = 2e-5  # s: a command's stamp is read off the ROS clock microseconds after the loop's own clock
 REACHED_M = 2e-3
 REACHED_RAD = math.radians(1.0)
 
@@ -85,13 +86,13 @@ def assert_commands_continuous_and_inside_joint_limits(stack: Stack) -> None:
         assert np.all(below <= 1e-5), f"{group}: p_des below the lower limits by {below} rad"
         assert np.all(above <= 1e-5), f"{group}: p_des above the upper limits by {above} rad"
         steps = np.abs(np.diff(p_des, axis=0))
-        # Messages the observer missed (a stalled test process) show as gaps in the stamps: allow their ticks.
+        # Each tick advances by its real period, which the stamps (taken at each tick's start) give; messages the
+        # observer missed (a stalled test process) show as longer gaps.
         stamps = np.array([stamp_seconds(msg) for _t, msg in messages])
-        ticks = np.maximum(np.round(np.diff(stamps) / DT), 1.0)[:, None]
-        allowed = ticks * np.array(limits.velocity) * DT * 1.05 + 1e-6
+        allowed = (np.diff(stamps)[:, None] + CLOCK_JITTER) * np.array(limits.velocity) * 1.05 + 1e-6
         ratio = (steps / allowed).max(axis=1)
         worst = int(np.argmax(ratio))
-        assert ratio[worst] <= 1.0, (f"{group}: |Δp_des| reached {ratio[worst]:.2f} × v_max·dt between messages "
+        assert ratio[worst] <= 1.0, (f"{group}: |Δp_des| reached {ratio[worst]:.2f} × v_max·Δt between messages "
                                      f"{worst} and {worst + 1}: {p_des[worst]} -> {p_des[worst + 1]}")
 
 
@@ -202,7 +203,7 @@ def reach(stack: Stack, targets: dict[str, np.ndarray], position_only: bool = Fa
         angle = 0.0 if position_only else angle
         assert position < REACHED_M and angle < REACHED_RAD, (
             f"{arm}: {position * 1e3:.2f} mm, {math.degrees(angle):.2f}° from its target; status "
-            f"{stack.diagnostics.get(f'r1_wbc/{arm}')}")
+            f"{stack.group(arm)}")
         assert arm in arrived, f"{arm} arrived only after {planned[arm] + 4.0:.1f} s"
         # Never faster than the Cartesian limits allow (the arrival test is at 2 mm, so a little early).
         assert arrived[arm] > 0.7 * planned[arm], (f"{arm} arrived in {arrived[arm]:.2f} s, limits allow "
@@ -246,7 +247,7 @@ def test_a_target_through_the_torso_stops_at_the_margin(stack, robot, collisions
     inside_chest[:3, 3] = robot.frame_pose(robot.configuration(READY), "torso_link4").translation + [0.0, 0.0, 0.15]
     inside_chest[:3, :3] = hand_pose(stack, "left_arm")[:3, :3]
     send_pose(stack, "left_arm", inside_chest)
-    stack.wait_until(lambda: "self-collision" in stack.diagnostics.get("r1_wbc/left_arm", {}).get("limited_by", ""),
+    stack.wait_until(lambda: "self-collision" in stack.group("left_arm").limited_by,
                      20.0, "the status to say the hand stopped at the collision margin")
     time.sleep(1.0)
     # Every commanded configuration since the target kept the margin.
@@ -257,7 +258,7 @@ def test_a_target_through_the_torso_stops_at_the_margin(stack, robot, collisions
     assert worst >= CONFIG.ik.collision_margin - 1e-3, f"commanded configurations came within {worst * 1e3:.1f} mm"
     # And the measured robot keeps clear too.
     distance, pair = collisions.closest(stack.configuration())
-    assert distance > 0.0, f"{pair} at {distance * 1e3:.1f} mm; tracking {stack.diagnostics.get('r1_wbc/left_arm')}"
+    assert distance > 0.0, f"{pair} at {distance * 1e3:.1f} mm; tracking {stack.group('left_arm')}"
 
 
 def test_a_streamed_circle_is_tracked_with_bounded_lag(stack):
@@ -293,9 +294,17 @@ def test_a_streamed_circle_is_tracked_with_bounded_lag(stack):
         messages = list(stack.commands["right_arm"])[count + 40:]
     p_des = np.array([list(msg.p_des) for _t, msg in messages])
     stamps = np.array([stamp_seconds(msg) for _t, msg in messages])
-    consecutive = np.diff(stamps) < 1.5 * DT
+    gaps = np.diff(stamps)
+    # Derivatives over the real time between ticks (a late tick catches up on the plan, it is not a spike): each
+    # difference quotient sits at the midpoint of the two samples it uses.
+    t_v = 0.5 * (stamps[1:] + stamps[:-1])
+    velocity = np.diff(p_des, axis=0) / gaps[:, None]
+    t_a = 0.5 * (t_v[1:] + t_v[:-1])
+    acceleration = np.diff(velocity, axis=0) / np.diff(t_v)[:, None]
+    jerk = np.abs(np.diff(acceleration, axis=0) / np.diff(t_a)[:, None]).max(axis=1)
+    consecutive = gaps < 1.5 * DT
     whole = consecutive[:-2] & consecutive[1:-1] & consecutive[2:]  # windows without a missed message
-    jerk = (np.abs(np.diff(p_des, n=3, axis=0)).max(axis=1) / DT ** 3)[whole]
+    jerk = jerk[whole]
     assert np.percentile(jerk, 100) < 20.0 * max(np.percentile(jerk, 90), 1e-3), "jerk spike in the commands"
     assert speed < CONFIG.cartesian.linear_velocity
 
@@ -322,12 +331,14 @@ def test_joint_targets_respect_velocity_and_acceleration_limits(stack):
     # Measured speeds within the caps up to what CPU starvation of the simulator and the controller adds on a
     # shared machine (seen: 7 %); the commanded speeds are held to the caps exactly below.
     assert np.all(np.abs(velocity).max(axis=0) <= 1.25 * v_limit + 1e-3), (np.abs(velocity).max(axis=0), v_limit)
-    # What the motors are told: the commanded velocity changes by at most a_max·dt per tick (the controller
-    # steps its plan by dt each tick, whenever the tick runs).
+    # What the motors are told: the commanded velocity changes by at most a_max times the real period per tick
+    # (the controller advances its plan by the time since the last tick, as the stamps show).
     with stack.lock:
         v_des = np.array([list(msg.v_des) for t, msg in stack.commands["left_arm"] if t >= since])
     assert np.all(np.abs(v_des).max(axis=0) <= 1.05 * v_limit + 1e-6), (np.abs(v_des).max(axis=0), v_limit)
-    commanded = np.abs(np.diff(v_des, axis=0)).max(axis=0) / DT
+    with stack.lock:
+        stamps = np.array([stamp_seconds(msg) for t, msg in stack.commands["left_arm"] if t >= since])
+    commanded = (np.abs(np.diff(v_des, axis=0)) / (np.diff(stamps) + CLOCK_JITTER)[:, None]).max(axis=0)
     assert np.all(commanded <= 1.05 * np.array(limits.acceleration) + 1e-6), (commanded.round(2), limits.acceleration)
     # The measured acceleration is not asserted: on a shared 2-core machine the simulator and the controller are
     # starved of CPU now and then and the wrist servos (J6: kp 20, kd 0.4 on a few g·m²) ring, so the measured
@@ -371,7 +382,7 @@ def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
         send_joints(stack, "left_arm", positions, names=names)
     else:
         stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", msg)
-    stack.wait_until(lambda: expected in stack.diagnostics.get("r1_wbc/commands", {}).get("message", ""), 5.0,
+    stack.wait_until(lambda: expected in stack.last_rejection(), 5.0,
                      f"the rejection '{expected}' in the status")
     time.sleep(0.5)
     np.testing.assert_allclose(stack.positions("left_arm"), before, atol=2e-3)
@@ -381,9 +392,13 @@ def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
 def test_gripper_strokes_are_rate_limited_and_reach_the_gripper(stack):
     from std_msgs.msg import Float32
 
-    strokes, feedback = [], []
-    stack.node.create_subscription(Float32, "/motion_control/position_control_gripper_left",
-                                   lambda m: strokes.append(m.data), 100)
+    strokes, arrivals, feedback = [], [], []
+
+    def on_stroke(msg: Float32) -> None:
+        strokes.append(msg.data)
+        arrivals.append(time.monotonic())
+
+    stack.node.create_subscription(Float32, "/motion_control/position_control_gripper_left", on_stroke, 100)
     stack.node.create_subscription(JointState, "/hdas/feedback_gripper_left",
                                    lambda m: feedback.append(m.position[0]), 100)
     stack.wait_until(lambda: strokes and feedback, 5.0, "gripper commands and feedback")
@@ -391,9 +406,12 @@ def test_gripper_strokes_are_rate_limited_and_reach_the_gripper(stack):
     stack.publish(Float32, "/r1_wbc/target_gripper_left", Float32(data=60.0))
     stack.wait_until(lambda: abs(feedback[-1] - 60.0) < 0.5, 10.0, "the gripper at 60 mm")
     steps = np.abs(np.diff(strokes[count - 1:]))
-    assert steps.max() <= CONFIG.gripper.stroke_rate_mm_s * DT * 1.01 + 1e-4
+    gaps = np.diff(arrivals[count - 1:])
+    # Set points go out at publish.gripper_rate_hz, each within the stroke rate times the time since the one
+    # before. The messages carry no stamp: their arrival times stand in, with 50 ms for delivery jitter.
+    assert np.all(steps <= CONFIG.gripper.stroke_rate_mm_s * (gaps + 0.05)), steps.max()
     stack.publish(Float32, "/r1_wbc/target_gripper_left", Float32(data=150.0))
-    stack.wait_until(lambda: "150.0 mm is outside" in stack.diagnostics.get("r1_wbc/commands", {}).get("message", ""),
+    stack.wait_until(lambda: "150.0 mm is outside" in stack.last_rejection(),
                      5.0, "the rejected stroke")
 
 

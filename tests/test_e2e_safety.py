@@ -14,24 +14,25 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
+from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
 from hdas_msg.msg import MotorControl
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from test_e2e_base import BaseWatch
 
-from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
 from r1_wbc.robot.config import load_config, merge
 from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS
-from r1_wbc.safety.supervisor import GroupBounds, motor_violations
-from test_e2e_base import BaseWatch
+from r1_wbc.safety.guard import GroupBounds, motor_violations
+from r1_wbc.safety.supervisor import SUPERVISED
 
 # The harness's stall-tolerant feedback thresholds (this machine's simulated driver stalls for up to 1 s; the
 # configured 50 ms / 0.5 s are shown in tests/test_safety.py, in closed loop with the plant), a short stream timeout.
 OVERRIDES = merge(STALL_TOLERANT, {"safety": {"stream_timeout": 0.2}})
 CONFIG = load_config(overrides=OVERRIDES)
 SAFETY = CONFIG.safety
-DT = 1.0 / CONFIG.control_rate_hz
 ALLOWANCE = 3.0  # s: status period, process stalls (up to 1 s seen here), service round trips
 DROP = 0.01      # m: the most a gripper link may fall in any fault
+CLOCK_JITTER = 2e-5  # s: a command's stamp is read off the ROS clock microseconds after the loop's own clock
 
 
 @pytest.fixture(scope="module")
@@ -39,16 +40,25 @@ def stack(tmp_path_factory):
     with Stack(tmp_path_factory.mktemp("safety"), config_overrides=OVERRIDES) as stack:
         watch = BaseWatch(stack)
         stack.wait_for_commands()
-        stack.wait_until(lambda: stack.safety().get("message") == "all groups ok", 10.0, "the safety status")
+        stack.wait_until(lambda: all(state(stack, g) == "ok" for g in SUPERVISED), 10.0, "the safety status")
         stack.watch = watch
         yield stack
         assert_commands_within_limits(stack, CONFIG)
         assert_invariants(stack)
 
 
+def state(stack: Stack, group: str) -> str:
+    return stack.group(group).safety_state
+
+
+def reason(stack: Stack, group: str) -> str:
+    return stack.group(group).safety_reason
+
+
 def assert_invariants(stack: Stack) -> None:
-    """Every command our controller published satisfies the supervisor's invariants (gaps in the stamps, from
-    messages the observer missed or from yielding, allow their ticks of p_des motion)."""
+    """Every command our controller published satisfies the output guard's invariants, each |Δp_des| within v_max
+    times the time between the commands' stamps (taken at the start of each tick; gaps from messages the observer
+    missed or from yielding allow their motion)."""
     for group in MOTOR_GROUPS:
         bounds = GroupBounds.from_config(CONFIG, group)
         with stack.lock:
@@ -57,11 +67,8 @@ def assert_invariants(stack: Stack) -> None:
         for msg in messages:
             command = _as_command(msg)
             stamp = stamp_seconds(msg)
-            ticks = 1.0 if previous_stamp is None else max(round((stamp - previous_stamp) / DT), 1)
-            problems = motor_violations(bounds, command, None, tolerance=1e-5)
-            if previous is not None:
-                step = np.abs(command.p_des - previous) - ticks * bounds.max_step * 1.0001
-                problems += [f"{bounds.joints[i]}: p_des step" for i in np.flatnonzero(step > 1e-5)]
+            period = 0.0 if previous_stamp is None else (stamp - previous_stamp) * 1.0001 + CLOCK_JITTER
+            problems = motor_violations(bounds, command, previous, period, tolerance=1e-5)
             assert not problems, f"{group} at {stamp:.3f}: {problems}"
             previous, previous_stamp = command.p_des, stamp
 
@@ -75,7 +82,7 @@ def _as_command(msg: MotorControl):
 def wait_state(stack: Stack, groups, state: str, deadline: float, what: str) -> float:
     """Wait until every group in ``groups`` reports ``state``; returns the seconds it took."""
     start = time.monotonic()
-    stack.wait_until(lambda: all(stack.safety().get(f"{g}.state") == state for g in groups), deadline + ALLOWANCE,
+    stack.wait_until(lambda: all(stack.group(g).safety_state == state for g in groups), deadline + ALLOWANCE,
                      what)
     return time.monotonic() - start
 
@@ -108,7 +115,7 @@ def test_stale_feedback_holds_then_damps_and_resumes_without_a_jump(stack):
     took = wait_state(stack, ["left_arm"], "hold", SAFETY.feedback_timeout, "left_arm hold on stale feedback")
     assert took < SAFETY.feedback_timeout + ALLOWANCE
     wait_state(stack, MOTOR_GROUPS, "damped_hold", SAFETY.feedback_lost_timeout, "the damped hold of the stack")
-    assert "left_arm feedback" in stack.safety()["left_arm.reason"]
+    assert "left_arm feedback" in reason(stack, "left_arm")
     wait_kp(stack, MOTOR_GROUPS, SAFETY.damped_kp_scale)
     assert np.any(np.array(list(our_commands(stack, "left_arm")[-1].t_ff)) != 0.0), "gravity must be kept"
     stack.set_feedback("feedback_arm_left", enabled=True, delay=0.0)
@@ -116,26 +123,27 @@ def test_stale_feedback_holds_then_damps_and_resumes_without_a_jump(stack):
     wait_kp(stack, MOTOR_GROUPS, 1.0)
     messages = our_commands(stack, "left_arm")[start_index:]
     p_des = np.array([list(m.p_des) for m in messages])
-    assert np.abs(np.diff(p_des, axis=0)).max() < 3.0 * DT * 1.01, "p_des jumped"
+    gaps = np.diff([stamp_seconds(m) for m in messages])
+    assert np.all(np.abs(np.diff(p_des, axis=0)).max(axis=1) <= 3.0 * gaps * 1.01 + 1e-5), "p_des jumped"
     assert_no_drop(stack, since)
 
 
 def test_a_driver_error_damps_the_group_refuses_targets_until_reset(stack):
     since = time.time()
     stack.inject_error("arm_right", "right_arm_joint2", 5)
-    stack.wait_until(lambda: "excessive torque" in stack.safety().get("right_arm.driver_error", "")
-                     and stack.safety()["right_arm.state"] == "damped_hold", 0.1 + ALLOWANCE,
+    stack.wait_until(lambda: "excessive torque" in stack.group("right_arm").driver_error
+                     and state(stack, "right_arm") == "damped_hold", 0.1 + ALLOWANCE,
                      "right_arm damped hold on a driver error")
-    assert "driver error" not in stack.safety().get("left_arm.reason", ""), "the fault is the right arm's only"
+    assert "driver error" not in reason(stack, "left_arm"), "the fault is the right arm's only"
     publish_until(stack, JointState, "/motion_target/target_joint_state_arm_right",
                   JointState(position=list(CONFIG.ready_pose["right_arm"])),
-                  lambda: "excessive torque" in stack.diagnostics.get("r1_wbc/commands", {}).get("message", ""),
+                  lambda: "excessive torque" in stack.last_rejection(),
                   "the refusal naming the error")
     refused = stack.trigger("/r1_wbc/reset")
     assert not refused.success and "still reports 5 (excessive torque)" in refused.message
     stack.inject_error("arm_right", "right_arm_joint2", 0)
     time.sleep(0.5)  # the driver's status (10 Hz) reports no error
-    assert "excessive torque" in stack.safety()["right_arm.reason"], "a driver fault must stay latched until reset"
+    assert "excessive torque" in reason(stack, "right_arm"), "a driver fault must stay latched until reset"
     released = stack.trigger("/r1_wbc/reset")
     assert released.success, released.message
     wait_state(stack, ["right_arm"], "ok", 0.1, "right_arm released")
@@ -232,15 +240,20 @@ def test_another_controller_on_our_topic_makes_us_yield_then_resume(stack):
     thread.start()
     try:
         wait_state(stack, ["left_arm"], "yielded", 0.1, "left_arm yields to the other controller")
-        assert "another node" in stack.safety()["left_arm.reason"]
+        assert "another node" in reason(stack, "left_arm")
         count = len(our_commands(stack, "left_arm"))
         time.sleep(1.0)
         assert len(our_commands(stack, "left_arm")) == count, "we kept publishing against another controller"
-        assert "another node" not in stack.safety().get("right_arm.reason", "")
+        assert "another node" not in reason(stack, "right_arm")
     finally:
         stop.set()
         thread.join()
-    wait_state(stack, ["left_arm"], "ok", SAFETY.foreign_command_quiet, "left_arm resumes")
+    # Silent is not gone: while the other node's publisher is on the graph, we stay yielded.
+    time.sleep(SAFETY.foreign_command_quiet + 2 * CONFIG.publish.graph_check_period + 0.5)
+    assert state(stack, "left_arm") == "yielded", "we took over from a publisher still on the graph"
+    stack.node.destroy_publisher(stack.publishers.pop("/motion_control/control_arm_left"))
+    wait_state(stack, ["left_arm"], "ok", SAFETY.foreign_command_quiet + CONFIG.publish.graph_check_period,
+               "left_arm resumes once the other node is gone from the graph")
     stack.wait_until(lambda: len(our_commands(stack, "left_arm")) > count + 10, ALLOWANCE, "our commands again")
     first = np.array(list(our_commands(stack, "left_arm")[count].p_des))
     # Held from the measured pose, inside the operational limits (the other node may have left a joint beyond one).
@@ -257,7 +270,7 @@ def test_emergency_stop_ramps_the_base_down_damps_the_arms_and_latches(stack):
     twist.linear.x = 0.5
     drive_until_moving(stack, twist)
     publish_until(stack, Bool, "/r1_wbc/emergency_stop", Bool(data=True),  # a button's topic, repeated at 10 Hz
-                  lambda: "emergency stop" in stack.safety().get("estop", ""), "the e-stop latched from the topic")
+                  lambda: "emergency stop" in stack.estop(), "the e-stop latched from the topic")
     latched = time.monotonic()
     for _ in range(10):  # twists during the e-stop are refused
         stack.publish(Twist, "/cmd_vel", twist)
@@ -266,11 +279,11 @@ def test_emergency_stop_ramps_the_base_down_damps_the_arms_and_latches(stack):
     stack.wait_until(lambda: np.abs(watch.true_twist(0.2)).max() < 1e-3, latched + 0.45 + ALLOWANCE - time.monotonic(),
                      "the base to stop")
     wait_state(stack, [*MOTOR_GROUPS, "chassis"], "damped_hold", 0.1, "the e-stop's safe state")
-    assert "emergency stop" in stack.diagnostics["r1_wbc/commands"]["message"]
+    assert "emergency stop" in stack.last_rejection()
     wait_kp(stack, MOTOR_GROUPS, SAFETY.damped_kp_scale)
     stack.publish(Bool, "/r1_wbc/emergency_stop", Bool(data=False))
     time.sleep(0.5)
-    assert stack.safety()["estop"] != "released", "only an explicit reset may release the e-stop"
+    assert stack.estop(), "only an explicit reset may release the e-stop"
     assert stack.trigger("/r1_wbc/reset").success
     wait_state(stack, [*MOTOR_GROUPS, "chassis"], "ok", 0.1, "the release")
     response = stack.trigger("/r1_wbc/estop")  # the service engages it as well

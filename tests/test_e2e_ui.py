@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 from geometry_msgs.msg import PoseStamped, Twist
+from harness import Stack
 from nav_msgs.msg import Odometry
 from PIL import Image
 from playwright.sync_api import sync_playwright
 
-from harness import Stack
 from r1_wbc.robot.model import GRIPPER_FRAMES
 from r1_wbc.ui.app import HAND_GIZMO_SCALE_M, PAD_HOME, PAD_SCALE_M
 from r1_wbc.ui.scene import CAMERA_FOV_RAD, CAMERA_LOOK_AT, CAMERA_POSITION

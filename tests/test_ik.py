@@ -11,8 +11,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from r1_wbc.robot.config import load_config
 from r1_wbc.control.ik import WholeBodyIK
+from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 CONFIG = load_config()

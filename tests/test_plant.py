@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from r1_wbc.control.state import ChassisCommand, MotorCommand
 from r1_wbc.robot.model import RobotModel
 from r1_wbc.sim.config import load_sim_config
 from r1_wbc.sim.plant import R1Plant
-from r1_wbc.control.state import ChassisCommand, MotorCommand
 
 
 @pytest.fixture(scope="module")

@@ -43,6 +43,7 @@ def test_every_command_respects_the_limits(speeds, current):
 
 @settings(max_examples=200)
 @given(twists, inner_angles)
+@example(ChassisSpeeds(0.0, 0.001953125, 0.0078125), np.zeros(3))  # the rear module below the stopped speed
 def test_once_settled_the_modules_realise_one_rigid_twist(speeds, start):
     current = start.copy()
     for _ in range(int(math.pi / (LIMITS.rate * DT)) + 2):  # long enough to steer through any angle

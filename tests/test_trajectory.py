@@ -18,7 +18,7 @@ LOWER, UPPER = np.full(6, -2.0), np.full(6, 2.0)
 def _run(motion: JointMotion, limit: int = 5000):
     samples = []
     for _ in range(limit):
-        sample = motion.step()
+        sample = motion.step(DT)
         samples.append(sample)
         if sample.finished:
             return samples
@@ -26,7 +26,7 @@ def _run(motion: JointMotion, limit: int = 5000):
 
 
 def test_joint_move_arrives_inside_its_limits_in_the_planned_time():
-    motion = JointMotion(6, DT, V, A, J, LOWER, UPPER)
+    motion = JointMotion(6, V, A, J, LOWER, UPPER)
     target = np.array([1.0, -0.5, 0.3, 1.5, -1.2, 0.7])
     duration = motion.start(np.zeros(6), np.zeros(6), np.zeros(6), target)
     samples = _run(motion)
@@ -43,7 +43,7 @@ def test_joint_move_arrives_inside_its_limits_in_the_planned_time():
 
 
 def test_velocity_cap_lowers_the_speed_of_one_move():
-    motion = JointMotion(6, DT, V, A, J, LOWER, UPPER)
+    motion = JointMotion(6, V, A, J, LOWER, UPPER)
     caps = np.array([0.5, 3.0, 3.0, 5.0, 5.0, 5.0])
     motion.start(np.zeros(6), np.zeros(6), np.zeros(6), np.full(6, 1.5), caps)
     velocity = np.array([s.velocity for s in _run(motion)])
@@ -51,7 +51,7 @@ def test_velocity_cap_lowers_the_speed_of_one_move():
 
 
 def test_a_move_started_at_speed_never_overshoots_a_limit():
-    motion = JointMotion(1, DT, [3.0], [4.5], [4.5], [-2.0], [2.0])
+    motion = JointMotion(1, [3.0], [4.5], [4.5], [-2.0], [2.0])
     # Moving at 3 rad/s toward the upper limit, 0.2 rad from it: braking would overshoot it.
     motion.start(np.array([1.8]), np.array([3.0]), np.array([0.0]), np.array([1.9]))
     positions = np.array([s.position[0] for s in _run(motion)])
@@ -67,13 +67,13 @@ def _pose(rotation_vector, position):
 
 
 def test_pose_smoother_arrives_and_respects_its_limits():
-    smoother = PoseSmoother(DT, (0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
+    smoother = PoseSmoother((0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
     smoother.reset(_pose([0.1, 0.0, 0.0], [0.2, 0.1, 0.5]))
     target = _pose([0.4, -0.6, 1.2], [0.5, -0.1, 0.3])
     smoother.set_target(target)
     velocities = []
     for _ in range(2000):
-        done = smoother.step()
+        done = smoother.step(DT)
         velocities.append(smoother.velocity.copy())
         if done:
             break
@@ -84,14 +84,14 @@ def test_pose_smoother_arrives_and_respects_its_limits():
 
 
 def test_streamed_targets_keep_velocity_and_acceleration_continuous():
-    smoother = PoseSmoother(DT, (0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
+    smoother = PoseSmoother((0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
     smoother.reset(_pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
     positions, linear, angular = [], [], []
     for k in range(1200):
         if k % 7 == 0:  # about 30 Hz of new targets on a 200 Hz loop
             t = k * DT
             smoother.set_target(_pose([0.0, 0.0, 0.5 * np.sin(t)], [0.1 * np.cos(t), 0.1 * np.sin(t), 0.0]))
-        smoother.step()
+        smoother.step(DT)
         positions.append(smoother.pose()[:3, 3])
         v, w = smoother.twist()
         linear.append(v)
@@ -105,7 +105,7 @@ def test_streamed_targets_keep_velocity_and_acceleration_continuous():
 
 def test_a_target_resent_at_the_resting_pose_is_already_reached():
     """A client re-sending the pose the smoother rests at (within 1e-13) gets no motion and no planning error."""
-    smoother = PoseSmoother(0.005, (0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
+    smoother = PoseSmoother((0.5, 1.0, 5.0), (1.5, 3.0, 15.0))
     pose = np.eye(4)
     pose[:3, :3] = pin.exp3(np.array([0.3, -1.2, 0.5]))
     pose[:3, 3] = [0.1, 0.2, 0.3]
@@ -116,6 +116,25 @@ def test_a_target_resent_at_the_resting_pose_is_already_reached():
         again[:3, :3] = pose[:3, :3] @ pin.exp3(rng.normal(size=3) * 1e-13)
         again[:3, 3] += rng.normal(size=3) * 1e-13
         smoother.set_target(again)
-        assert smoother.step()
+        assert smoother.step(DT)
     assert np.allclose(smoother.pose(), pose, atol=1e-12)
     assert not np.any(smoother.velocity)
+
+
+def test_a_late_tick_catches_up_on_the_plan_instead_of_stretching_it():
+    """Stepping by the real elapsed periods (some ticks late) lands on the same samples as the plan's own time."""
+    target = np.array([1.0, -0.5, 0.3, 1.5, -1.2, 0.7])
+    steady, late = JointMotion(6, V, A, J, LOWER, UPPER), JointMotion(6, V, A, J, LOWER, UPPER)
+    duration = steady.start(np.zeros(6), np.zeros(6), np.zeros(6), target)
+    late.start(np.zeros(6), np.zeros(6), np.zeros(6), target)
+    periods = np.tile([DT, DT, 4 * DT, DT], 500)  # every fourth tick 15 ms late
+    elapsed = 0.0
+    for period in periods:
+        sample = late.step(period)
+        elapsed += period
+        steady_sample = steady.trajectory.at_time(min(elapsed, duration))
+        np.testing.assert_allclose(sample.position, steady_sample[0], atol=1e-12)
+        if sample.finished:
+            break
+    assert sample.finished and elapsed == pytest.approx(duration, abs=4 * DT)
+    np.testing.assert_allclose(sample.position, target, atol=1e-12)

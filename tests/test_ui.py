@@ -13,20 +13,20 @@ import pytest
 import rclpy
 import viser
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
+from r1_wbc_msgs.msg import ControllerStatus, GroupStatus, LoopStatus
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from r1_wbc.ros.cli import main
+from r1_wbc.control.state import ChassisFeedback, JointFeedback
 from r1_wbc.robot.config import DEFAULT_CONFIG, load_config, merge
 from r1_wbc.robot.model import DEFAULT_URDF, ModelError, RobotModel
 from r1_wbc.ros import codec
-from r1_wbc.control.state import ChassisFeedback, JointFeedback
+from r1_wbc.ros.cli import main
 from r1_wbc.ui.app import OperatorNode, UIOptions
 from r1_wbc.ui.scene import RobotScene, read_visuals, rpy_to_wxyz, se3_to_wxyz_position, yaw_to_wxyz
-from r1_wbc.ui.teleop import PadLimits, StatusEntry, format_status, pad_twist, parse_vector, yaw_of
+from r1_wbc.ui.teleop import PadLimits, format_status, pad_twist, yaw_of
 
 ROBOT = RobotModel()
 URDF_HEAD = '<?xml version="1.0"?><robot name="t"><link name="a">'
@@ -108,17 +108,41 @@ def test_pad_twist_is_zero_at_rest_proportional_and_capped():
         PadLimits(dead_zone=1.0)
 
 
-def test_status_values_parse_and_every_status_is_shown():
-    assert np.allclose(parse_vector(np.array2string(np.array([0.1, -0.25, 1.5]), precision=4)), [0.1, -0.25, 1.5])
-    assert parse_vector("none") is None and parse_vector("[1 2]") is None and parse_vector("[1 nan 2]") is None
-    entries = (StatusEntry("r1_wbc/left_arm", 0, "ik", (("mode", "ik"), ("target_position_error_m", "0.00120"))),
-               StatusEntry("r1_wbc/safety", 2, "e-stop pressed", (("latched", "true"),)))
-    text = format_status(entries, 0.3)
-    for piece in ("r1_wbc/left_arm: OK, ik", "- target_position_error_m: `0.00120`",
-                  "**r1_wbc/safety**: ERROR, e-stop pressed", "- latched: `true`", "0.3 s old"):
+def arm_status(name: str, mode: str, target: np.ndarray | None = None, position_error_m: float = 0.0,
+               limited_by: str = "") -> GroupStatus:
+    """An arm's status in ``mode``, with a hand target at ``target`` (m, base_link) if given."""
+    group = GroupStatus(name=name, mode=mode, safety_state="ok", has_target=target is not None,
+                        target_position_error=position_error_m, limited_by=limited_by)
+    if target is not None:
+        group.target.position.x, group.target.position.y, group.target.position.z = (float(v) for v in target)
+    return group
+
+
+def test_the_status_panel_summarises_the_typed_status():
+    status = ControllerStatus(
+        commanding=True, loop=LoopStatus(rate_hz=499.4, target_rate_hz=500.0, late_share=0.002),
+        groups=[GroupStatus(name="torso", mode="hold", safety_state="ok"),
+                arm_status("left_arm", "ik", np.array([0.35, 0.2, 0.8]), 0.0012, "joint limit left_arm_joint4"),
+                GroupStatus(name="right_arm", mode="hold", safety_state="damped_hold",
+                            safety_reason="feedback lost: right_arm")],
+        rejected_count=3, rejected=["old one", "left target: frame_id 'map' is not base_link"],
+        guard_checked=1000, guard_corrected=2, guard_reports=["torso velocity clamped"])
+    text = format_status(status, 0.3)
+    for piece in ("status 0.3 s old", "loop 499.4 Hz of 500, 0.2% of ticks late", "e-stop released",
+                  "- torso: hold, ok", "- left_arm: ik, ok; target error 1.2 mm",
+                  "**limited by joint limit left_arm_joint4**", "- right_arm: hold, **damped_hold** (feedback lost: "
+                  "right_arm)", "rejected: 3 since start, latest `left target: frame_id 'map' is not base_link`",
+                  "output guard: 2 of 1000 commands corrected, latest `torso velocity clamped`"):
         assert piece in text, piece
-    assert "stale" in format_status(entries, 5.0)
-    assert "no status" in format_status((), None)
+    assert "stale" not in text and "old one" not in text and "not commanding" not in text
+    status.estop, status.loop.late_share, status.commanding, status.missing = "e-stop by the UI", 0.2, False, ["torso"]
+    status.rejected, status.guard_reports = [], []
+    text = format_status(status, 5.0)
+    for piece in ("(**stale**: is the controller running?)", "**e-stop: e-stop by the UI**", "**20.0% of ticks late**",
+                  "**not commanding**: no feedback yet from torso", "no rejected command",
+                  "output guard: 2 of 1000 commands corrected\n"):
+        assert piece in text + "\n", piece
+    assert "no status" in format_status(None, 0.0)
 
 
 def test_options_are_checked(tmp_path, capsys):
@@ -180,9 +204,9 @@ def test_the_node_draws_what_the_driver_and_controller_publish(ros_context):
     hand_msg.pose.orientation.w = w
     hand_pub = feeder.create_publisher(PoseStamped, "/motion_control/pose_ee_arm_left", 10)
     target = np.array([0.35, 0.2, 0.8])
-    status = DiagnosticArray(status=[DiagnosticStatus(name="r1_wbc/left_arm", message="ik", values=[
-        KeyValue(key="mode", value="ik"), KeyValue(key="target", value=np.array2string(target, precision=4))])])
-    status_pub = feeder.create_publisher(DiagnosticArray, "/r1_wbc/status", 10)
+    status = ControllerStatus(commanding=True, groups=[arm_status("left_arm", "ik", target, 0.0034),
+                                                       arm_status("right_arm", "hold")])
+    status_pub = feeder.create_publisher(ControllerStatus, "/r1_wbc/status", 10)
     try:
         deadline = time.monotonic() + 20.0
         drawn = False
@@ -194,7 +218,8 @@ def test_the_node_draws_what_the_driver_and_controller_publish(ros_context):
             status_pub.publish(status)
             executor.spin_once(timeout_sec=0.02)
             drawn = node.commanded["left"].visible and node.measured["left"].visible and bool(
-                np.linalg.norm(node.robot_scene.base.position[:2] - (0.5, -0.25)) < 1e-3)
+                np.linalg.norm(node.robot_scene.base.position[:2] - (0.5, -0.25)) < 1e-3) \
+                and "ik" in node.mode_text["left"].content
         assert drawn, "the scene was not posed from the published messages in 20 s"
         for link in ("left_gripper_link", "right_gripper_finger_link1", "steer_motor_link2", "torso_link3"):
             assert np.allclose(node.robot_scene.link_frames[link].position, ROBOT.frame_pose(q, link).translation,
@@ -204,6 +229,9 @@ def test_the_node_draws_what_the_driver_and_controller_publish(ros_context):
         assert np.allclose(node.measured["left"].position, hand.translation, atol=2e-4)
         assert np.allclose(node.gizmos["left"].position, hand.translation, atol=2e-4)  # rests on the hand
         assert np.allclose(node.commanded["left"].position, target) and not node.commanded["right"].visible
+        assert node.mode_text["left"].content == "mode: **ik**, target error 3.4 mm"
+        assert node.mode_text["right"].content == "mode: **hold**"
+        assert "- left_arm: ik, ok; target error 3.4 mm" in node.status_text.content
     finally:
         node.stop()
         executor.shutdown()

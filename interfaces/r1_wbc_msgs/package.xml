@@ -3,12 +3,13 @@
 <package format="3">
   <name>r1_wbc_msgs</name>
   <version>0.1.0</version>
-  <description>Services of the r1_wbc simulated R1 (test and demo API).</description>
+  <description>The r1_wbc controller status and the services of its simulated R1 (test and demo API).</description>
   <maintainer email="r1_wbc@example.org">r1_wbc</maintainer>
   <license>Apache-2.0</license>
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
   <depend>geometry_msgs</depend>
+  <depend>std_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>
   <export>

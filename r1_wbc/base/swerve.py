@@ -13,7 +13,7 @@ least-squares sense; the residual ``|A·t − v|`` measures how far the modules 
 The R1's steering turns only ±90°, so :meth:`SwerveKinematics.module_commands` folds every angle into that range
 by reversing the wheel (θ ± π, −s), picks between the two foldings the one nearest the current steering angle
 with hysteresis (a module driving sideways, at ±90°, never sweeps through 180° on noise), keeps the current angle
-when a module barely moves, limits the steering rate, scales each wheel by the cosine of its steering error (a
+when the base barely moves, limits the steering rate, scales each wheel by the cosine of its steering error (a
 wheel does not push while turning) and by one common factor for every wheel (so that while the modules turn the
 wheel speeds keep the proportions of one rigid twist), and desaturates: when a wheel would exceed the maximum
 speed, all wheels slow by the same ratio.
@@ -110,11 +110,15 @@ class SwerveKinematics:
         ``current``: the steering angles commanded last tick (rad), from which the rate limit counts;
         ``measured``: the measured steering angles (rad), against which each wheel's cosine scaling counts.
         """
-        targets = [fold(state, float(angle), limits)
-                   for state, angle in zip(self.to_module_states(speeds), current)]
+        states = self.to_module_states(speeds)
+        # The base stops or moves as a whole: while any module moves, every module steers to its own direction
+        # (one that kept its angle because its own speed is small would break the rigid twist).
+        moving_base = max(abs(state.speed) for state in states) >= limits.stopped_speed
+        targets = [fold(state, float(angle), limits, DIRECTION_UNDEFINED if moving_base else limits.stopped_speed)
+                   for state, angle in zip(states, current)]
         step = limits.rate * dt
-        angles = np.array([float(np.clip(t.angle, a - step, a + step)) for t, a in zip(targets, current)])
-        angles = np.clip(angles, -limits.angle, limits.angle)
+        angles = np.array([min(max(t.angle, a - step, -limits.angle), a + step, limits.angle)
+                           for t, a in zip(targets, current)])
         speeds_out = np.array([t.speed for t in targets])
         alignment = np.clip(np.cos(np.array([t.angle for t in targets]) - np.asarray(measured, float)), 0.0, 1.0)
         moving = np.abs(speeds_out) > 0.0
@@ -127,18 +131,20 @@ class SwerveKinematics:
 
 
 EDGE_TOLERANCE = 1e-9  # rad
+DIRECTION_UNDEFINED = 1e-9  # m/s: below this a module's velocity has no direction (it sits at the rotation centre)
 
 
-def fold(state: SwerveModuleState, current: float, limits: SteeringLimits) -> SwerveModuleState:
+def fold(state: SwerveModuleState, current: float, limits: SteeringLimits,
+         stopped_speed: float | None = None) -> SwerveModuleState:
     """Fold a desired module state into ±``limits.angle`` near the ``current`` steering angle.
 
     The two realisations of a wheel velocity are (θ, s) and (θ ± π, −s); one always lies within ±90°. A module
     already at an edge of its range keeps it while the wanted angle is less than the hysteresis beyond that edge
     (clamped, its speed scaled by the cosine of the clamp), rather than sweeping through 180° to the other edge;
-    otherwise the exact realisation inside the range nearest ``current`` wins. A module that barely moves keeps
-    ``current``.
+    otherwise the exact realisation inside the range nearest ``current`` wins. A module slower than
+    ``stopped_speed`` (default ``limits.stopped_speed``) keeps ``current``.
     """
-    if abs(state.speed) < limits.stopped_speed:
+    if abs(state.speed) < (limits.stopped_speed if stopped_speed is None else stopped_speed):
         return SwerveModuleState(current, 0.0)
     best: tuple[float, SwerveModuleState] | None = None
     for angle, speed in ((state.angle, state.speed), (_wrap(state.angle + math.pi), -state.speed)):

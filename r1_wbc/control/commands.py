@@ -1,6 +1,8 @@
-"""Validation of user commands: hand pose targets and joint targets, before they reach the controller.
+"""User commands as values, and their validation before they reach the controller.
 
-A command that fails validation raises :class:`CommandError` with the reason, and changes nothing. The checks:
+The ROS node turns each message or service call into one of these values (:data:`Command`) and queues it; the
+control tick applies the queue at its start, so that nothing changes the controller between ticks. A command that
+fails validation raises :class:`CommandError` with the reason, and changes nothing. The checks:
 finite values, unit quaternions (within 1e-3; an all-zero quaternion means "position only"), known frames,
 our joint names, targets inside the operational joint limits, positive speed caps, and an age no older than the
 configured maximum (a zero stamp counts as "now", since much existing code leaves stamps empty).
@@ -14,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 
 QUATERNION_TOLERANCE = 1e-3
 
@@ -33,12 +35,97 @@ class PoseTarget:
 
 
 @dataclass(frozen=True)
+class PoseRequest:
+    """A validated hand target as the user gave it: 4×4 pose (m) in ``frame`` (a frame of the model), and whether
+    only its position counts. :func:`resolve` fixes it in ``base_link`` at a configuration."""
+
+    arm: str
+    frame: str
+    pose: np.ndarray
+    position_only: bool
+
+
+@dataclass(frozen=True)
 class JointTarget:
     """A joint-space target for a motor group (rad, driver order) with optional per-joint speed caps (rad/s)."""
 
     group: str
     positions: np.ndarray
     velocity_cap: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class StrokeTarget:
+    """Open or close a gripper to ``stroke_mm`` (0 closed … 100 open)."""
+
+    gripper: str
+    stroke_mm: float
+
+
+@dataclass(frozen=True)
+class FreeDrive:
+    """Free-drive an arm (``enabled``) or hold it where it is."""
+
+    arm: str
+    enabled: bool
+
+
+@dataclass(frozen=True)
+class PayloadChange:
+    """A new load in an arm's hand: ``mass`` (kg) at ``com`` (m, gripper link frame)."""
+
+    arm: str
+    mass: float
+    com: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BaseTwist:
+    """A base velocity request in ``base_link``: vx, vy (m/s), omega (rad/s); ``source`` names the topic."""
+
+    vx: float
+    vy: float
+    omega: float
+    source: str
+
+
+@dataclass(frozen=True)
+class BaseAccelerationLimits:
+    """Acceleration limits for the base's ramp: m/s², m/s², rad/s² (``/motion_target/chassis_acc_limit``)."""
+
+    ax: float
+    ay: float
+    ayaw: float
+
+
+@dataclass(frozen=True)
+class BaseBrake:
+    """At zero speed, turn the wheels to the locking pattern (``enabled``) or not."""
+
+    enabled: bool
+
+
+@dataclass(frozen=True)
+class RemoteMode:
+    """The remote controller drives the chassis (``active``: ``/controller`` mode 2) or the host does (mode 5)."""
+
+    active: bool
+
+
+@dataclass(frozen=True)
+class EmergencyStop:
+    """Engage the emergency stop; ``source`` says who asked."""
+
+    source: str
+
+
+@dataclass(frozen=True)
+class SafetyReset:
+    """Release the emergency stop and the driver faults the driver no longer reports."""
+
+
+Command = (PoseRequest | JointTarget | StrokeTarget | FreeDrive | PayloadChange | BaseTwist | BaseAccelerationLimits
+           | BaseBrake | RemoteMode | EmergencyStop | SafetyReset)
 
 
 def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
@@ -50,13 +137,18 @@ def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
         raise CommandError(f"{what}: stamp is {age:.3f} s old, older than the allowed {max_age:g} s")
 
 
-def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position: np.ndarray,
-                quaternion_xyzw: np.ndarray) -> PoseTarget:
-    """A hand target from a pose in ``frame`` (empty: ``torso_link4``), fixed in ``base_link`` at the measured
-    configuration ``q``; raises :class:`CommandError` when the pose is not usable."""
+def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
+                 quaternion_xyzw: np.ndarray) -> PoseRequest:
+    """A hand target from a pose in ``frame`` (empty: ``torso_link4``); raises :class:`CommandError` when the pose
+    is not usable (non-finite, not a unit quaternion, unknown frame or arm)."""
     what = f"{arm} pose target"
+    if arm not in GRIPPER_FRAMES:
+        raise CommandError(f"{what}: unknown arm {arm!r}; arms: {', '.join(GRIPPER_FRAMES)}")
     position = np.asarray(position, dtype=float)
     quaternion = np.asarray(quaternion_xyzw, dtype=float)
+    if position.shape != (3,) or quaternion.shape != (4,):
+        raise CommandError(f"{what}: position needs 3 values and orientation 4, got {position.size} and "
+                           f"{quaternion.size}")
     if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
         raise CommandError(f"{what}: non-finite value in position {position.tolist()} or "
                            f"orientation {quaternion.tolist()}")
@@ -74,13 +166,25 @@ def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position
                                "(all zeros means position only)")
         x, y, z, w = quaternion / norm
         rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
-    base_frame = robot.frame_pose(q, frame).homogeneous
-    in_frame = np.eye(4)
-    in_frame[:3, :3], in_frame[:3, 3] = rotation, position
-    pose = base_frame @ in_frame
-    if position_only:
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = rotation, position
+    return PoseRequest(arm, frame, pose, position_only)
+
+
+def resolve(robot: RobotModel, q: np.ndarray, request: PoseRequest) -> PoseTarget:
+    """``request`` fixed in ``base_link`` at configuration ``q``: ``T_base_target = T_base_frame(q) · T_frame_target``
+    (a position-only target keeps the identity orientation)."""
+    pose = robot.frame_pose(q, request.frame).homogeneous @ request.pose
+    if request.position_only:
         pose[:3, :3] = np.eye(3)
-    return PoseTarget(arm, pose, position_only)
+    return PoseTarget(request.arm, pose, request.position_only)
+
+
+def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position: np.ndarray,
+                quaternion_xyzw: np.ndarray) -> PoseTarget:
+    """A hand target from a pose in ``frame`` (empty: ``torso_link4``), fixed in ``base_link`` at the measured
+    configuration ``q``; raises :class:`CommandError` when the pose is not usable."""
+    return resolve(robot, q, pose_request(robot, arm, frame, position, quaternion_xyzw))
 
 
 def joint_target(config: R1Config, group: str, names: list[str], positions: list[float],

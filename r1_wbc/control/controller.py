@@ -9,19 +9,26 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
   target brings every group that is not in free-drive or a joint move under the IK, so the torso joins in and the
   other hand keeps its pose; once every hand has settled, those groups return to hold where they are.
 
-Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: ``kp`` = 0), and
-``t_ff = M(q)·a_c + C(q, v_c)·v_c + g(q)`` at the measured ``q`` (just g(q) at rest), clamped to the torque
-limits with every clamp reported. Transitions start from the current commanded state, so ``p_des``, ``v_des`` and
-``t_ff`` stay continuous; hold entered from free-drive captures the measured pose, which free-drive was sending.
+Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: ``kp`` = 0) times the group's gain
+scale, and ``t_ff = M(q)·a_c + C(q, v_c)·v_c + g(q)`` at the measured ``q`` (just g(q) at rest), clamped to the
+torque limits with every clamp reported. Transitions start from the current commanded state, so ``p_des``,
+``v_des`` and ``t_ff`` stay continuous; hold entered from free-drive captures the measured pose, which free-drive
+was sending.
 
-Safe states (driven by :class:`r1_wbc.safety.supervisor.Supervisor`): :meth:`freeze` pauses a group at its commanded ``p_des``
-(``v_des`` = 0) and :meth:`unfreeze` resumes its motion, re-planned from rest there; :meth:`safe_hold` stops a group
-where it is commanded; :meth:`brake` ends its motion along a jerk-limited stop; :meth:`rehold` moves ``p_des`` from
-where it is held to the measured pose (after a damped hold); :attr:`locked` refuses new targets with a reason.
+One direction of control: user commands arrive through :meth:`apply`, the safety supervisor's verdict through the
+``directives`` of :meth:`step` (:mod:`r1_wbc.control.directives`), which the controller obeys: a paused group stands
+still at its commanded ``p_des`` and resumes re-planned from rest; a stopped one ends its motion, and moves ``p_des``
+to the measured pose when released; a yielded one sends nothing and holds the measured pose when it comes back; a
+damped one ramps its kp down; a brake ends the motion along its jerk-limited stop. Results are values:
+:class:`ControlOutput` carries the commands and the events of the tick.
+
+``period`` is the real time since the previous tick (s): plans advance by it, so a late tick catches up; it is capped
+at :data:`MAX_PERIOD` so that after a stall of the process no command jumps further than ``v_max·MAX_PERIOD``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -29,19 +36,34 @@ import numpy as np
 import pinocchio as pin
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
-from r1_wbc.control.commands import CommandError, JointTarget, PoseTarget
-from r1_wbc.robot.config import R1Config
+from r1_wbc.control.commands import (
+    CommandError,
+    FreeDrive,
+    JointTarget,
+    PayloadChange,
+    PoseRequest,
+    PoseTarget,
+    StrokeTarget,
+    resolve,
+)
+from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
+from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
-from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.control.state import MotorCommand, RobotState
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
-# target for SETTLED_TICKS ticks (what remains is slow posture drift in the null space, not worth the motion).
+# target for SETTLED_TIME (what remains is slow posture drift in the null space, not worth the motion).
 SETTLED_POSITION = 5e-4   # m
 SETTLED_ORIENTATION = 2e-3  # rad
-SETTLED_TICKS = 50
+SETTLED_TIME = 0.25       # s
+MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
+GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
+MAX_IK_STEPS = 5          # IK steps in one late tick, each about the nominal period
+GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
 
 
 def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
@@ -75,35 +97,38 @@ class Mode(str, Enum):
     IK = "ik"
 
 
-@dataclass
-class StepResult:
-    """Motor commands per group (driver order) and the feedforward clamps of this tick (joint → (asked, sent))."""
+@dataclass(frozen=True)
+class ControlOutput:
+    """One tick's result: motor commands per group in driver order (None: yielded, send nothing), gripper strokes
+    (mm), the feedforward clamps (joint → (asked, sent) Nm) and the tick's events."""
 
-    commands: dict[str, MotorCommand]
+    commands: dict[str, MotorCommand | None]
     strokes_mm: dict[str, float]
     clamped: dict[str, tuple[float, float]] = field(default_factory=dict)
+    events: tuple[Event, ...] = ()
 
 
 class WholeBodyController:
-    """Modes and motor commands for torso and arms; one :meth:`step` per control tick of ``1/control_rate_hz``."""
+    """Modes and motor commands for torso and arms, and gripper strokes: :meth:`apply` user commands, then one
+    :meth:`step` per control tick."""
 
     def __init__(self, robot: RobotModel, config: R1Config) -> None:
         self.robot = robot
         self.config = config
-        self.dt = 1.0 / config.control_rate_hz
+        self.nominal_period = 1.0 / config.control_rate_hz
         self.dynamics = RigidBodyDynamics(robot, {g: config.group(g).array("torque") for g in MOTOR_GROUPS},
                                           {g: config.group(g).array("rotor_inertia") for g in MOTOR_GROUPS
                                            if config.group(g).rotor_inertia})
         for arm, payload in config.payloads.items():
             self.dynamics.set_payload(arm, Payload(payload.mass, tuple(payload.com)))
-        self.ik = WholeBodyIK(robot, config, self.dt)
+        self.ik = WholeBodyIK(robot, config, self.nominal_period)
         cartesian = config.cartesian
-        self.smoothers = {arm: PoseSmoother(self.dt, (cartesian.linear_velocity, cartesian.linear_acceleration,
-                                                      cartesian.linear_jerk),
+        self.smoothers = {arm: PoseSmoother((cartesian.linear_velocity, cartesian.linear_acceleration,
+                                             cartesian.linear_jerk),
                                             (cartesian.angular_velocity, cartesian.angular_acceleration,
                                              cartesian.angular_jerk)) for arm in ARMS}
         self.hand_targets: dict[str, PoseTarget | None] = {arm: None for arm in ARMS}
-        self.motions = {g: JointMotion(robot.group_size(g), self.dt, config.group(g).array("velocity"),
+        self.motions = {g: JointMotion(robot.group_size(g), config.group(g).array("velocity"),
                                        config.group(g).array("acceleration"), config.group(g).array("jerk"),
                                        config.group(g).array("position_lower"), config.group(g).array("position_upper"))
                         for g in MOTOR_GROUPS}
@@ -116,31 +141,132 @@ class WholeBodyController:
         self.accel_limit = {g: config.group(g).array("acceleration") for g in MOTOR_GROUPS}
         self.free_drive_kd = {arm: config.group(arm).array("free_drive_kd") if config.group(arm).free_drive_kd
                               else np.zeros(robot.group_size(arm)) for arm in ARMS}
-        self._zeros = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
-        self._v_full = np.zeros(robot.nv)
-        self._q_plan = robot.neutral()
-        self.torque_limited: list[str] = []
+        self.gain_scale = {g: 1.0 for g in MOTOR_GROUPS}
         self.static_share = {g: (config.ik.torso_static_torque_share if g == "torso"
                                  else config.ik.arm_static_torque_share) for g in MOTOR_GROUPS}
-        self._a_full = np.zeros(robot.nv)
-        self._settled_ticks = 0
-        self.ik_error = ""
+        self.torque_limited: list[str] = []
         self.stroke_mm: dict[str, float] = {}
         self.stroke_target_mm: dict[str, float] = {}
-        # Groups (motor groups and grippers) refusing new targets, with the reason (set by the safety supervisor).
-        self.locked: dict[str, str] = {}
-        self.frozen: set[str] = set()
+        # What the supervisor's directives have done to each group (the controller's own bookkeeping).
+        self.frozen: set[str] = set()        # paused: standing still, motion kept
+        self.stopped: set[str] = set()       # stopped by a latched reason: motion ended, re-hold on release
+        self.actions: dict[str, Action] = {g: Action.RUN for g in (*MOTOR_GROUPS, *GRIPPERS)}
         self.started = False
+        self._zeros = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self._v_full = np.zeros(robot.nv)
+        self._a_full = np.zeros(robot.nv)
+        self._q_plan = robot.neutral()
+        self._settled_time = 0.0
+        self._reported_modes: dict[str, Mode] = dict(self.modes)
+        self.clamped_joints: set[str] = set()
 
-    # --- modes ------------------------------------------------------------------------------------------
+    # --- start and user commands ------------------------------------------------------------------------
 
     def start(self, state: RobotState) -> None:
         """Enter hold for every group at the measured pose (the first command must not move the robot)."""
         for group in MOTOR_GROUPS:
-            self._hold(group, state.position(group))
+            self.hold_measured(group, state)
         self.stroke_mm = dict(state.stroke_mm)
         self.stroke_target_mm = dict(state.stroke_mm)
         self.started = True
+
+    def apply(self, command: PoseRequest | JointTarget | StrokeTarget | FreeDrive | PayloadChange,
+              state: RobotState, directives: Mapping[str, Directive]) -> str:
+        """Apply a user command (``state`` assembled, ``directives`` of this tick); returns a sentence for the log.
+
+        Raises :class:`CommandError` (nothing changes) when the command is refused."""
+        if not self.started:
+            raise CommandError("not commanding yet: waiting for driver feedback")
+        if isinstance(command, PoseRequest):
+            return self._set_hand_target(resolve(self.robot, state.q, command), directives)
+        if isinstance(command, JointTarget):
+            return self._set_joint_target(command, directives)
+        if isinstance(command, StrokeTarget):
+            return self._set_stroke_target(command, directives)
+        if isinstance(command, FreeDrive):
+            return self._set_free_drive(command, state, directives)
+        if isinstance(command, PayloadChange):
+            try:
+                payload = Payload(command.mass, command.com)
+            except ValueError as exc:
+                raise CommandError(f"{command.arm} payload: {exc}") from None
+            if command.arm not in ARMS:
+                raise CommandError(f"unknown arm {command.arm!r}; arms: {', '.join(ARMS)}")
+            self.dynamics.set_payload(command.arm, payload)
+            return f"{command.arm} payload: {payload.mass:g} kg at {list(payload.com)} m"
+        raise CommandError(f"the controller does not take {type(command).__name__} commands")
+
+    @staticmethod
+    def _check_accepted(group: str, what: str, directives: Mapping[str, Directive]) -> None:
+        refusal = directives.get(group, RUN).refuse
+        if refusal:
+            raise CommandError(f"{what} refused: {refusal}")
+
+    def _set_free_drive(self, command: FreeDrive, state: RobotState, directives: Mapping[str, Directive]) -> str:
+        arm = command.arm
+        if arm not in ARMS:
+            raise CommandError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
+        self._check_accepted(arm, f"{arm} free-drive", directives)
+        previous = self.modes[arm]
+        self.hand_targets[arm] = None
+        self.frozen.discard(arm)
+        if command.enabled:
+            self.modes[arm] = Mode.FREE_DRIVE
+        else:
+            self._hold(arm, state.position(arm))
+        return f"{arm}: {previous.value} -> {self.modes[arm].value}"
+
+    def _set_stroke_target(self, command: StrokeTarget, directives: Mapping[str, Directive]) -> str:
+        gripper = command.gripper
+        if gripper not in self.stroke_target_mm:
+            raise CommandError(f"unknown gripper {gripper!r}; grippers: {', '.join(self.stroke_target_mm)}")
+        self._check_accepted(gripper, f"{gripper} stroke", directives)
+        limits = self.config.gripper
+        self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
+        return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
+
+    def _set_joint_target(self, target: JointTarget, directives: Mapping[str, Directive]) -> str:
+        """Move a group to a joint target along a jerk-limited trajectory."""
+        group = target.group
+        self._check_accepted(group, f"{group} joint target", directives)
+        if self.modes[group] == Mode.FREE_DRIVE:
+            raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
+        if group in ARMS:
+            self.hand_targets[group] = None
+        try:
+            duration = self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group],
+                                                 target.positions, target.velocity_cap)
+        except TrajectoryError as exc:
+            self._safe_hold(group)
+            raise CommandError(f"{group} joint target: {exc}; holding") from None
+        self.modes[group] = Mode.JOINT_MOVE
+        return f"{group}: joint move of {duration:.2f} s"
+
+    def _set_hand_target(self, target: PoseTarget, directives: Mapping[str, Directive]) -> str:
+        """Approach a hand pose (base_link) along a jerk-limited path, solved by the whole-body IK each tick."""
+        arm = target.arm
+        self._check_accepted(arm, f"{arm} pose target", directives)
+        if self.modes[arm] == Mode.FREE_DRIVE:
+            raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
+        if not any(mode == Mode.IK for mode in self.modes.values()):
+            self.ik.reset(self.q_c)
+        for group in MOTOR_GROUPS:
+            accepted = not directives.get(group, RUN).refuse
+            if self.modes[group] != Mode.IK and accepted and (self.modes[group] == Mode.HOLD or group == arm):
+                self.modes[group] = Mode.IK
+                self.ik.set_external(group, None)
+                if group in ARMS:  # a hand joining the IK starts smoothing from where it is
+                    self.smoothers[group].reset(self.ik.hand_pose(group))
+        self.hand_targets[arm] = target
+        try:
+            self.smoothers[arm].set_target(target.pose)
+        except TrajectoryError as exc:
+            self._safe_hold(arm)
+            raise CommandError(f"{arm} pose target: {exc}; holding") from None
+        self._settled_time = 0.0
+        return f"{arm}: pose target {np.array2string(target.pose[:3, 3], precision=3)} m"
+
+    # --- the supervisor's directives --------------------------------------------------------------------
 
     def _hold(self, group: str, pose: np.ndarray) -> None:
         self.q_c[group] = pose.copy()
@@ -148,21 +274,27 @@ class WholeBodyController:
         self.a_c[group][:] = 0.0
         self.modes[group] = Mode.HOLD
 
-    def _check_unlocked(self, group: str, what: str) -> None:
-        if group in self.locked:
-            raise CommandError(f"{what} refused: {self.locked[group]}")
+    def hold_measured(self, group: str, state: RobotState) -> None:
+        """Hold ``group`` at its measured pose (clipped into the joint limits), as at start."""
+        limits = self.config.group(group)
+        self._hold(group, np.clip(state.position(group), limits.position_lower, limits.position_upper))
 
-    def freeze(self, group: str) -> None:
-        """Pause ``group`` at its commanded ``p_des``, ``v_des`` = 0; its mode and target stay for :meth:`unfreeze`."""
+    def _safe_hold(self, group: str) -> None:
+        """Stop ``group`` where it is commanded: its motion, hand target or free-drive ends, ``p_des`` stays."""
+        self.frozen.discard(group)
+        if group in ARMS:
+            self.hand_targets[group] = None
+        self._hold(group, self.q_c[group])
+
+    def _freeze(self, group: str) -> None:
+        """Pause ``group`` at its commanded ``p_des``, ``v_des`` = 0; its mode and target stay for :meth:`_unfreeze`."""
         self.frozen.add(group)
         self.v_c[group][:] = 0.0
         self.a_c[group][:] = 0.0
 
-    def unfreeze(self, group: str) -> None:
-        """Resume a frozen ``group``: a joint move is re-planned from rest at ``p_des`` to its target, a hand's
+    def _unfreeze(self, group: str) -> None:
+        """Resume a paused ``group``: a joint move is re-planned from rest at ``p_des`` to its target, a hand's
         smoothed target restarts from rest at the hand's commanded pose (``p_des`` and ``v_des`` continuous)."""
-        if group not in self.frozen:
-            return
         self.frozen.discard(group)
         if self.modes[group] == Mode.JOINT_MOVE:
             self._replan(group, np.array(self.motions[group].inp.target_position))
@@ -178,36 +310,24 @@ class WholeBodyController:
             self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], target)
             self.modes[group] = Mode.JOINT_MOVE
         except TrajectoryError:
-            self.safe_hold(group)
+            self._safe_hold(group)
 
     def _retarget(self, arm: str, pose: np.ndarray) -> None:
         """New smoothed target for ``arm``'s hand; if Ruckig cannot plan it, hold the arm."""
         try:
             self.smoothers[arm].set_target(pose)
         except TrajectoryError:
-            self.safe_hold(arm)
+            self._safe_hold(arm)
 
-    def safe_hold(self, group: str) -> None:
-        """Stop ``group`` where it is commanded: its motion, hand target or free-drive ends, ``p_des`` stays."""
-        self.frozen.discard(group)
-        if group in ARMS:
-            self.hand_targets[group] = None
-        self._hold(group, self.q_c[group])
-
-    def hold_measured(self, group: str, state: RobotState) -> None:
-        """Hold ``group`` at its measured pose (clipped into the joint limits), as at start."""
-        limits = self.config.group(group)
-        self._hold(group, np.clip(state.position(group), limits.position_lower, limits.position_upper))
-
-    def rehold(self, group: str, state: RobotState) -> None:
-        """Move the held ``p_des`` to the measured pose along a jerk-limited move (after a damped hold, where the
-        group may have sagged): nothing pulls the arm back, and ``p_des`` stays continuous."""
+    def _rehold(self, group: str, state: RobotState) -> None:
+        """Move the held ``p_des`` to the measured pose along a jerk-limited move (after a stop, where the group
+        may have sagged): nothing pulls the arm back, and ``p_des`` stays continuous."""
         limits = self.config.group(group)
         target = np.clip(state.position(group), limits.position_lower, limits.position_upper)
-        self.safe_hold(group)
+        self._safe_hold(group)
         self._replan(group, target)
 
-    def brake(self, group: str) -> None:
+    def _brake(self, group: str) -> None:
         """End ``group``'s motion along the time-optimal jerk-limited stop from its commanded state.
 
         A joint move is re-planned to the point where the stop comes to rest (clipped into the joint limits); a
@@ -228,151 +348,152 @@ class WholeBodyController:
             self.hand_targets[group] = PoseTarget(group, pose, self.hand_targets[group].position_only)
             self._retarget(group, pose)
 
-    def hold_stroke(self, gripper: str) -> None:
-        """Stop ``gripper`` at its current commanded stroke."""
-        self.stroke_target_mm[gripper] = self.stroke_mm[gripper]
+    def _obey(self, group: str, directive: Directive, state: RobotState) -> None:
+        """Bring ``group`` to what ``directive`` allows; called every tick, acts on changes of the action."""
+        previous = self.actions[group]
+        self.actions[group] = action = directive.action
+        if action == Action.YIELD:
+            if previous != Action.YIELD:
+                self._safe_hold(group)
+            return
+        if previous == Action.YIELD:  # back from another node's commands: start over from the measured pose
+            self.hold_measured(group, state)
+            self.gain_scale[group] = self.config.safety.damped_kp_scale if directive.damped else 1.0
+            self.stopped.discard(group)
+            if action == Action.STOP:
+                self.stopped.add(group)
+        elif action == Action.STOP:
+            if group not in self.stopped:
+                self._safe_hold(group)
+                self.stopped.add(group)
+        elif action == Action.PAUSE:
+            if group not in self.stopped and group not in self.frozen:
+                self._freeze(group)
+        elif group in self.stopped:
+            self.stopped.discard(group)
+            self._rehold(group, state)
+        elif group in self.frozen:
+            self._unfreeze(group)
+        if directive.brake and action == Action.RUN:
+            self._brake(group)
 
-    def set_free_drive(self, arm: str, enabled: bool, state: RobotState) -> str:
-        """Free-drive ``arm`` (True) or hold it where it is (False); returns a sentence for the log."""
-        if arm not in ARMS:
-            raise CommandError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
-        self._check_unlocked(arm, f"{arm} free-drive")
-        previous = self.modes[arm]
-        self.hand_targets[arm] = None
-        if enabled:
-            self.modes[arm] = Mode.FREE_DRIVE
-        else:
-            self._hold(arm, state.position(arm))
-        return f"{arm}: {previous.value} -> {self.modes[arm].value}"
-
-    def set_stroke_target(self, gripper: str, stroke_mm: float) -> None:
-        """Open or close ``gripper`` to ``stroke_mm`` (clipped to the configured range) at the configured rate."""
-        if gripper not in self.stroke_target_mm:
-            raise CommandError(f"unknown gripper {gripper!r}; grippers: {', '.join(self.stroke_target_mm)}")
-        self._check_unlocked(gripper, f"{gripper} stroke")
-        limits = self.config.gripper
-        self.stroke_target_mm[gripper] = float(np.clip(stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
-
-    def set_payload(self, arm: str, payload: Payload) -> None:
-        """Change the load carried in ``arm``'s hand (kg, m in the gripper frame) while running."""
-        self.dynamics.set_payload(arm, payload)
-
-    def set_joint_target(self, target: JointTarget) -> float:
-        """Move a group to a joint target along a jerk-limited trajectory; returns its duration (s)."""
-        group = target.group
-        self._check_unlocked(group, f"{group} joint target")
-        if self.modes[group] == Mode.FREE_DRIVE:
-            raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
-        if group in ARMS:
-            self.hand_targets[group] = None
-        try:
-            duration = self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group],
-                                                 target.positions, target.velocity_cap)
-        except TrajectoryError as exc:
-            self.safe_hold(group)
-            raise CommandError(f"{group} joint target: {exc}; holding") from None
-        self.modes[group] = Mode.JOINT_MOVE
-        return duration
-
-    def set_hand_target(self, target: PoseTarget) -> None:
-        """Approach a hand pose (base_link) along a jerk-limited path, solved by the whole-body IK each tick."""
-        arm = target.arm
-        self._check_unlocked(arm, f"{arm} pose target")
-        if self.modes[arm] == Mode.FREE_DRIVE:
-            raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
-        if not any(mode == Mode.IK for mode in self.modes.values()):
-            self.ik.reset(self.q_c)
-        for group in MOTOR_GROUPS:
-            if self.modes[group] != Mode.IK and group not in self.locked and (self.modes[group] == Mode.HOLD
-                                                                              or group == arm):
-                self.modes[group] = Mode.IK
-                self.ik.set_external(group, None)
-                if group in ARMS:  # a hand joining the IK starts smoothing from where it is
-                    self.smoothers[group].reset(self.ik.hand_pose(group))
-        self.hand_targets[arm] = target
-        try:
-            self.smoothers[arm].set_target(target.pose)
-        except TrajectoryError as exc:
-            self.safe_hold(arm)
-            raise CommandError(f"{arm} pose target: {exc}; holding") from None
-        self._settled_ticks = 0
+    def _ramp_gains(self, group: str, directive: Directive, period: float) -> None:
+        """kp scale: linear in time between 1 and ``damped_kp_scale`` over ``gain_ramp_time`` (a slow loop ramps no
+        slower; one tick advances it by at most :data:`GAIN_RAMP_STEP`)."""
+        safety = self.config.safety
+        target = safety.damped_kp_scale if directive.damped else 1.0
+        rate = min(period, GAIN_RAMP_STEP) / safety.gain_ramp_time * (1.0 - safety.damped_kp_scale)
+        scale = self.gain_scale[group]
+        self.gain_scale[group] = scale + min(max(target - scale, -rate), rate)
 
     # --- the tick ---------------------------------------------------------------------------------------
 
-    def step(self, state: RobotState) -> StepResult:
-        """Motor commands for the measured ``state`` (already assembled into ``state.q``)."""
+    def step(self, state: RobotState, now: float, period: float, directives: Mapping[str, Directive]) -> ControlOutput:
+        """Motor commands for the measured ``state`` (assembled) at ``now`` (s), ``period`` s after the last tick,
+        under the supervisor's ``directives`` (a group without one runs)."""
         if not self.started:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
+        period = min(max(period, 0.0), MAX_PERIOD)
+        events: list[Event] = []
+        for group in (*MOTOR_GROUPS, *GRIPPERS):
+            directive = directives.get(group, RUN)
+            if group in GRIPPERS:
+                if not directive.running and self.actions[group] == Action.RUN:
+                    self.stroke_target_mm[group] = self.stroke_mm[group]  # keep the stroke it has
+                self.actions[group] = directive.action
+            else:
+                self._obey(group, directive, state)
+                self._ramp_gains(group, directive, period)
         for group in MOTOR_GROUPS:
             mode = self.modes[group]
-            if group in self.frozen:
+            if group in self.frozen or self.actions[group] == Action.YIELD:
                 continue
             if mode == Mode.FREE_DRIVE:
                 self.q_c[group] = state.position(group).copy()
                 self.v_c[group][:] = 0.0
                 self.a_c[group][:] = 0.0
             elif mode == Mode.JOINT_MOVE:
-                sample = self.motions[group].step()
+                sample = self.motions[group].step(period)
                 self.q_c[group], self.v_c[group], self.a_c[group] = sample.position, sample.velocity, \
                     sample.acceleration
                 if sample.finished:
                     self._hold(group, sample.position)
         if any(mode == Mode.IK for mode in self.modes.values()):
-            self._step_ik()
-        step_mm = self.config.gripper.stroke_rate_mm_s * self.dt
+            events += self._step_ik(period)
+        step_mm = self.config.gripper.stroke_rate_mm_s * period
         for gripper, target in self.stroke_target_mm.items():
-            self.stroke_mm[gripper] += float(np.clip(target - self.stroke_mm[gripper], -step_mm, step_mm))
-        return self._motor_commands(state)
+            self.stroke_mm[gripper] += min(max(target - self.stroke_mm[gripper], -step_mm), step_mm)
+        if self.modes != self._reported_modes:
+            self._reported_modes = dict(self.modes)
+            events.append(Event(Level.INFO, "modes", ", ".join(f"{g} {m.value}" for g, m in self.modes.items())))
+        commands, clamped = self._motor_commands(state)
+        for joint, (asked, sent) in clamped.items():
+            if joint not in self.clamped_joints:  # once per episode of consecutive clamped ticks
+                events.append(Event(Level.WARNING, joint, f"feedforward {asked:.2f} Nm beyond the torque limit, "
+                                                          f"sent {sent:.2f}"))
+        self.clamped_joints = set(clamped)
+        return ControlOutput(commands, dict(self.stroke_mm), clamped, tuple(events))
 
-    def _step_ik(self) -> None:
+    def _step_ik(self, period: float) -> list[Event]:
+        """The IK groups over ``period``: in steps of about the nominal period (a late tick takes several), so that
+        the motion is the same whatever the tick timing (the IK's per-step costs are not invariant to the step)."""
+        steps = min(max(round(period / self.nominal_period), 1), MAX_IK_STEPS)
+        dt = period / steps if period > 0.0 else self.nominal_period
+        self.ik.solver.dt = dt
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK or group in self.frozen:
                 self.ik.set_external(group, self.q_c[group])
         hands_done = True
-        for arm in ARMS:
-            target = self.hand_targets[arm]
-            if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
-                continue
-            hands_done &= self.smoothers[arm].step()
-            self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
-        try:
-            solved = self.ik.step()
-            overloaded = self._overloaded(solved)
-            if overloaded and self.modes["torso"] == Mode.IK:
-                self.ik.set_external("torso", self.q_c["torso"])
-                solved = self.ik.step()
-                self.ik.set_external("torso", None)
-                overloaded = self._overloaded(solved)
-            if overloaded:  # even without the torso: keep the last commanded state
-                self.ik.set_positions(self.q_c)
-                self.torque_limited = overloaded
-                solved = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}
-            else:
-                self.torque_limited = []
-        except RuntimeError as exc:  # an infeasible QP: stop where the commanded state is
-            self.ik_error = f"IK failed, holding: {exc}"
-            for group in MOTOR_GROUPS:
-                if self.modes[group] == Mode.IK:
-                    self._hold(group, self.q_c[group])
+        for _ in range(steps):
+            hands_done = True
             for arm in ARMS:
-                self.hand_targets[arm] = None
-            return
-        for group in MOTOR_GROUPS:
-            if self.modes[group] != Mode.IK or group in self.frozen:
-                continue
-            velocity = (solved[group] - self.q_c[group]) / self.dt
-            acceleration = np.clip((velocity - self.v_c[group]) / self.dt, -self.accel_limit[group],
-                                   self.accel_limit[group])
-            self.q_c[group], self.v_c[group], self.a_c[group] = solved[group], velocity, acceleration
+                target = self.hand_targets[arm]
+                if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
+                    continue
+                hands_done &= self.smoothers[arm].step(dt)
+                self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
+            try:
+                solved = self._solve_ik()
+            except RuntimeError as exc:  # an infeasible QP: stop where the commanded state is
+                for group in MOTOR_GROUPS:
+                    if self.modes[group] == Mode.IK:
+                        self._hold(group, self.q_c[group])
+                for arm in ARMS:
+                    self.hand_targets[arm] = None
+                return [Event(Level.ERROR, "ik", f"IK failed, holding: {exc}")]
+            for group in MOTOR_GROUPS:
+                if self.modes[group] != Mode.IK or group in self.frozen:
+                    continue
+                velocity = (solved[group] - self.q_c[group]) / dt
+                acceleration = np.clip((velocity - self.v_c[group]) / dt, -self.accel_limit[group],
+                                       self.accel_limit[group])
+                self.q_c[group], self.v_c[group], self.a_c[group] = solved[group], velocity, acceleration
         for arm in ARMS:
             if self.modes[arm] == Mode.IK and arm not in self.frozen:
                 position_error, orientation_error = self.ik.hand_error(arm)
                 hands_done &= position_error < SETTLED_POSITION and orientation_error < SETTLED_ORIENTATION
-        self._settled_ticks = self._settled_ticks + 1 if hands_done else 0
-        if self._settled_ticks >= SETTLED_TICKS:
+        self._settled_time = self._settled_time + period if hands_done else 0.0
+        if self._settled_time >= SETTLED_TIME:
             for group in MOTOR_GROUPS:
                 if self.modes[group] == Mode.IK:
                     self._hold(group, self.q_c[group])
+        return []
+
+    def _solve_ik(self) -> dict[str, np.ndarray]:
+        """One IK step under the static torque guard: a step that overloads a joint is tried again with the torso
+        held; if that overloads too, every group keeps its commanded positions."""
+        solved = self.ik.step()
+        overloaded = self._overloaded(solved)
+        if overloaded and self.modes["torso"] == Mode.IK:
+            self.ik.set_external("torso", self.q_c["torso"])
+            solved = self.ik.step()
+            self.ik.set_external("torso", None)
+            overloaded = self._overloaded(solved)
+        self.torque_limited = overloaded
+        if overloaded:
+            self.ik.set_positions(self.q_c)
+            solved = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}
+        return solved
 
     def _overloaded(self, positions: dict[str, np.ndarray]) -> list[str]:
         """Joints whose static gravity load at ``positions`` exceeds the configured share of their torque limit.
@@ -390,7 +511,8 @@ class WholeBodyController:
                 names.append(GROUP_JOINTS[group][i])
         return names
 
-    def _motor_commands(self, state: RobotState) -> StepResult:
+    def _motor_commands(self, state: RobotState) -> tuple[dict[str, MotorCommand | None],
+                                                          dict[str, tuple[float, float]]]:
         for group in MOTOR_GROUPS:
             index = self.robot.v_index[group]
             self._v_full[index] = self.v_c[group]
@@ -400,16 +522,20 @@ class WholeBodyController:
             torques, clamped = self.dynamics.group_torques(tau)
         else:
             torques, clamped = self._zeros, {}
-        commands = {}
+        commands: dict[str, MotorCommand | None] = {}
         for group in MOTOR_GROUPS:
+            if self.actions[group] == Action.YIELD:
+                commands[group] = None
+                continue
             free = self.modes[group] == Mode.FREE_DRIVE
             commands[group] = MotorCommand(self.q_c[group].copy(), self.v_c[group].copy(),
-                                           self._zeros[group] if free else self.kp[group],
+                                           self._zeros[group] if free else self.kp[group] * self.gain_scale[group],
                                            self.free_drive_kd[group] if free else self.kd[group],
-                                           torques[group], mode=self.config.motor_mode)
-        return StepResult(commands, dict(self.stroke_mm), clamped)
+                                           torques[group].copy(), mode=self.config.motor_mode)
+        return commands, clamped
 
     # --- reporting --------------------------------------------------------------------------------------
 
     def ik_status(self) -> IKStatus:
+        """The IK's hand errors and limiting causes (computes every pair distance: call it at status rate)."""
         return self.ik.status(self.torque_limited)

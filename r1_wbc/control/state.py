@@ -81,6 +81,11 @@ class RobotState:
 
     ``q`` (Pinocchio layout) and ``v`` are allocated once and rewritten by :meth:`assemble`. Gripper fingers
     are at half the stroke each (m); steering angles and wheel rotations come from the chassis feedback.
+
+    For each feedback group (:data:`FEEDBACK_GROUPS`): ``received`` is when its latest message arrived (s, on the
+    controller's monotonic clock) and ``latency`` how long after its driver stamp it arrived (s, wall clock against
+    the stamp; 0 without a stamp). ``driver_errors`` holds the error codes each group's driver status reports now
+    (joint name → code; empty: no error).
     """
 
     def __init__(self, robot: RobotModel) -> None:
@@ -88,32 +93,41 @@ class RobotState:
         self.joints: dict[str, JointFeedback] = {}
         self.stroke_mm: dict[str, float] = {}
         self.chassis: ChassisFeedback | None = None
+        self.received: dict[str, float] = {}
+        self.latency: dict[str, float] = {}
+        self.driver_errors: dict[str, dict[str, int]] = {}
         self.q = robot.neutral()
         self.v = np.zeros(robot.nv)
 
-    def update_joints(self, group: str, feedback: JointFeedback) -> bool:
+    def update_joints(self, group: str, feedback: JointFeedback, received: float, latency: float = 0.0) -> bool:
         """Keep ``feedback`` as the group's latest, unless it is older (by stamp) than the one held; returns
         whether it was kept (a delayed message arriving after a newer one must not move the state back)."""
         held = self.joints.get(group)
         if held is not None and feedback.stamp < held.stamp:
             return False
         self.joints[group] = feedback
+        self.received[group], self.latency[group] = received, latency
         return True
 
-    def update_stroke(self, gripper: str, stroke_mm: float) -> None:
+    def update_stroke(self, gripper: str, stroke_mm: float, received: float, latency: float = 0.0) -> None:
         self.stroke_mm[gripper] = stroke_mm
+        self.received[gripper], self.latency[gripper] = received, latency
 
-    def update_chassis(self, feedback: ChassisFeedback) -> bool:
+    def update_chassis(self, feedback: ChassisFeedback, received: float, latency: float = 0.0) -> bool:
         """As :meth:`update_joints`, for the chassis modules."""
         if self.chassis is not None and feedback.stamp < self.chassis.stamp:
             return False
         self.chassis = feedback
+        self.received["chassis"], self.latency["chassis"] = received, latency
         return True
+
+    def update_driver_status(self, group: str, errors: dict[str, int]) -> None:
+        """The error codes the driver reports for ``group`` now (replacing the previous report)."""
+        self.driver_errors[group] = dict(errors)
 
     def missing(self) -> list[str]:
         """Groups from which no feedback has arrived yet."""
-        have = set(self.joints) | set(self.stroke_mm) | ({"chassis"} if self.chassis is not None else set())
-        return [group for group in FEEDBACK_GROUPS if group not in have]
+        return [group for group in FEEDBACK_GROUPS if group not in self.received]
 
     def assemble(self) -> None:
         """Write the latest feedback of every group into ``q`` and ``v``."""

@@ -1,9 +1,10 @@
-"""Jerk-limited motion with Ruckig: joint moves and Cartesian target smoothing.
+"""Jerk-limited motion with Ruckig: joint moves, Cartesian target smoothing and velocity ramps.
 
-Both wrap Ruckig's position interface (community edition): from the current position, velocity and acceleration
-to a target at rest, time-optimal under per-DoF velocity, acceleration and jerk limits, all DoFs synchronised to
-finish together. One :meth:`step` advances one control period ``dt`` (s). Ruckig's community edition ignores
-position limits, so callers keep targets inside them.
+Each wraps one of Ruckig's interfaces (community edition): from the current position, velocity and acceleration to a
+target, time-optimal under per-DoF velocity, acceleration and jerk limits, all DoFs synchronised to finish together.
+A plan is computed once (``Ruckig.calculate``) and sampled at the motion's own time (``Trajectory.at_time``):
+:meth:`step` advances that time by the real elapsed ``period`` (s), so a late control tick catches up on the plan
+instead of stretching it. Ruckig's community edition ignores position limits, so callers keep targets inside them.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 
 class TrajectoryError(RuntimeError):
@@ -33,19 +34,26 @@ SNAP = 1e-9  # m, rad (and per second, per second²): below this a DoF counts as
 
 
 class _RuckigPositionMotion:
-    """A Ruckig position-interface planner with its input and output kept between steps."""
+    """A Ruckig position-interface plan, sampled at its own time.
 
-    def __init__(self, dofs: int, dt: float, max_velocity: np.ndarray, max_acceleration: np.ndarray,
+    :attr:`inp` holds the last plan's input (its target and limits); :attr:`position`, :attr:`velocity` and
+    :attr:`acceleration` the latest sample."""
+
+    def __init__(self, dofs: int, max_velocity: np.ndarray, max_acceleration: np.ndarray,
                  max_jerk: np.ndarray) -> None:
         self.dofs = dofs
-        self.otg = Ruckig(dofs, dt)
+        self.otg = Ruckig(dofs)
         self.inp = InputParameter(dofs)
-        self.out = OutputParameter(dofs)
         self.trajectory = Trajectory(dofs)
         self.max_velocity = np.asarray(max_velocity, dtype=float)
         self.inp.max_velocity = self.max_velocity.tolist()
         self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
         self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+        self.position = np.zeros(dofs)
+        self.velocity = np.zeros(dofs)
+        self.acceleration = np.zeros(dofs)
+        self.time = 0.0
+        self.duration = 0.0
         self.finished = True
 
     def plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
@@ -72,21 +80,25 @@ class _RuckigPositionMotion:
             raise TrajectoryError(f"Ruckig failed to plan the motion: {exc}") from None
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
+        self.position, self.velocity = position.copy(), np.asarray(velocity, dtype=float).copy()
+        self.acceleration = np.asarray(acceleration, dtype=float).copy()
+        self.time, self.duration = 0.0, float(self.trajectory.duration)
         self.finished = False
-        return float(self.trajectory.duration)
+        return self.duration
 
-    def step(self) -> MotionSample:
-        if self.finished:
-            position = np.asarray(self.inp.current_position)
-            return MotionSample(position, np.zeros(self.dofs), np.zeros(self.dofs), True)
-        result = self.otg.update(self.inp, self.out)
-        if result not in (Result.Working, Result.Finished):
-            raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
-        sample = MotionSample(np.array(self.out.new_position), np.array(self.out.new_velocity),
-                              np.array(self.out.new_acceleration), result == Result.Finished)
-        self.out.pass_to_input(self.inp)
-        self.finished = sample.finished
-        return sample
+    def step(self, period: float) -> MotionSample:
+        """The plan ``period`` seconds later; at its end exactly the target, at rest."""
+        if not self.finished:
+            self.time += period
+            if self.time >= self.duration:
+                self.position = np.array(self.inp.target_position)
+                self.velocity, self.acceleration = np.zeros(self.dofs), np.zeros(self.dofs)
+                self.finished = True
+            else:
+                position, velocity, acceleration = self.trajectory.at_time(self.time)
+                self.position, self.velocity = np.array(position), np.array(velocity)
+                self.acceleration = np.array(acceleration)
+        return MotionSample(self.position.copy(), self.velocity.copy(), self.acceleration.copy(), self.finished)
 
 
 class JointMotion(_RuckigPositionMotion):
@@ -98,9 +110,9 @@ class JointMotion(_RuckigPositionMotion):
     is planned from rest at the current position instead (p_des stays continuous; v_des restarts from 0).
     """
 
-    def __init__(self, dofs: int, dt: float, max_velocity: np.ndarray, max_acceleration: np.ndarray,
-                 max_jerk: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-        super().__init__(dofs, dt, max_velocity, max_acceleration, max_jerk)
+    def __init__(self, dofs: int, max_velocity: np.ndarray, max_acceleration: np.ndarray, max_jerk: np.ndarray,
+                 lower: np.ndarray, upper: np.ndarray) -> None:
+        super().__init__(dofs, max_velocity, max_acceleration, max_jerk)
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
 
@@ -125,10 +137,10 @@ class PoseSmoother:
     handled alike: the motion always continues from where it is, with continuous velocity and acceleration.
     """
 
-    def __init__(self, dt: float, linear: tuple[float, float, float], angular: tuple[float, float, float]) -> None:
+    def __init__(self, linear: tuple[float, float, float], angular: tuple[float, float, float]) -> None:
         """``linear`` = (m/s, m/s², m/s³) and ``angular`` = (rad/s, rad/s², rad/s³) limits."""
         limits = np.array([linear] * 3 + [angular] * 3).T
-        self.motion = _RuckigPositionMotion(6, dt, limits[0], limits[1], limits[2])
+        self.motion = _RuckigPositionMotion(6, limits[0], limits[1], limits[2])
         self.reference = np.eye(3)
         self.state = np.zeros(6)
         self.velocity = np.zeros(6)
@@ -163,11 +175,11 @@ class PoseSmoother:
         self.motion.plan(self.state, self.velocity, self.acceleration, goal)
         self.target = target.copy()
 
-    def step(self) -> bool:
-        """Advance one period; returns True once the target is reached (or when there is none)."""
+    def step(self, period: float) -> bool:
+        """Advance ``period`` seconds; returns True once the target is reached (or when there is none)."""
         if self.motion.finished:
             return True
-        sample = self.motion.step()
+        sample = self.motion.step(period)
         self.state, self.velocity, self.acceleration = sample.position, sample.velocity, sample.acceleration
         return sample.finished
 
@@ -179,43 +191,63 @@ class PoseSmoother:
 class VelocityRamp:
     """Jerk-limited velocity changes (Ruckig's velocity interface): base twists, per DoF (m/s or rad/s).
 
-    :meth:`set_target` sets the velocity to reach; each :meth:`step` advances one period along a time-optimal
-    profile under the acceleration and jerk limits, from the current velocity and acceleration.
+    :meth:`set_target` sets the velocity to reach (re-planning from the current velocity and acceleration when it
+    changes); each :meth:`step` advances the plan by the real elapsed ``period`` along a time-optimal profile under
+    the acceleration and jerk limits.
     """
 
-    def __init__(self, dofs: int, dt: float, max_acceleration: np.ndarray, max_jerk: np.ndarray) -> None:
+    def __init__(self, dofs: int, max_acceleration: np.ndarray, max_jerk: np.ndarray) -> None:
         self.dofs = dofs
-        self.otg = Ruckig(dofs, dt)
+        self.otg = Ruckig(dofs)
         self.inp = InputParameter(dofs)
-        self.out = OutputParameter(dofs)
+        self.trajectory = Trajectory(dofs)
         self.inp.control_interface = ControlInterface.Velocity
         self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
         self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
         self.inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
+        self.target = np.zeros(dofs)
         self.reset()
 
     def reset(self) -> None:
         """At rest, with zero target."""
-        self.inp.current_position = [0.0] * self.dofs
-        self.inp.current_velocity = [0.0] * self.dofs
-        self.inp.current_acceleration = [0.0] * self.dofs
-        self.inp.target_velocity = [0.0] * self.dofs
-        self.inp.target_acceleration = [0.0] * self.dofs
+        self.velocity = np.zeros(self.dofs)
+        self.acceleration = np.zeros(self.dofs)
+        self.target = np.zeros(self.dofs)
+        self._planned = True  # at rest at the target: nothing to plan
+        self.time = self.duration = 0.0
 
     def set_target(self, velocity: np.ndarray) -> None:
-        self.inp.target_velocity = np.asarray(velocity, dtype=float).tolist()
+        velocity = np.asarray(velocity, dtype=float)
+        if not np.array_equal(velocity, self.target):
+            self.target = velocity.copy()
+            self._planned = False
 
     def set_max_acceleration(self, max_acceleration: np.ndarray) -> None:
-        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+        limits = np.asarray(max_acceleration, dtype=float).tolist()
+        if limits != list(self.inp.max_acceleration):
+            self.inp.max_acceleration = limits
+            self._planned = False
 
-    @property
-    def velocity(self) -> np.ndarray:
-        return np.array(self.inp.current_velocity)
-
-    def step(self) -> tuple[np.ndarray, np.ndarray]:
-        """Advance one period; returns the new velocity and acceleration."""
-        result = self.otg.update(self.inp, self.out)
+    def _plan(self) -> None:
+        self.inp.current_position = [0.0] * self.dofs
+        self.inp.current_velocity = self.velocity.tolist()
+        self.inp.current_acceleration = self.acceleration.tolist()
+        self.inp.target_velocity = self.target.tolist()
+        self.inp.target_acceleration = [0.0] * self.dofs
+        result = self.otg.calculate(self.inp, self.trajectory)
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the velocity ramp: {result.name}")
-        self.out.pass_to_input(self.inp)
-        return np.array(self.out.new_velocity), np.array(self.out.new_acceleration)
+        self.time, self.duration = 0.0, float(self.trajectory.duration)
+        self._planned = True
+
+    def step(self, period: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance ``period`` seconds; returns the new velocity and acceleration."""
+        if not self._planned:
+            self._plan()
+        self.time += period
+        if self.time >= self.duration:
+            self.velocity, self.acceleration = self.target.copy(), np.zeros(self.dofs)
+        else:
+            _position, velocity, acceleration = self.trajectory.at_time(self.time)
+            self.velocity, self.acceleration = np.array(velocity), np.array(acceleration)
+        return self.velocity.copy(), self.acceleration.copy()

@@ -36,11 +36,11 @@ NonNegativeFloat = bounded(ge=0.0)
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 
-class _Strict(BaseModel):
+class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class JointGroupConfig(_Strict):
+class JointGroupConfig(StrictModel):
     """Operational limits and motor gains of one motor group, per joint in driver order.
 
     Positions in rad, velocities in rad/s, accelerations in rad/s², jerks in rad/s³, torques in Nm,
@@ -71,7 +71,7 @@ class JointGroupConfig(_Strict):
         return np.asarray(getattr(self, key), dtype=float)
 
 
-class PayloadConfig(_Strict):
+class PayloadConfig(StrictModel):
     """A load held in a hand: mass (kg) and centre of mass in the gripper link frame (m)."""
 
     mass: bounded(ge=0.0, le=5.0) = 0.0
@@ -84,7 +84,7 @@ class PayloadConfig(_Strict):
         return self
 
 
-class ChassisConfig(_Strict):
+class ChassisConfig(StrictModel):
     """Swerve base limits: speeds (m/s, rad/s), accelerations (m/s², rad/s²), steering (rad, rad/s)."""
 
     max_linear_speed: bounded(gt=0.0, le=1.5) = 1.5
@@ -100,7 +100,7 @@ class ChassisConfig(_Strict):
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
 
 
-class GripperConfig(_Strict):
+class GripperConfig(StrictModel):
     """Gripper stroke commands: stroke range (mm) and rate limit (mm/s)."""
 
     stroke_min_mm: bounded(ge=0.0, le=100.0) = 0.0
@@ -149,6 +149,7 @@ USER_TOPICS: dict[str, str] = {
     "pose_ee_arm_left": "/motion_control/pose_ee_arm_left",
     "pose_ee_arm_right": "/motion_control/pose_ee_arm_right",
     "status": "/r1_wbc/status",
+    "diagnostics": "/diagnostics",
     "target_speed_chassis": "/motion_target/target_speed_chassis",
     "cmd_vel": "/cmd_vel",
     "chassis_acc_limit": "/motion_target/chassis_acc_limit",
@@ -158,7 +159,7 @@ USER_TOPICS: dict[str, str] = {
 }
 
 
-class SafetyConfig(_Strict):
+class SafetyConfig(StrictModel):
     """The safety supervisor's watchdogs and safe states (:mod:`r1_wbc.safety.supervisor`). Times in s.
 
     ``feedback_timeout``: a group without fresh feedback for this long holds its last commanded pose; a message
@@ -166,8 +167,8 @@ class SafetyConfig(_Strict):
     ``feedback_lost_timeout``: past this the whole stack enters a damped hold (kp × ``damped_kp_scale``, kd and
     gravity kept); ``gain_ramp_time``: time for kp to go between full and damped; ``stream_timeout``: a stream of
     targets (two or more within this interval) that stops for this long brakes to a stop;
-    ``foreign_command_quiet``: after another node's last command on one of our motor topics, how long it must stay
-    silent before we command that group again (from its measured pose).
+    ``foreign_command_quiet``: after another node publishing on one of our motor topics has gone from the ROS graph,
+    how long before we command that group again (from its measured pose).
     """
 
     feedback_timeout: bounded(gt=0.0, le=1.0) = 0.05
@@ -186,7 +187,7 @@ class SafetyConfig(_Strict):
         return self
 
 
-class IKConfig(_Strict):
+class IKConfig(StrictModel):
     """Whole-body IK weights (dimensionless), self-collision margin and trigger distance (m)."""
 
     position_weight: PositiveFloat = 1.0
@@ -211,7 +212,7 @@ class IKConfig(_Strict):
         return self
 
 
-class CartesianConfig(_Strict):
+class CartesianConfig(StrictModel):
     """Limits of hand target smoothing, per Cartesian axis: m/s, m/s², m/s³ and rad/s, rad/s², rad/s³."""
 
     linear_velocity: bounded(gt=0.0, le=2.0) = 0.5
@@ -223,7 +224,7 @@ class CartesianConfig(_Strict):
     max_target_age: bounded(gt=0.0, le=10.0) = 0.5  # s; zero stamps are "now"
 
 
-class TopicsConfig(_Strict):
+class TopicsConfig(StrictModel):
     """Topic names, driver side (:data:`DRIVER_TOPICS`) and user side (:data:`USER_TOPICS`); override any by key
     in ``names``. ``prefix`` (e.g. ``/teleoperation``) is prepended to every name."""
 
@@ -243,7 +244,18 @@ class TopicsConfig(_Strict):
         return self.prefix + self.names.get(key, default)
 
 
-class R1Config(_Strict):
+class PublishConfig(StrictModel):
+    """Rates (Hz) of what the controller publishes besides its motor commands, which go out every control tick."""
+
+    gripper_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0       # position_control_gripper_* set points
+    hand_pose_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0     # /motion_control/pose_ee_arm_*
+    odometry_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0      # /odom
+    status_rate_hz: bounded(gt=0.0, le=100.0) = 10.0          # /r1_wbc/status (r1_wbc_msgs/ControllerStatus)
+    diagnostics_rate_hz: bounded(gt=0.0, le=10.0) = 1.0       # /diagnostics (diagnostic_msgs/DiagnosticArray)
+    graph_check_period: bounded(gt=0.0, le=10.0) = 0.5        # s between looks for other publishers of our motor topics
+
+
+class R1Config(StrictModel):
     """The whole stack's configuration. ``control_rate_hz`` is the controller's loop rate (Hz)."""
 
     control_rate_hz: bounded(ge=10.0, le=1000.0) = 200.0
@@ -259,6 +271,7 @@ class R1Config(_Strict):
     cartesian: CartesianConfig = Field(default_factory=CartesianConfig)
     gripper: GripperConfig = Field(default_factory=GripperConfig)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    publish: PublishConfig = Field(default_factory=PublishConfig)
     payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
         default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})
     ready_pose: dict[Literal["torso", "left_arm", "right_arm"], list[FiniteFloat]]

@@ -90,7 +90,7 @@ def _sim(args: argparse.Namespace) -> int:
         node.start()
         return node
 
-    return spin_node(make)
+    return spin_node(make, events_executor=True)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -100,9 +100,11 @@ def _run(args: argparse.Namespace) -> int:
     def make():
         from r1_wbc.ros.controller_node import ControllerNode
 
-        return ControllerNode(model, config)
+        node = ControllerNode(model, config)
+        node.start()
+        return node
 
-    return spin_node(make)
+    return spin_node(make, events_executor=True)
 
 
 def _record(args: argparse.Namespace) -> int:

@@ -1,8 +1,9 @@
 """The series of a run (:class:`r1_wbc.tasks.report.RunSeries`) decoded from its MCAP recording.
 
 Hand errors are computed here as the controller sees them: a pose target in any frame is fixed in ``base_link`` at
-the configuration measured when it arrived (:func:`r1_wbc.control.commands.pose_target`), and the error is the distance of
-the gripper link (forward kinematics of the fed-back joints) to it while the controller reports the target active.
+the configuration measured when it arrived (:func:`r1_wbc.control.commands.pose_target`), and the error is
+the distance of the gripper link (forward kinematics of the fed-back joints) to it while the controller reports
+the target active.
 """
 
 from __future__ import annotations
@@ -10,21 +11,20 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from hdas_msg.msg import MotorControl
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
+from r1_wbc_msgs.msg import ControllerStatus
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from r1_wbc.control.commands import CommandError, pose_target
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
-from r1_wbc.tasks.report import RunSeries, Series
+from r1_wbc.tasks.report import LOOP_FIELDS, RunSeries, Series
 
 DECIMATION = 4  # keep every 4th sample of the 200 Hz streams (50 Hz is plenty for a figure)
-LOOP_KEYS = ("tick_p50_s", "tick_p99_s", "tick_max_s", "rate_hz", "ticks", "missed_deadlines")
 
 
 def read_run(path: Path, robot: RobotModel, config: R1Config, t0_ns: int) -> RunSeries:
@@ -95,14 +95,12 @@ def read_run(path: Path, robot: RobotModel, config: R1Config, t0_ns: int) -> Run
                     tw = msg.twist.twist
                     twist_measured.append((t, [tw.linear.x, tw.linear.y, tw.angular.z]))
             else:
-                msg = deserialize_message(message.data, DiagnosticArray)
-                for entry in msg.status:
-                    values = {kv.key: kv.value for kv in entry.values}
-                    group = entry.name.removeprefix("r1_wbc/")
-                    if group in ARMS:
-                        active[group] = values.get("target", "none") != "none"
-                    elif group == "loop" and all(k in values for k in LOOP_KEYS):
-                        loop.append((t, [float(values[k]) for k in LOOP_KEYS]))
+                msg = deserialize_message(message.data, ControllerStatus)
+                for group in msg.groups:
+                    if group.name in ARMS:
+                        active[group.name] = group.has_target
+                if msg.commanding:
+                    loop.append((t, [float(getattr(msg.loop, key)) for key in LOOP_FIELDS]))
     return RunSeries(hand_error={arm: Series.of(s, t0) for arm, s in hand_error.items()},
                      torque_share={group: Series.of(s, t0) for group, s in torque.items()},
                      twist_command=Series.of(_with_timeouts(twist_command, config.chassis.command_timeout), t0),

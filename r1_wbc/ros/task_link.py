@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, Vector3
 from nav_msgs.msg import Odometry
+from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from r1_wbc_msgs.srv import ApplyWrench
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
@@ -49,14 +49,13 @@ class RosRobotLink:
         self.strokes: dict[str, float] = {}
         self.pose = np.zeros(3)
         self.twist = np.zeros(3)
-        self.statuses: dict[str, dict[str, str]] = {}
-        self.status_seen = False
+        self.controller_status: ControllerStatus | None = None
         self.node = rclpy.create_node("r1_wbc_task")
         name = self.topics.name
         for group, key in FEEDBACK_KEYS.items():
             self.node.create_subscription(JointState, name(key), lambda m, g=group: self._on_feedback(g, m), 10)
         self.node.create_subscription(Odometry, name("odom"), self._on_odometry, 10)
-        self.node.create_subscription(DiagnosticArray, name("status"), self._on_status, 10)
+        self.node.create_subscription(ControllerStatus, name("status"), self._on_status, 10)
         self.pose_pubs = {arm: self.node.create_publisher(PoseStamped, name(f"target_pose_arm_{side}"), 10)
                           for side, arm in (("left", "left_arm"), ("right", "right_arm"))}
         self.joint_pubs = {group: self.node.create_publisher(JointState, name(key), 10)
@@ -112,13 +111,14 @@ class RosRobotLink:
             self.pose = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y, yaw])
             self.twist = np.array([msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z])
 
-    def _on_status(self, msg: DiagnosticArray) -> None:
+    def _on_status(self, msg: ControllerStatus) -> None:
         with self.lock:
-            self.status_seen = True
-            for status in msg.status:
-                self.statuses[status.name] = {"message": status.message, "level": str(int.from_bytes(
-                    status.level, "little") if isinstance(status.level, bytes) else status.level),
-                    **{kv.key: kv.value for kv in status.values}}
+            self.controller_status = msg
+
+    def _groups(self) -> dict[str, GroupStatus]:
+        """The latest status's groups by name (call with the lock held)."""
+        status = self.controller_status
+        return {} if status is None else {group.name: group for group in status.groups}
 
     # --- readiness ----------------------------------------------------------------------------------------
 
@@ -126,10 +126,11 @@ class RosRobotLink:
         """What has not been heard from yet: feedback groups, the controller's status, subscribers of targets."""
         with self.lock:
             missing = [FEEDBACK_KEYS[g] for g in FEEDBACK_KEYS if g not in self.positions and g not in self.strokes]
-            if not self.status_seen:
+            if self.controller_status is None:
                 missing.append("controller status (is r1-wbc run up?)")
-            elif any(self.statuses.get(f"r1_wbc/{g}", {}).get("mode", "") == "" for g in MOTOR_GROUPS):
-                missing.append("controller modes")
+            elif not self.controller_status.commanding:
+                missing.append("the controller's commands (it waits for feedback from "
+                               f"{', '.join(self.controller_status.missing) or 'the driver'})")
         if not missing and self.twist_pub.get_subscription_count() == 0:
             missing.append("a subscriber of the controller's target topics")
         return missing
@@ -141,10 +142,6 @@ class RosRobotLink:
             if time.monotonic() > deadline:
                 raise LinkError(f"not ready after {timeout:g} s: no {', '.join(missing)}")
             time.sleep(0.1)
-
-    def status(self) -> dict[str, dict[str, str]]:
-        with self.lock:
-            return {name: dict(values) for name, values in self.statuses.items()}
 
     # --- RobotLink ------------------------------------------------------------------------------------------
 
@@ -172,16 +169,20 @@ class RosRobotLink:
 
     def modes(self) -> dict[str, str]:
         with self.lock:
-            return {g: self.statuses.get(f"r1_wbc/{g}", {}).get("mode", "") for g in MOTOR_GROUPS}
+            groups = self._groups()
+        return {g: groups[g].mode if g in groups else "" for g in MOTOR_GROUPS}
 
-    def last_rejection(self) -> str:
+    def rejections(self) -> tuple[int, str]:
         with self.lock:
-            commands = self.statuses.get("r1_wbc/commands", {})
-            return commands.get("message", "") if commands.get("level") != "0" else ""
+            status = self.controller_status
+        if status is None:
+            return 0, ""
+        return status.rejected_count, status.rejected[-1] if status.rejected else ""
 
     def hand_limitation(self, arm: str) -> str:
         with self.lock:
-            return self.statuses.get(f"r1_wbc/{arm}", {}).get("limited_by", "")
+            groups = self._groups()
+        return groups[arm].limited_by if arm in groups else ""
 
     def send_hand_target(self, arm: str, frame: str, position: np.ndarray, quaternion_xyzw: np.ndarray) -> None:
         msg = PoseStamped()

@@ -22,14 +22,14 @@ from typing import TextIO
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from r1_wbc.records.recording import RecordingError, census
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import RobotModel
-from r1_wbc.records.recording import RecordingError, census
-from r1_wbc.tasks.report import loop_summary, plot_run, summary_table, write_summary
 from r1_wbc.ros.run_data import read_run
 from r1_wbc.ros.task_link import LinkError, RosRobotLink
+from r1_wbc.tasks.report import loop_summary, plot_run, summary_table, write_summary
 from r1_wbc.tasks.runner import Measurement, StepResult, TaskRunner, format_measurement
-from r1_wbc.tasks.schema import Task, Step
+from r1_wbc.tasks.schema import Step, Task
 
 STOP_TIMEOUT = 10.0  # s a child gets to exit after SIGINT
 RECORDER_NODE = "r1_wbc_recorder"

@@ -6,6 +6,7 @@ Units: s, Hz, rad, Nm, N·m·s/rad (damping), kg·m² (armature: reflected rotor
 from __future__ import annotations
 
 from pathlib import Path
+
 from pydantic import Field, model_validator
 
 from r1_wbc.robot.config import (
@@ -13,7 +14,7 @@ from r1_wbc.robot.config import (
     FiniteFloat,
     NonNegativeFloat,
     PositiveFloat,
-    _Strict,
+    StrictModel,
     bounded,
     read_yaml,
     validate,
@@ -23,7 +24,7 @@ from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS
 DEFAULT_SIM_CONFIG = REPO_ROOT / "configs" / "sim.yaml"
 
 
-class JointPhysics(_Strict):
+class JointPhysics(StrictModel):
     """Passive joint properties, per joint in driver order."""
 
     damping: list[NonNegativeFloat]
@@ -31,14 +32,14 @@ class JointPhysics(_Strict):
     armature: list[NonNegativeFloat]
 
 
-class ChassisPhysics(_Strict):
+class ChassisPhysics(StrictModel):
     steering_rate: PositiveFloat = 3.1416      # rad/s
     steering_limit: PositiveFloat = 1.5708     # rad
     wheel_time_constant: PositiveFloat = 0.05  # s, first-order lag of wheel speed to v_des
     wheel_radius: PositiveFloat = 0.07         # m
 
 
-class PublishConfig(_Strict):
+class PublishConfig(StrictModel):
     joint_rate_hz: bounded(ge=1.0, le=1000.0) = 200.0
     imu_rate_hz: bounded(ge=1.0, le=1000.0) = 200.0
     status_rate_hz: bounded(ge=0.1, le=100.0) = 10.0
@@ -49,7 +50,7 @@ class PublishConfig(_Strict):
     velocity_noise: bounded(ge=0.0, le=0.1) = 0.0   # rad/s, std dev
 
 
-class BatteryConfig(_Strict):
+class BatteryConfig(StrictModel):
     capacity_wh: PositiveFloat = 1000.0
     initial_charge: bounded(gt=0.0, le=100.0) = 95.0  # %
     full_voltage: PositiveFloat = 54.6          # V
@@ -58,7 +59,7 @@ class BatteryConfig(_Strict):
     internal_resistance: NonNegativeFloat = 0.05  # ohm
 
 
-class SimConfig(_Strict):
+class SimConfig(StrictModel):
     physics_step: bounded(ge=1e-4, le=0.005) = 0.001  # s
     initial_pose: dict[str, list[FiniteFloat]]
     initial_stroke_mm: bounded(ge=0.0, le=100.0) = 0.0

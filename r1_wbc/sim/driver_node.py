@@ -33,13 +33,13 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool
 
+from r1_wbc.control.state import ChassisCommand, StatusReport
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.driver_errors import DRIVER_ERRORS
 from r1_wbc.robot.model import GROUP_JOINTS
 from r1_wbc.ros import codec
 from r1_wbc.sim.config import SimConfig
 from r1_wbc.sim.plant import R1Plant
-from r1_wbc.control.state import ChassisCommand, StatusReport
 
 # Driver group names (topic suffixes) → the plant's groups.
 STATUS_GROUPS = {"arm_left": "left_arm", "arm_right": "right_arm", "torso": "torso", "chassis": "steering",

@@ -22,10 +22,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from r1_wbc.base.swerve import SwerveKinematics
+from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.sim.config import SimConfig
-from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand
-from r1_wbc.base.swerve import SwerveKinematics
 
 GRIPPERS = ("left_gripper", "right_gripper")
 

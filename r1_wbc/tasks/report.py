@@ -18,6 +18,10 @@ from r1_wbc.control.loop import LoopReport
 from r1_wbc.records.recording import TopicCensus
 from r1_wbc.tasks.runner import StepResult, format_measurement
 
+# The loop timing columns of the run's series: fields of the controller status's ``loop`` (r1_wbc_msgs/LoopStatus).
+LOOP_FIELDS = ("rate_hz", "target_rate_hz", "tick_p50", "tick_p99", "tick_max", "gap_p99", "gap_max", "late_share",
+               "ticks", "late_ticks", "missed_deadlines")
+
 
 @dataclass
 class Series:
@@ -41,19 +45,26 @@ class RunSeries:
     torque_share: dict[str, Series]      # motor group → [max_j |t_ff,j| / τ_max,j]
     twist_command: Series                # [vx m/s, vy m/s, ω rad/s]
     twist_measured: Series
-    loop: Series                         # [tick_p50_s, tick_p99_s, tick_max_s, rate_hz, ticks, missed_deadlines]
+    loop: Series                         # LOOP_FIELDS of the controller's status, one row per status message
     control_period_s: float
 
 
 def loop_summary(loop: Series) -> LoopReport | None:
-    """The loop over the run from the status samples: rate = Δticks / Δt, p50 the median of the windows' p50,
-    p99 and max the worst window's, missed deadlines the increase over the run."""
+    """The loop over the run from the status samples (columns :data:`LOOP_FIELDS`): rate = Δticks / Δt, late share
+    = Δlate_ticks / Δticks, tick p50 the median of the windows' p50, p99 and maxima the worst window's, missed
+    deadlines the increase over the run."""
     if loop.t.size < 2:
         return None
-    ticks = loop.values[-1, 4] - loop.values[0, 4]
-    return LoopReport(rate_hz=float(ticks / (loop.t[-1] - loop.t[0])), tick_p50_s=float(np.median(loop.values[:, 0])),
-                      tick_p99_s=float(loop.values[:, 1].max()), tick_max_s=float(loop.values[:, 2].max()),
-                      ticks=int(ticks), missed_deadlines=int(loop.values[-1, 5] - loop.values[0, 5]))
+    column = {name: loop.values[:, i] for i, name in enumerate(LOOP_FIELDS)}
+    ticks = column["ticks"][-1] - column["ticks"][0]
+    late = column["late_ticks"][-1] - column["late_ticks"][0]
+    return LoopReport(rate_hz=float(ticks / (loop.t[-1] - loop.t[0])),
+                      target_rate_hz=float(column["target_rate_hz"][-1]),
+                      tick_p50_s=float(np.median(column["tick_p50"])), tick_p99_s=float(column["tick_p99"].max()),
+                      tick_max_s=float(column["tick_max"].max()), gap_p99_s=float(column["gap_p99"].max()),
+                      gap_max_s=float(column["gap_max"].max()), late_share=float(late / ticks) if ticks else 0.0,
+                      ticks=int(ticks), late_ticks=int(late),
+                      missed_deadlines=int(column["missed_deadlines"][-1] - column["missed_deadlines"][0]))
 
 
 def plot_run(series: RunSeries, path: Path, title: str) -> None:
@@ -143,8 +154,9 @@ def summary_table(results: list[StepResult], steps: list[str], loop: LoopReport 
             lines.append(f"step {result.index} ({result.label}): {remarks}")
     if loop is not None:
         lines.append(f"controller loop: {loop.rate_hz:.1f} Hz achieved of {control_rate_hz:g} Hz, "
-                     f"tick p50 {loop.tick_p50_s * 1000:.2f} ms, p99 {loop.tick_p99_s * 1000:.2f} ms (worst window), "
-                     f"max {loop.tick_max_s * 1000:.2f} ms, "
+                     f"{loop.late_share:.2%} of ticks late (> 1.5 periods after the one before), "
+                     f"gap max {loop.gap_max_s * 1000:.1f} ms; tick p50 {loop.tick_p50_s * 1000:.2f} ms, "
+                     f"p99 {loop.tick_p99_s * 1000:.2f} ms (worst window), max {loop.tick_max_s * 1000:.2f} ms; "
                      f"{loop.missed_deadlines} missed deadlines in {loop.ticks} ticks")
     else:
         lines.append("controller loop: no status received")

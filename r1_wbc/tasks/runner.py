@@ -19,7 +19,7 @@ import pinocchio as pin
 from r1_wbc.control.commands import CommandError, pose_target
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, RobotModel
-from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Task, Wait, Step
+from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Step, Task, Wait
 
 MODE_SWITCH_TIMEOUT = 3.0  # s allowed for the controller to report a requested mode
 STOPPED_SPEED = 0.01  # m/s and rad/s under which the base counts as stopped
@@ -36,7 +36,7 @@ class RobotLink(Protocol):
     def stroke_mm(self, gripper: str) -> float: ...
     def odometry(self) -> tuple[np.ndarray, np.ndarray]: ...  # pose (x, y, yaw), body twist (vx, vy, ω)
     def modes(self) -> dict[str, str]: ...
-    def last_rejection(self) -> str: ...
+    def rejections(self) -> tuple[int, str]: ...  # commands the controller rejected since it started, the latest
     def hand_limitation(self, arm: str) -> str: ...  # why the controller says the hand's target is not reached
     def send_hand_target(self, arm: str, frame: str, position: np.ndarray, quaternion_xyzw: np.ndarray) -> None: ...
     def send_joint_target(self, group: str, positions: np.ndarray) -> None: ...
@@ -120,10 +120,11 @@ class TaskRunner:
 
     def run_step(self, index: int, step: Step) -> StepResult:
         self._index, self._step, self._start = index, step, self.link.now()
-        self._rejection = self.link.last_rejection()
+        self._rejected = self.link.rejections()[0]
         self._last: Measurement | None = None
         self._notes: list[str] = []
-        self._refused: list[str] = []
+        self._refused = 0
+        self._first_refusal = ""
         handler = {MoveHands: self._move_hands, MoveJoints: self._move_joints, Gripper: self._gripper,
                    Drive: self._drive, FreeDrive: self._free_drive, Hold: self._hold, Wait: self._wait}[type(step)]
         try:
@@ -134,8 +135,8 @@ class TaskRunner:
         except StepFailed as exc:
             passed, message = False, str(exc)
         if self._refused:
-            self._notes.append(f"{len(self._refused)} twist(s) refused during safety pauses, the first: "
-                               f"{self._refused[0]}")
+            self._notes.append(f"{self._refused} twist(s) refused during safety pauses, the first: "
+                               f"{self._first_refusal}")
         return StepResult(index, step.label, step.kind, passed, self._last, self.link.now() - self._start,
                           message, self._notes)
 
@@ -149,14 +150,15 @@ class TaskRunner:
         self._last = measurement if measurement is not None else self._last
         if self.progress is not None:
             self.progress(self._index, self._total, self._step, self._last, self._elapsed())
-        rejection = self.link.last_rejection()
-        if rejection != self._rejection:
+        count, rejection = self.link.rejections()
+        if count != self._rejected:
             if not isinstance(self._step, Drive):
                 raise StepFailed(f"the controller rejected a command: {rejection}")
             # A drive step streams twists: one refused (the base paused by a safety hold) is followed by the
             # next; its criterion is judged on the measured motion. Counted and noted, not failed.
-            self._rejection = rejection
-            self._refused.append(rejection)
+            self._first_refusal = self._first_refusal or rejection
+            self._refused += count - self._rejected
+            self._rejected = count
         if self._elapsed() > self._step.deadline:
             state = f": {format_measurement(self._last)}" if self._last is not None else ""
             raise StepFailed(f"timed out after {self._step.deadline:g} s{state}")

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 import viser
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
+from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -36,9 +36,17 @@ from std_srvs.srv import SetBool, Trigger
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
-from r1_wbc.ui.scene import (CAMERA_FOV_RAD, CAMERA_LOOK_AT, CAMERA_POSITION, ROBOT_NODE, RobotScene,
-                             read_visuals, se3_to_wxyz_position, yaw_to_wxyz)
-from r1_wbc.ui.teleop import PadLimits, StatusEntry, format_status, pad_twist, parse_vector, yaw_of
+from r1_wbc.ui.scene import (
+    CAMERA_FOV_RAD,
+    CAMERA_LOOK_AT,
+    CAMERA_POSITION,
+    ROBOT_NODE,
+    RobotScene,
+    read_visuals,
+    se3_to_wxyz_position,
+    yaw_to_wxyz,
+)
+from r1_wbc.ui.teleop import PadLimits, format_status, pad_twist, yaw_of
 
 SIDES = {"left": "left_arm", "right": "right_arm"}
 FREE_DRIVE_SERVICE = "/r1_wbc/free_drive_{side}"  # the controller's services (not under the topic prefix)
@@ -75,6 +83,14 @@ FEEDBACK = {
 }
 
 
+def _target(arm: GroupStatus | None) -> np.ndarray | None:
+    """The commanded hand target's position (m, base_link) of an arm's status, None without one."""
+    if arm is None or not arm.has_target:
+        return None
+    p = arm.target.position
+    return np.array([p.x, p.y, p.z])
+
+
 def _check_bindable(host: str, port: int) -> None:
     """Raise OSError, naming the host and port, unless a TCP server can listen on them now. (viser would try
     the following ports instead, forever if the host is not an address of this machine.)"""
@@ -105,7 +121,7 @@ class _Feedback:
     raw: dict[str, bytes] = field(default_factory=dict)
     odom: tuple[float, float, float] = (0.0, 0.0, 0.0)
     hands: dict[str, pin.SE3] = field(default_factory=dict)
-    status: tuple[StatusEntry, ...] = ()
+    status: ControllerStatus | None = None
     status_time: float | None = None
 
 
@@ -139,7 +155,7 @@ class OperatorNode(Node):
             self.create_subscription(PoseStamped, topics.name(f"pose_ee_arm_{side}"),
                                      lambda msg, s=side: self._on_hand(s, msg), 10)
         self.create_subscription(Odometry, topics.name("odom"), self._on_odom, 10)
-        self.create_subscription(DiagnosticArray, topics.name("status"), self._on_status, 10)
+        self.create_subscription(ControllerStatus, topics.name("status"), self._on_status, 10)
         self.target_pubs = {side: self.create_publisher(PoseStamped, topics.name(f"target_pose_arm_{side}"), 10)
                             for side in SIDES}
         self.gripper_pubs = {side: self.create_publisher(Float32, topics.name(f"target_gripper_{side}"), 10)
@@ -230,7 +246,7 @@ class OperatorNode(Node):
             self.twist_text = gui.add_markdown("twist: 0")
             gui.add_button("Stop base").on_click(lambda _event: self._stop_base())
         with gui.add_folder("Controller status"):
-            self.status_text = gui.add_markdown(format_status((), None))
+            self.status_text = gui.add_markdown(format_status(None, 0.0))
 
     def _report(self, text: str, error: bool = False) -> None:
         """Show ``text`` as the page's last action and log it."""
@@ -393,11 +409,9 @@ class OperatorNode(Node):
         with self.lock:
             self.feedback.hands[side] = pose
 
-    def _on_status(self, msg: DiagnosticArray) -> None:
-        entries = tuple(StatusEntry(s.name, s.level[0] if isinstance(s.level, bytes) else int(s.level), s.message,
-                                    tuple((kv.key, kv.value) for kv in s.values)) for s in msg.status)
+    def _on_status(self, msg: ControllerStatus) -> None:
         with self.lock:
-            self.feedback.status = entries
+            self.feedback.status = msg
             self.feedback.status_time = time.monotonic()
 
     # --- refresh (timer) ----------------------------------------------------------------------------------
@@ -428,8 +442,8 @@ class OperatorNode(Node):
             self._send_hand_target(side, *pose)
         if driving:
             self._publish_twist(twist)
-        values = {entry.name: dict(entry.values) for entry in status}
-        modes = {side: values.get(f"r1_wbc/{arm}", {}).get("mode", "?") for side, arm in SIDES.items()}
+        groups = {group.name: group for group in status.groups} if status is not None else {}
+        arms = {side: groups.get(arm) for side, arm in SIDES.items()}
         positions = self._positions(raw)
         missing = [g for g in ("torso", "left_arm", "right_arm") if g not in positions]
         if missing:
@@ -449,12 +463,12 @@ class OperatorNode(Node):
                     self.measured[side].wxyz, self.measured[side].position = se3_to_wxyz_position(
                         frames[TORSO_FRAME] * hands[side])
                     self.measured[side].visible = True
-                target = parse_vector(values.get(f"r1_wbc/{arm}", {}).get("target", "none"))
+                target = _target(arms[side])
                 self.commanded[side].visible = target is not None
                 if target is not None:
                     self.commanded[side].position = target
                 gizmo = self.gizmos[side]
-                ours = (modes[side] == "ik" and target is not None
+                ours = (arms[side] is not None and arms[side].mode == "ik" and target is not None
                         and bool(np.linalg.norm(target - last_target[side]) < OWN_TARGET_M))
                 if idle[side] and not ours:  # the gizmo rests on the measured hand unless our target is active
                     gizmo.wxyz, gizmo.position = se3_to_wxyz_position(frames[GRIPPER_FRAMES[arm]])
@@ -467,15 +481,19 @@ class OperatorNode(Node):
                 self.pad.position, self.pad.wxyz = home, yaw_to_wxyz(odom[2])
         if now - self._last_panel >= STATUS_PANEL_PERIOD_S:
             self._last_panel = now
-            self._refresh_panel(values, modes, status, status_time, now, twist)
+            self._refresh_panel(arms, status, now - status_time if status_time is not None else 0.0, twist)
 
-    def _refresh_panel(self, values, modes, status, status_time, now: float, twist) -> None:
-        for side, arm in SIDES.items():
-            error = values.get(f"r1_wbc/{arm}", {}).get("target_position_error_m")
-            self.mode_text[side].content = f"mode: **{modes[side]}**" + (f", target error {error} m" if error
-                                                                          else "")
+    def _refresh_panel(self, arms: dict[str, GroupStatus | None], status: ControllerStatus | None, age_s: float,
+                       twist: tuple[float, float, float]) -> None:
+        """The arms' modes (with the target's position error, shown in mm, while one is active), the twist (m/s,
+        rad/s) and the status panel (``age_s``: s since the status was received)."""
+        for side, arm in arms.items():
+            text = f"mode: **{arm.mode if arm is not None else '?'}**"
+            if arm is not None and arm.has_target:
+                text += f", target error {arm.target_position_error * 1000.0:.1f} mm"
+            self.mode_text[side].content = text
         self.twist_text.content = f"twist: vx {twist[0]:.2f} m/s, vy {twist[1]:.2f} m/s, wz {twist[2]:.2f} rad/s"
-        self.status_text.content = format_status(status, None if status_time is None else now - status_time)
+        self.status_text.content = format_status(status, age_s)
         if self.action_text.content.startswith("*waiting"):
             self.action_text.content = "ready"
 

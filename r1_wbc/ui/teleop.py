@@ -1,14 +1,11 @@
-"""Pure pieces of the operator UI: the base pad's twist, status parsing and formatting (no viser, no ROS)."""
+"""Pure pieces of the operator UI: the base pad's twist, the status panel's text (no viser, no ROS)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
-
-LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -59,37 +56,49 @@ def yaw_of(wxyz: Sequence[float]) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def parse_vector(text: str, size: int = 3) -> np.ndarray | None:
-    """A status value written by numpy (``"[0.1 -0.2  0.3]"``) → array, or None if it is not ``size`` numbers
-    (e.g. ``"none"``)."""
-    try:
-        values = np.array([float(v) for v in text.strip().strip("[]").replace(",", " ").split()])
-    except ValueError:
-        return None
-    if values.shape != (size,) or not np.all(np.isfinite(values)):
-        return None
-    return values
+STALE_S = 2.0  # a status older than this (s) is marked stale
+LATE_SHARE = 0.05  # a loop with more of its ticks late than this is marked (as in /diagnostics)
 
 
-@dataclass(frozen=True)
-class StatusEntry:
-    """One diagnostic status as the controller published it: level 0–3, message, key/value pairs."""
-
-    name: str
-    level: int
-    message: str
-    values: tuple[tuple[str, str], ...]
+def _code(text: str) -> str:
+    """Free text (a rejection, a guard report) as inline Markdown code, so it is shown as written."""
+    return "`" + text.replace("`", "'") + "`"
 
 
-def format_status(entries: Sequence[StatusEntry], age_s: float | None) -> str:
-    """Markdown for the status panel: every entry with its level, message and values, whatever its name, and how
-    old the last status is (``age_s``, s; None: none received)."""
-    if age_s is None:
+def _group_line(group: Any) -> str:
+    """One group of the status: mode, safety state (and why, when not ok), an arm's target error and what limits
+    it."""
+    line = f"- {group.name}: {group.mode or '?'}, "
+    if group.safety_state == "ok":
+        line += "ok"
+    else:
+        line += f"**{group.safety_state}**" + (f" ({group.safety_reason})" if group.safety_reason else "")
+    if group.has_target:
+        line += f"; target error {group.target_position_error * 1000.0:.1f} mm, " \
+                f"{math.degrees(group.target_orientation_error):.1f}°"
+        if group.limited_by:
+            line += f", **limited by {group.limited_by}**"
+    return line
+
+
+def format_status(status: Any | None, age_s: float) -> str:
+    """Markdown for the status panel from an ``r1_wbc_msgs/ControllerStatus`` (read by its fields, so any object
+    with them will do; None: none received yet), received ``age_s`` (s) ago: the age (stale after
+    :data:`STALE_S`), the loop's rate and late share, the e-stop, each group, the latest rejected command and the
+    output guard's corrections."""
+    if status is None:
         return "*no status from the controller yet*"
-    lines = [f"status {age_s:.1f} s old" + (" (**stale**: is the controller running?)" if age_s > 2.0 else "")]
-    for entry in entries:
-        level = LEVEL_NAMES.get(entry.level, str(entry.level))
-        marker = "" if entry.level == 0 else "**"
-        lines.append(f"\n{marker}{entry.name}{marker}: {level}, {entry.message}")
-        lines.extend(f"- {key}: `{value}`" for key, value in entry.values)
-    return "\n".join(lines)
+    lines = [f"status {age_s:.1f} s old" + (" (**stale**: is the controller running?)" if age_s > STALE_S else "")]
+    if not status.commanding:
+        lines.append(f"**not commanding**: no feedback yet from {', '.join(status.missing) or '?'}")
+    loop = status.loop
+    late = f"{loop.late_share:.1%} of ticks late"
+    lines.append(f"loop {loop.rate_hz:.1f} Hz of {loop.target_rate_hz:g}, "
+                 + (f"**{late}**" if loop.late_share > LATE_SHARE else late))
+    lines.append(f"**e-stop: {status.estop}**" if status.estop else "e-stop released")
+    lines.append("\n".join(_group_line(group) for group in status.groups))
+    lines.append(f"rejected: {status.rejected_count} since start, latest {_code(status.rejected[-1])}"
+                 if status.rejected else "no rejected command")
+    guard = f"output guard: {status.guard_corrected} of {status.guard_checked} commands corrected"
+    lines.append(guard + (f", latest {_code(status.guard_reports[-1])}" if status.guard_reports else ""))
+    return "\n\n".join(lines)

@@ -1,0 +1,16 @@
+# The state of the r1_wbc controller, published on /r1_wbc/status at 10 Hz.
+std_msgs/Header header
+bool commanding                   # feedback of every group arrived: commands are being sent
+string[] missing                  # feedback groups not heard from yet
+GroupStatus[] groups              # torso, left_arm, right_arm, left_gripper, right_gripper, chassis
+ChassisStatus chassis
+LoopStatus loop
+string estop                      # the engaged emergency stop and who engaged it ("" released)
+uint64 guard_checked              # commands the output guard checked, since start
+uint64 guard_corrected            # commands it had to correct (each correction is also logged)
+string[] guard_reports            # its latest corrections, in words (newest last)
+float64 ik_solve_time             # s, the latest whole-body IK step
+float64 min_collision_distance    # m, over the checked collision pairs
+string closest_pair
+uint64 rejected_count             # commands rejected since start
+string[] rejected                 # the latest rejections with their reasons (newest last)

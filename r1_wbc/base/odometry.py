@@ -1,0 +1,38 @@
+"""Odometry of the swerve base: the pose of ``base_link`` in ``odom`` integrated from the measured modules."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from r1_wbc.base.swerve import ChassisSpeeds
+
+MAX_GAP = 0.1  # s: a longer gap in the feedback is not integrated as motion
+
+
+@dataclass
+class Odometry:
+    """Pose of ``base_link`` in ``odom`` (m, rad) and its twist in the base frame, integrated from feedback.
+
+    Each sample's twist is held from the previous stamp to its own (midpoint heading):
+    ``x += (vx·cos ψ_m − vy·sin ψ_m)·Δt``, ``y += (vx·sin ψ_m + vy·cos ψ_m)·Δt``, ``ψ += ω·Δt`` with
+    ``ψ_m = ψ + ω·Δt/2`` and ``Δt`` at most :data:`MAX_GAP`."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    twist: ChassisSpeeds = field(default_factory=ChassisSpeeds)
+    slip: float = 0.0        # m/s: residual of the least-squares twist
+    stamp: float | None = None
+
+    def integrate(self, twist: ChassisSpeeds, stamp: float, slip: float = 0.0) -> None:
+        """Advance to ``stamp`` (s) under ``twist``, held since the previous stamp."""
+        if self.stamp is not None and stamp > self.stamp:
+            dt = min(stamp - self.stamp, MAX_GAP)
+            heading = self.yaw + 0.5 * twist.omega * dt
+            self.x += (twist.vx * math.cos(heading) - twist.vy * math.sin(heading)) * dt
+            self.y += (twist.vx * math.sin(heading) + twist.vy * math.cos(heading)) * dt
+            self.yaw = math.remainder(self.yaw + twist.omega * dt, math.tau)
+        self.twist = twist
+        self.slip = slip
+        self.stamp = stamp

@@ -1,0 +1,144 @@
+"""The controller's status as messages: the typed ``r1_wbc_msgs/ControllerStatus`` (``/r1_wbc/status``, read by our
+UI, task link and run records as fields) and a ``diagnostic_msgs/DiagnosticArray`` (``/diagnostics``, for people and
+generic tools such as rqt_robot_monitor), written from the same status message.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Pose, Twist
+from r1_wbc_msgs.msg import ChassisStatus, ControllerStatus, GroupStatus, LoopStatus
+
+from r1_wbc.control.controller import GRIPPERS
+from r1_wbc.control.loop import LoopReport
+from r1_wbc.control.state import RobotState
+from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS
+from r1_wbc.ros.codec import seconds_to_stamp
+from r1_wbc.safety.supervisor import CHASSIS, SUPERVISED, SafeState
+from r1_wbc.safety.tick import SupervisedTick
+
+STATUS_LEVELS = {SafeState.OK.value: DiagnosticStatus.OK, SafeState.HOLD.value: DiagnosticStatus.WARN,
+                 SafeState.YIELDED.value: DiagnosticStatus.WARN, SafeState.DAMPED.value: DiagnosticStatus.ERROR}
+
+
+def _pose(matrix: np.ndarray) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in matrix[:3, 3])
+    quaternion = pin.Quaternion(matrix[:3, :3])
+    pose.orientation.x, pose.orientation.y = quaternion.x, quaternion.y
+    pose.orientation.z, pose.orientation.w = quaternion.z, quaternion.w
+    return pose
+
+
+def _twist(values: np.ndarray) -> Twist:
+    twist = Twist()
+    twist.linear.x, twist.linear.y, twist.angular.z = (float(v) for v in values)
+    return twist
+
+
+def loop_status(report: LoopReport) -> LoopStatus:
+    return LoopStatus(rate_hz=report.rate_hz, target_rate_hz=report.target_rate_hz, tick_p50=report.tick_p50_s,
+                      tick_p99=report.tick_p99_s, tick_max=report.tick_max_s, gap_p99=report.gap_p99_s,
+                      gap_max=report.gap_max_s, late_share=report.late_share, ticks=report.ticks,
+                      late_ticks=report.late_ticks, missed_deadlines=report.missed_deadlines)
+
+
+def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp: float, loop: LoopReport,
+                      rejected: Sequence[str], rejected_count: int, chassis_warnings: Sequence[str],
+                      guard_reports: Sequence[str]) -> ControllerStatus:
+    """The status at ``now`` (s, monotonic), stamped ``stamp`` (s, ROS time). Computes every collision pair's
+    distance (the IK status): call it at status rate, not every tick."""
+    msg = ControllerStatus(commanding=tick.started, missing=state.missing(), loop=loop_status(loop),
+                           estop=tick.supervisor.estop, guard_checked=tick.guard.checked,
+                           guard_corrected=tick.guard.corrected, guard_reports=list(guard_reports),
+                           rejected_count=rejected_count, rejected=list(rejected))
+    msg.header.stamp = seconds_to_stamp(stamp)
+    controller, supervisor = tick.controller, tick.supervisor
+    ik = controller.ik_status() if tick.started else None
+    if ik is not None:
+        msg.ik_solve_time, msg.min_collision_distance, msg.closest_pair = ik.solve_time, ik.min_distance, \
+            ik.closest_pair
+    for group in SUPERVISED:
+        safety = supervisor.groups[group]
+        status = GroupStatus(name=group, safety_state=safety.state.value, safety_reason=safety.reason,
+                             driver_error=safety.fault, feedback_age=supervisor.age(group, now))
+        if group in MOTOR_GROUPS:
+            status.mode = controller.modes[group].value
+            status.gain_scale = controller.gain_scale[group]
+            status.torque_limited = [j for j in GROUP_JOINTS[group] if j in controller.clamped_joints]
+            if tick.started:
+                status.tracking_error = float(np.abs(state.position(group) - controller.q_c[group]).max())
+        if group in ARMS:
+            target = controller.hand_targets[group]
+            status.has_target = target is not None
+            if target is not None:
+                status.target = _pose(target.pose)
+                hand = ik.hands.get(group) if ik is not None else None
+                if hand is not None:
+                    status.target_position_error = hand.position_error
+                    status.target_orientation_error = hand.orientation_error
+                    status.limited_by = hand.reason
+        if group in GRIPPERS:
+            status.mode = "stroke"
+            status.stroke_mm = float(controller.stroke_mm.get(group, state.stroke_mm.get(group, 0.0)))
+        if group == CHASSIS:
+            status.mode = tick.chassis.mode
+        msg.groups.append(status)
+    chassis, odometry = tick.chassis, tick.chassis.odometry
+    msg.chassis = ChassisStatus(mode=chassis.mode, target=_twist(chassis.target),
+                                commanded=_twist(chassis.commanded_twist),
+                                measured=_twist(odometry.twist.as_array()), slip_residual=odometry.slip,
+                                odom_x=odometry.x, odom_y=odometry.y, odom_yaw=odometry.yaw,
+                                warnings=list(chassis_warnings))
+    return msg
+
+
+def _values(message, prefix: str = "") -> list[KeyValue]:
+    """Every field of ``message`` as key/value text, nested messages flattened with dotted keys."""
+    values = []
+    for name in message.get_fields_and_field_types():
+        value = getattr(message, name)
+        if hasattr(value, "get_fields_and_field_types"):
+            values += _values(value, f"{prefix}{name}.")
+        elif isinstance(value, float):
+            values.append(KeyValue(key=prefix + name, value=f"{value:.6g}"))
+        elif isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+            values.append(KeyValue(key=prefix + name, value=", ".join(str(v) for v in value)))
+        else:
+            values.append(KeyValue(key=prefix + name, value=str(value)))
+    return values
+
+
+def diagnostics(status: ControllerStatus) -> DiagnosticArray:
+    """The status as a DiagnosticArray: one entry per group (level from its safety state), one for the loop, one
+    for the safety supervisor and one for the commands."""
+    entries = []
+    for group in status.groups:
+        level = STATUS_LEVELS.get(group.safety_state, DiagnosticStatus.WARN)
+        message = group.mode + (f" ({group.safety_state}: {group.safety_reason})" if group.safety_reason else "")
+        if group.limited_by:
+            level, message = max(level, DiagnosticStatus.WARN), f"{message}; target not reached: {group.limited_by}"
+        entries.append(DiagnosticStatus(level=level, name=f"r1_wbc/{group.name}", message=message, hardware_id="r1",
+                                        values=[v for v in _values(group) if v.key != "name"]))
+    loop = status.loop
+    late = loop.late_share > 0.05
+    entries.append(DiagnosticStatus(level=DiagnosticStatus.WARN if late else DiagnosticStatus.OK, name="r1_wbc/loop",
+                                    message=f"control loop at {loop.rate_hz:.1f} Hz of {loop.target_rate_hz:g}, "
+                                            f"{loop.late_share:.1%} of ticks late", hardware_id="r1",
+                                    values=_values(loop)))
+    safety_level = DiagnosticStatus.ERROR if status.estop else DiagnosticStatus.OK
+    entries.append(DiagnosticStatus(level=safety_level, name="r1_wbc/safety", hardware_id="r1",
+                                    message=status.estop or f"{status.guard_corrected} of {status.guard_checked} "
+                                                            "commands corrected by the output guard",
+                                    values=[KeyValue(key="guard_reports", value="; ".join(status.guard_reports))]))
+    entries.append(DiagnosticStatus(level=DiagnosticStatus.WARN if status.rejected else DiagnosticStatus.OK,
+                                    name="r1_wbc/commands", hardware_id="r1",
+                                    message=status.rejected[-1] if status.rejected else "no rejected command",
+                                    values=[KeyValue(key="rejected_count", value=str(status.rejected_count))]))
+    msg = DiagnosticArray(status=entries)
+    msg.header = status.header
+    return msg

@@ -1,0 +1,188 @@
+"""The supervised control tick: the one place where supervisor, controller, chassis and output guard meet.
+
+Each tick, in this order (control flows one way; every step returns values):
+
+1. the safety commands of the tick's queue take effect (emergency stop, reset);
+2. :meth:`Supervisor.decide` turns the measured state, the time and the ROS graph into per-group directives;
+3. the user commands of the queue are applied under those directives (refused ones get their reason back);
+4. :meth:`WholeBodyController.step` and :meth:`ChassisController.step` produce commands for the real ``period``;
+5. :class:`OutputGuard` checks every command against the invariants, correcting and reporting what breaks them.
+
+The ROS node (``ros/controller_node.py``) only decodes messages into state and commands, calls :meth:`step` from its
+loop thread and encodes what comes back; the in-process rigs of the tests and benchmarks call the same :meth:`step`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from r1_wbc.base.chassis import ChassisController
+from r1_wbc.control.commands import (
+    BaseAccelerationLimits,
+    BaseBrake,
+    BaseTwist,
+    Command,
+    CommandError,
+    EmergencyStop,
+    JointTarget,
+    PoseRequest,
+    RemoteMode,
+    SafetyReset,
+)
+from r1_wbc.control.controller import MAX_PERIOD, WholeBodyController
+from r1_wbc.control.directives import RUN, Directive
+from r1_wbc.control.events import Event, Level
+from r1_wbc.control.state import ChassisCommand, MotorCommand, RobotState
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
+from r1_wbc.safety.guard import OutputGuard
+from r1_wbc.safety.supervisor import CHASSIS, Supervisor
+
+CHASSIS_COMMANDS = (BaseTwist, BaseAccelerationLimits, BaseBrake, RemoteMode)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of one command: accepted or refused, and a sentence saying so (the reason, when refused);
+    ``warning``: accepted with a change the user should know of (a twist clamped to the limits)."""
+
+    accepted: bool
+    message: str
+    warning: bool = False
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    """What one supervised tick sends: motor commands per group (None: yielded, send nothing), gripper strokes
+    (mm), the chassis command (None: send nothing), one :class:`Outcome` per queued command (in order), the
+    tick's directives and its events."""
+
+    commands: dict[str, MotorCommand | None]
+    strokes_mm: dict[str, float]
+    chassis: ChassisCommand | None
+    outcomes: tuple[Outcome, ...]
+    directives: dict[str, Directive]
+    events: tuple[Event, ...]
+
+
+class SupervisedTick:
+    """Controller, chassis, supervisor and guard of one robot; :meth:`start`, then :meth:`step` every tick."""
+
+    def __init__(self, robot: RobotModel, config: R1Config) -> None:
+        self.robot = robot
+        self.config = config
+        self.controller = WholeBodyController(robot, config)
+        self.chassis = ChassisController(config)
+        self.supervisor = Supervisor(config)
+        self.guard = OutputGuard(config)
+        self.directives: dict[str, Directive] = {}
+        self._yielded: set[str] = set()
+
+    @property
+    def started(self) -> bool:
+        return self.controller.started
+
+    def start(self, state: RobotState, now: float) -> None:
+        """Start commanding (``state`` assembled, feedback of every group present): hold the measured pose."""
+        self.controller.start(state)
+        for group in MOTOR_GROUPS:
+            self.guard.restart(group, self.controller.q_c[group])
+        self.supervisor.start(now)
+
+    def refuse_before_start(self, commands: Sequence[Command]) -> tuple[Outcome, ...]:
+        """Outcomes for commands that arrive before :meth:`start` (the e-stop still latches)."""
+        outcomes = []
+        for command in commands:
+            if isinstance(command, EmergencyStop):
+                outcomes.append(Outcome(True, str(self.supervisor.engage_estop(command.source))))
+            else:
+                outcomes.append(Outcome(False, "not commanding yet: waiting for driver feedback"))
+        return tuple(outcomes)
+
+    def step(self, state: RobotState, now: float, period: float, commands: Sequence[Command] = (),
+             foreign: Mapping[str, Sequence[str]] | None = None) -> TickOutput:
+        """One supervised tick at ``now`` (s, monotonic), ``period`` s after the previous one, from the measured
+        ``state`` (assembled), applying the queued ``commands``; ``foreign``: per motor group or the chassis, the
+        other nodes publishing on its motor topic."""
+        period = min(max(period, 0.0), MAX_PERIOD)
+        events: list[Event] = []
+        outcomes: dict[int, Outcome] = {}
+        for index, command in enumerate(commands):
+            if isinstance(command, EmergencyStop):
+                event = self.supervisor.engage_estop(command.source)
+                events.append(event)
+                outcomes[index] = Outcome(True, event.text)
+            elif isinstance(command, SafetyReset):
+                released, message = self.supervisor.reset()
+                events.append(Event(Level.INFO if released else Level.WARNING, "safety", f"reset: {message}"))
+                outcomes[index] = Outcome(released, message)
+        decision = self.supervisor.decide(state, now, foreign)
+        self.directives = directives = decision.directives
+        events += decision.events
+        for index, command in enumerate(commands):
+            if index not in outcomes:
+                outcomes[index] = self._apply(command, state, now, directives)
+        output = self.controller.step(state, now, period, directives)
+        events += output.events
+        guarded: dict[str, MotorCommand | None] = {}
+        for group, command in output.commands.items():
+            if command is None:
+                self._yielded.add(group)
+                guarded[group] = None
+                continue
+            if group in self._yielded:  # back from a yield: the step counts from the measured pose
+                self._yielded.discard(group)
+                self.guard.restart(group, state.position(group))
+            guarded[group] = self.guard.motor(group, command, period)
+        strokes = {gripper: self.guard.stroke(gripper, stroke, period)
+                   for gripper, stroke in output.strokes_mm.items()}
+        chassis = None
+        if state.chassis is not None:
+            chassis = self.chassis.step(state.chassis, now, period, directives.get(CHASSIS, RUN))
+        chassis = self.guard.chassis(chassis, None if state.chassis is None else state.chassis.steering, period)
+        events += [Event(Level.WARNING, "safety", f"corrected an outgoing command: {report}")
+                   for report in self.guard.end_tick()]
+        return TickOutput(guarded, strokes, chassis, tuple(outcomes[i] for i in range(len(commands))),
+                          directives, tuple(events))
+
+    def _apply(self, command: Command, state: RobotState, now: float,
+               directives: Mapping[str, Directive]) -> Outcome:
+        try:
+            if isinstance(command, CHASSIS_COMMANDS):
+                message = self._apply_chassis(command, now, directives.get(CHASSIS, RUN))
+                if isinstance(command, BaseTwist):
+                    return Outcome(True, message, warning=bool(message))
+            else:
+                message = self.controller.apply(command, state, directives)
+                if isinstance(command, PoseRequest):
+                    self.supervisor.note_target(command.arm, "pose", now)
+                elif isinstance(command, JointTarget):
+                    self.supervisor.note_target(command.group, "joints", now)
+        except CommandError as exc:
+            return Outcome(False, str(exc))
+        return Outcome(True, message)
+
+    def _apply_chassis(self, command: BaseTwist | BaseAccelerationLimits | BaseBrake | RemoteMode, now: float,
+                       directive: Directive) -> str:
+        chassis = self.chassis
+        if isinstance(command, BaseBrake):
+            chassis.set_brake(command.enabled)
+            return f"brake mode {'on' if command.enabled else 'off'}"
+        if isinstance(command, RemoteMode):
+            changed = command.active != chassis.remote
+            chassis.set_remote(command.active)
+            if not changed:
+                return ""
+            return ("remote controller drives the chassis (mode 2): not commanding it" if command.active
+                    else "host drives the chassis again (mode 5): resuming from zero speed")
+        if not directive.running:
+            what = "base twist" if isinstance(command, BaseTwist) else "chassis acceleration limits"
+            raise CommandError(f"{what} refused: {directive.reason}")
+        if isinstance(command, BaseAccelerationLimits):
+            chassis.set_acceleration_limits(command.ax, command.ay, command.ayaw)
+            return f"chassis acceleration limits {[command.ax, command.ay, command.ayaw]}"
+        try:
+            return chassis.command_twist(command.vx, command.vy, command.omega, now)
+        except CommandError as exc:
+            raise CommandError(f"{command.source}: {exc}") from None

@@ -1,0 +1,99 @@
+"""The whole-body controller in the deterministic in-process rig (the MuJoCo plant, a simulated clock): motion as
+the plant carries it out, and plans that advance by the real period."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from rig import CONFIG, ROBOT, Rig
+
+from r1_wbc.control.commands import joint_target, pose_request
+from r1_wbc.control.controller import Mode
+from r1_wbc.robot.config import load_config
+
+DT = 1.0 / CONFIG.control_rate_hz
+# Jerk limits ten times the configured ones, so that a move reaches its acceleration limits (with the configured
+# jerk, equal in value to the acceleration, a move reaches them only after a second of ramping).
+BRISK = load_config(model=ROBOT, overrides={"left_arm": {"jerk": list(10.0 * CONFIG.left_arm.array("jerk"))}})
+FAR = np.clip(np.add(CONFIG.ready_pose["left_arm"], [-2.5, -1.5, 1.5, 2.5, -1.6, 1.8]),
+              CONFIG.left_arm.position_lower, CONFIG.left_arm.position_upper)
+
+
+def test_a_joint_move_at_its_limits_is_carried_out_within_them():
+    """Measured by the plant, not read off the plan: the arm's joint speeds and accelerations stay within the
+    configured limits (+5 %) while the move reaches them, and the arm arrives."""
+    rig = Rig(BRISK)
+    rig.tick(20)
+    start = len(rig.velocity["left_arm"])
+    assert rig.command(joint_target(BRISK, "left_arm", [], list(FAR), [])).accepted
+    rig.tick(round(3.0 / DT))
+    velocity = np.array(rig.velocity["left_arm"][start:])
+    acceleration = np.diff(velocity, axis=0) / DT
+    v_max, a_max = BRISK.left_arm.array("velocity"), BRISK.left_arm.array("acceleration")
+    assert np.all(np.abs(acceleration).max(axis=0) >= 0.95 * a_max), "the move did not reach its limits"
+    assert np.all(np.abs(velocity).max(axis=0) <= 1.05 * v_max), np.abs(velocity).max(axis=0) / v_max
+    assert np.all(np.abs(acceleration).max(axis=0) <= 1.05 * a_max), np.abs(acceleration).max(axis=0) / a_max
+    assert np.abs(rig.plant.joint_feedback("left_arm", 0.0).position - FAR).max() < 2e-3
+    assert not rig.violations and rig.core.guard.corrected == 0
+
+
+@pytest.mark.parametrize("late_every", [3, 7])
+def test_late_ticks_catch_up_on_a_joint_move_instead_of_stretching_it(late_every):
+    """Every ``late_every``-th tick comes three periods late: the move still ends when planned, and the commands
+    on the late ticks are where the plan is at their real time."""
+    rig = Rig()
+    rig.tick(20)
+    target = np.add(CONFIG.ready_pose["left_arm"], [0.6, -0.4, 0.5, 0.8, -0.5, 0.6])
+    assert rig.command(joint_target(CONFIG, "left_arm", [], list(target), [])).accepted
+    duration = rig.controller.motions["left_arm"].duration
+    elapsed, ticks = DT, 0
+    while rig.controller.modes["left_arm"] == Mode.JOINT_MOVE:
+        period = 3 * DT if ticks % late_every == late_every - 1 else DT
+        rig.tick(period=period)
+        elapsed, ticks = elapsed + period, ticks + 1
+        assert elapsed < duration + 1.0, "the move did not end"
+    assert elapsed == pytest.approx(duration, abs=3 * DT), f"planned {duration:.3f} s, took {elapsed:.3f} s"
+    np.testing.assert_allclose(rig.sent["left_arm"][-1].p_des, target, atol=1e-9)
+    assert not rig.violations, rig.violations[:5]
+
+
+def _streamed_circle_jerk(late_share: float) -> float:
+    """Largest commanded joint jerk (rad/s³, right arm, over real time) while a hand follows a circle streamed at
+    30 Hz, with ``late_share`` of the ticks three periods late."""
+    rng = np.random.default_rng(0)
+    rig = Rig()
+    rig.tick(20)
+    centre = ROBOT.frame_pose(rig.state.q, "right_gripper_link").homogeneous.copy()
+    centre[:3, 3] += [0.1, 0.0, 0.1]
+
+    def send(t: float) -> None:
+        angle = 2.0 * np.pi * t / 4.0
+        position = centre[:3, 3] + [0.0, 0.06 * np.cos(angle) - 0.06, 0.06 * np.sin(angle)]
+        rig.queue(pose_request(ROBOT, "right_arm", "base_link", position, pin.Quaternion(centre[:3, :3]).coeffs()))
+
+    send(0.0)
+    rig.tick(400)
+    start, t, next_send = len(rig.sent["right_arm"]), 0.0, 0.0
+    while t < 6.0:
+        if t >= next_send:
+            send(t)
+            next_send += 1.0 / 30.0
+        period = 3 * DT if rng.random() < late_share else DT
+        rig.tick(period=period)
+        t += period
+    p_des = np.array([c.p_des for c in rig.sent["right_arm"][start:]])
+    stamps = np.array(rig.stamps["right_arm"][start:])
+    t_v = 0.5 * (stamps[1:] + stamps[:-1])
+    velocity = np.diff(p_des, axis=0) / np.diff(stamps)[:, None]
+    t_a = 0.5 * (t_v[1:] + t_v[:-1])
+    acceleration = np.diff(velocity, axis=0) / np.diff(t_v)[:, None]
+    return float(np.abs(np.diff(acceleration, axis=0) / np.diff(t_a)[:, None]).max())
+
+
+def test_late_ticks_do_not_change_a_streamed_hand_motion():
+    """The IK takes a late tick in steps of the nominal period: the commanded motion over real time is as smooth
+    as with every tick on time (one step over the whole period gave 100× the jerk)."""
+    steady = _streamed_circle_jerk(0.0)
+    late = _streamed_circle_jerk(0.1)
+    assert late < 2.0 * steady, f"jerk {late:.0f} rad/s³ with late ticks, {steady:.0f} with none"
