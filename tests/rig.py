@@ -30,7 +30,8 @@ class Rig:
     """Controller, chassis, supervisor and guard (:class:`SupervisedTick`) in closed loop with the plant.
 
     :attr:`sent` keeps every motor command per group and :attr:`stamps` the time of each, :attr:`velocity` the
-    plant's joint velocities at each tick (rad/s, per group), :attr:`events` every event, :attr:`violations` every invariant a command broke."""
+    plant's joint velocities at each tick (rad/s, per group), :attr:`events` every event, :attr:`violations` every
+    invariant a command broke."""
 
     def __init__(self, config: R1Config = CONFIG, period: float | None = None, latency: float = 0.0) -> None:
         self.config = config

@@ -82,6 +82,7 @@ def _streamed_circle_jerk(late_share: float) -> float:
         period = 3 * DT if rng.random() < late_share else DT
         rig.tick(period=period)
         t += period
+    start += 40  # the first 0.2 s: the IK's entry from hold (as in the end-to-end circle test)
     p_des = np.array([c.p_des for c in rig.sent["right_arm"][start:]])
     stamps = np.array(rig.stamps["right_arm"][start:])
     t_v = 0.5 * (stamps[1:] + stamps[:-1])
@@ -92,8 +93,42 @@ def _streamed_circle_jerk(late_share: float) -> float:
 
 
 def test_late_ticks_do_not_change_a_streamed_hand_motion():
-    """The IK takes a late tick in steps of the nominal period: the commanded motion over real time is as smooth
-    as with every tick on time (one step over the whole period gave 100× the jerk)."""
+    """The IK steps by the nominal period, as many steps as the time owed: with late ticks the commanded motion
+    over real time is as smooth as with every tick on time (one IK step over each real period gave 100× the
+    jerk)."""
     steady = _streamed_circle_jerk(0.0)
     late = _streamed_circle_jerk(0.1)
     assert late < 2.0 * steady, f"jerk {late:.0f} rad/s³ with late ticks, {steady:.0f} with none"
+
+
+def _hand_move(periods: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) and commanded right-arm positions (rad) of a one-shot, position-only hand target 8 cm away, ticked
+    at ``periods``, from a pose with the wrist clear of its singularity. Time 0 is the tick before the one that
+    applies the target (a motion starts from the state that tick commanded)."""
+    rig = Rig()
+    clear = np.add(CONFIG.ready_pose["right_arm"], [0.0, -0.3, 0.3, 0.0, 0.6, 0.0])
+    assert rig.command(joint_target(CONFIG, "right_arm", [], list(clear), [])).accepted
+    rig.tick(round(3.0 / DT))
+    target = ROBOT.frame_pose(rig.state.q, "right_gripper_link").translation + [0.05, 0.05, -0.05]
+    start = len(rig.sent["right_arm"])
+    rig.queue(pose_request(ROBOT, "right_arm", "base_link", target, np.zeros(4)))
+    for period in periods:
+        rig.tick(period=float(period))
+    times = np.array(rig.stamps["right_arm"][start:])
+    return times - (times[0] - periods[0]), np.array([c.p_des for c in rig.sent["right_arm"][start:]])
+
+
+def test_a_jittery_loop_moves_the_hand_along_the_same_path_in_time():
+    """Ticks off by up to ±30 % of the period, and some three periods late: every command lies on the motion the
+    steady loop commands at the same time (within 0.1 mrad; after the IK's first 50 ms, whose step out of rest no
+    extrapolation follows)."""
+    rng = np.random.default_rng(3)
+    steady_t, steady_q = _hand_move(np.full(round(1.5 / DT), DT))
+    count = round(1.2 / DT)
+    periods = DT * (1.0 + 0.3 * rng.uniform(-1.0, 1.0, count)) * np.where(rng.random(count) < 0.05, 3.0, 1.0)
+    times, commands = _hand_move(periods)
+    inside = (times >= 0.05) & (times <= steady_t[-1])
+    expected = np.array([np.interp(times[inside], steady_t, steady_q[:, j]) for j in range(6)]).T
+    deviation = np.abs(commands[inside] - expected).max()
+    assert np.abs(steady_q[-1] - steady_q[0]).max() > 0.1, "the hand target did not move the arm"
+    assert deviation < 1e-4, f"the jittery loop's commands are {deviation * 1e3:.3f} mrad off the steady motion"

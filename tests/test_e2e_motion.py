@@ -334,10 +334,10 @@ def test_joint_targets_respect_velocity_and_acceleration_limits(stack):
     # What the motors are told: the commanded velocity changes by at most a_max times the real period per tick
     # (the controller advances its plan by the time since the last tick, as the stamps show).
     with stack.lock:
-        v_des = np.array([list(msg.v_des) for t, msg in stack.commands["left_arm"] if t >= since])
+        messages = [msg for t, msg in stack.commands["left_arm"] if t >= since]
+    v_des = np.array([list(msg.v_des) for msg in messages])
+    stamps = np.array([stamp_seconds(msg) for msg in messages])
     assert np.all(np.abs(v_des).max(axis=0) <= 1.05 * v_limit + 1e-6), (np.abs(v_des).max(axis=0), v_limit)
-    with stack.lock:
-        stamps = np.array([stamp_seconds(msg) for t, msg in stack.commands["left_arm"] if t >= since])
     commanded = (np.abs(np.diff(v_des, axis=0)) / (np.diff(stamps) + CLOCK_JITTER)[:, None]).max(axis=0)
     assert np.all(commanded <= 1.05 * np.array(limits.acceleration) + 1e-6), (commanded.round(2), limits.acceleration)
     # The measured acceleration is not asserted: on a shared 2-core machine the simulator and the controller are

@@ -18,6 +18,7 @@ from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_
 from hdas_msg.msg import MotorControl
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
 from test_e2e_base import BaseWatch
 
 from r1_wbc.robot.config import load_config, merge
@@ -223,11 +224,23 @@ def hand_speed(stack: Stack, arm: str, window: float = 0.3) -> float:
     return float(np.linalg.norm(hands[1] - hands[0]) / window)
 
 
+def hold_where_they_are(stack: Stack) -> None:
+    """End every motion (the hands' targets of the test before may be out of reach, the IK still pressing on):
+    both arms hold where they are, and the torso with them."""
+    for side in ("left", "right"):
+        response = stack.call(SetBool, f"/r1_wbc/free_drive_{side}", SetBool.Request(data=False))
+        assert response.success, response.message
+    stack.wait_until(lambda: all(mode == "hold" for mode in stack.modes().values()), ALLOWANCE, "every group holding")
+    time.sleep(0.5)
+
+
 def test_another_controller_on_our_topic_makes_us_yield_then_resume(stack):
+    hold_where_they_are(stack)
     since = time.time()
     last = our_commands(stack, "left_arm")[-1]
-    foreign = MotorControl(name="other_controller", p_des=last.p_des, v_des=last.v_des, kp=last.kp, kd=last.kd,
-                           t_ff=last.t_ff, mode=last.mode)
+    # Another controller holding the arm where ours had it (at rest: it goes silent later, the driver keeps it).
+    foreign = MotorControl(name="other_controller", p_des=last.p_des, v_des=[0.0] * len(last.v_des), kp=last.kp,
+                           kd=last.kd, t_ff=last.t_ff, mode=last.mode)
     stop = threading.Event()
 
     def other_controller():

@@ -62,7 +62,7 @@ SETTLED_ORIENTATION = 2e-3  # rad
 SETTLED_TIME = 0.25       # s
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
-MAX_IK_STEPS = 5          # IK steps in one late tick, each about the nominal period
+MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
 
 
@@ -139,6 +139,7 @@ class WholeBodyController:
         self.kp = {g: config.group(g).array("kp") for g in MOTOR_GROUPS}
         self.kd = {g: config.group(g).array("kd") for g in MOTOR_GROUPS}
         self.accel_limit = {g: config.group(g).array("acceleration") for g in MOTOR_GROUPS}
+        self.velocity_limit = {g: config.group(g).array("velocity") for g in MOTOR_GROUPS}
         self.free_drive_kd = {arm: config.group(arm).array("free_drive_kd") if config.group(arm).free_drive_kd
                               else np.zeros(robot.group_size(arm)) for arm in ARMS}
         self.gain_scale = {g: 1.0 for g in MOTOR_GROUPS}
@@ -157,6 +158,11 @@ class WholeBodyController:
         self._a_full = np.zeros(robot.nv)
         self._q_plan = robot.neutral()
         self._settled_time = 0.0
+        # The IK's own state (it steps by the nominal period; the commands extrapolate it by the time owed).
+        self._q_ik = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self._v_ik = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self._a_ik = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self._ik_owed = 0.0
         self._reported_modes: dict[str, Mode] = dict(self.modes)
         self.clamped_joints: set[str] = set()
 
@@ -250,10 +256,11 @@ class WholeBodyController:
             raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
         if not any(mode == Mode.IK for mode in self.modes.values()):
             self.ik.reset(self.q_c)
+            self._ik_owed = 0.0
         for group in MOTOR_GROUPS:
             accepted = not directives.get(group, RUN).refuse
             if self.modes[group] != Mode.IK and accepted and (self.modes[group] == Mode.HOLD or group == arm):
-                self.modes[group] = Mode.IK
+                self._enter_ik(group)
                 self.ik.set_external(group, None)
                 if group in ARMS:  # a hand joining the IK starts smoothing from where it is
                     self.smoothers[group].reset(self.ik.hand_pose(group))
@@ -299,6 +306,7 @@ class WholeBodyController:
         if self.modes[group] == Mode.JOINT_MOVE:
             self._replan(group, np.array(self.motions[group].inp.target_position))
         elif self.modes[group] == Mode.IK:
+            self._enter_ik(group)  # from rest where it stood
             self.ik.set_external(group, None)
             if group in ARMS and self.hand_targets[group] is not None:
                 self.smoothers[group].reset(self.ik.hand_pose(group))
@@ -435,22 +443,28 @@ class WholeBodyController:
         return ControlOutput(commands, dict(self.stroke_mm), clamped, tuple(events))
 
     def _step_ik(self, period: float) -> list[Event]:
-        """The IK groups over ``period``: in steps of about the nominal period (a late tick takes several), so that
-        the motion is the same whatever the tick timing (the IK's per-step costs are not invariant to the step)."""
-        steps = min(max(round(period / self.nominal_period), 1), MAX_IK_STEPS)
-        dt = period / steps if period > 0.0 else self.nominal_period
-        self.ik.solver.dt = dt
+        """The IK groups over ``period``. The IK is a discrete integrator whose per-step costs depend on the step,
+        so it always steps by the nominal period: as many steps as the time owed holds (a late tick takes several,
+        at most :data:`MAX_IK_STEPS`; an early one may take none), and the command is the parabola through the IK's
+        last three states evaluated the time still owed after the last: with ``v`` the last step's mean velocity and
+        ``a`` the change of it (within the acceleration limits), ``q_c = q_ik + (v + a·(dt + t)/2)·t`` and
+        ``v_c = v + a·(dt/2 + t)`` (within the velocity limits). The motion is then the same whatever the tick
+        timing."""
+        dt = self.nominal_period
+        self._ik_owed += period
+        steps = int(self._ik_owed / dt + 1e-6)
+        if steps > MAX_IK_STEPS:  # a stall: the motion is late rather than a jump
+            steps, self._ik_owed = MAX_IK_STEPS, MAX_IK_STEPS * dt
+        self._ik_owed = max(self._ik_owed - steps * dt, 0.0)
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK or group in self.frozen:
                 self.ik.set_external(group, self.q_c[group])
-        hands_done = True
         for _ in range(steps):
-            hands_done = True
             for arm in ARMS:
                 target = self.hand_targets[arm]
                 if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
                     continue
-                hands_done &= self.smoothers[arm].step(dt)
+                self.smoothers[arm].step(dt)
                 self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
             try:
                 solved = self._solve_ik()
@@ -464,20 +478,41 @@ class WholeBodyController:
             for group in MOTOR_GROUPS:
                 if self.modes[group] != Mode.IK or group in self.frozen:
                     continue
-                velocity = (solved[group] - self.q_c[group]) / dt
-                acceleration = np.clip((velocity - self.v_c[group]) / dt, -self.accel_limit[group],
-                                       self.accel_limit[group])
-                self.q_c[group], self.v_c[group], self.a_c[group] = solved[group], velocity, acceleration
-        for arm in ARMS:
-            if self.modes[arm] == Mode.IK and arm not in self.frozen:
-                position_error, orientation_error = self.ik.hand_error(arm)
-                hands_done &= position_error < SETTLED_POSITION and orientation_error < SETTLED_ORIENTATION
+                velocity = (solved[group] - self._q_ik[group]) / dt  # over the step: at its middle
+                self._a_ik[group] = (velocity - self._v_ik[group]) / dt
+                self._q_ik[group], self._v_ik[group] = solved[group], velocity
+        hands_done = True
+        owed = self._ik_owed
+        for group in MOTOR_GROUPS:
+            if self.modes[group] != Mode.IK or group in self.frozen:
+                continue
+            # The parabola through the IK's last three states, evaluated the time owed after the last one (its
+            # acceleration within the joint limits: where a constraint turns the IK sharply, no overshoot).
+            acceleration = np.clip(self._a_ik[group], -self.accel_limit[group], self.accel_limit[group])
+            velocity = np.clip(self._v_ik[group] + acceleration * (0.5 * dt + owed), -self.velocity_limit[group],
+                               self.velocity_limit[group])
+            limits = self.config.group(group)
+            self.q_c[group] = np.clip(self._q_ik[group] + (self._v_ik[group] + 0.5 * acceleration * (dt + owed)) * owed,
+                                      limits.position_lower, limits.position_upper)
+            self.v_c[group], self.a_c[group] = velocity, acceleration
+            if group in ARMS:
+                position_error, orientation_error = self.ik.hand_error(group)
+                smoothed = self.hand_targets[group] is None or self.smoothers[group].motion.finished
+                hands_done &= (smoothed and position_error < SETTLED_POSITION
+                               and orientation_error < SETTLED_ORIENTATION)
         self._settled_time = self._settled_time + period if hands_done else 0.0
         if self._settled_time >= SETTLED_TIME:
             for group in MOTOR_GROUPS:
                 if self.modes[group] == Mode.IK:
                     self._hold(group, self.q_c[group])
         return []
+
+    def _enter_ik(self, group: str) -> None:
+        """``group`` joins the IK from its commanded state (the IK's own state starts there)."""
+        self.modes[group] = Mode.IK
+        self._q_ik[group] = self.q_c[group].copy()
+        self._v_ik[group] = self.v_c[group].copy()
+        self._a_ik[group] = self.a_c[group].copy()
 
     def _solve_ik(self) -> dict[str, np.ndarray]:
         """One IK step under the static torque guard: a step that overloads a joint is tried again with the torso
@@ -490,9 +525,10 @@ class WholeBodyController:
             self.ik.set_external("torso", None)
             overloaded = self._overloaded(solved)
         self.torque_limited = overloaded
-        if overloaded:
-            self.ik.set_positions(self.q_c)
-            solved = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}
+        if overloaded:  # back to where the IK was
+            solved = {group: (self._q_ik[group] if self.modes[group] == Mode.IK and group not in self.frozen
+                              else self.q_c[group]).copy() for group in MOTOR_GROUPS}
+            self.ik.set_positions(solved)
         return solved
 
     def _overloaded(self, positions: dict[str, np.ndarray]) -> list[str]:

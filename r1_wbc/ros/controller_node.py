@@ -12,7 +12,9 @@ A thin adapter around :class:`r1_wbc.safety.tick.SupervisedTick`. Two threads:
 
 Services (free-drive, e-stop, reset) queue their request and wait for the tick that applies it, so their answer is
 the controller's own. Another controller is found on the ROS graph: a publisher on one of our motor topics that is
-not this node (checked every ``publish.graph_check_period``), not by reading our own commands back.
+not this node (checked every ``publish.graph_check_period``), not by reading our own commands back. This node has a
+motor publisher only for the groups it commands, created when nobody else publishes on the topic and destroyed when
+it yields: of two r1_wbc controllers, the one started second yields and the first never sees it.
 
 Topics (names in ``configs/r1.yaml``; the vendor's by default): driver feedback ``/hdas/feedback_*`` in, motor
 commands ``/motion_control/control_{arm_left,arm_right,torso,chassis}`` and ``position_control_gripper_*`` out. User
@@ -46,6 +48,7 @@ from r1_wbc_msgs.msg import ControllerStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32
@@ -67,6 +70,7 @@ from r1_wbc.control.commands import (
     joint_target,
     pose_request,
 )
+from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
@@ -92,6 +96,7 @@ CHASSIS_BACKLOG = 64      # chassis messages kept between ticks (each is integra
 SERVICE_TIMEOUT = 2.0     # s a service waits for the tick that applies its request
 RECENT = 5                # rejected commands, guard reports and chassis warnings kept for the status
 WAIT_LOG_PERIOD = 2.0     # s between "waiting for feedback" lines
+FOREIGN_CHECKS = 2        # consecutive graph checks that confirm another publisher of a motor topic
 
 
 class Every:
@@ -122,7 +127,14 @@ class ControllerNode(Node):
         self._latest: dict[str, tuple[bytes, float, float]] = {}
         self._chassis: deque[tuple[bytes, float, float]] = deque(maxlen=CHASSIS_BACKLOG)
         self._inbox: deque[tuple[Command, Future | None]] = deque()
-        self._foreign: dict[str, tuple[str, ...]] = {}
+        self._foreign: dict[str, tuple[str, ...]] = {}  # confirmed other publishers per motor topic
+        # Motor publishers exist only for the groups we command (written by the graph timer; a yielded group has
+        # none, so that another r1_wbc controller does not take this one for a foreign commander and yield too).
+        self.motor_pubs: dict[str, Publisher] = {}
+        self._commanding: set[str] = set(MOTOR_TOPICS)  # written by the loop: groups it has commands for
+        self._seen_foreign: dict[str, int] = {group: 0 for group in MOTOR_TOPICS}  # consecutive checks
+        self._graph_checked = False
+        self._clock_offset = time.time() - time.monotonic()  # s, wall clock minus monotonic clock
         # The loop's own bookkeeping.
         self._rejected: deque[str] = deque(maxlen=RECENT)
         self._rejected_count = 0
@@ -141,8 +153,6 @@ class ControllerNode(Node):
                                      self._store(f"feedback_status_{key}"), 10, raw=True)
         self.create_subscription(JointState, topics.name("feedback_chassis"), self._store_chassis, 10, raw=True)
 
-        self.motor_pubs = {group: self.create_publisher(MotorControl, topics.name(key), 10)
-                           for group, key in MOTOR_TOPICS.items()}
         self.stroke_pubs = {g: self.create_publisher(Float32, topics.name(k), 10) for g, k in GRIPPER_COMMANDS.items()}
         self.pose_pubs = {arm: self.create_publisher(PoseStamped, topics.name(f"pose_ee_arm_{side}"), 10)
                           for side, arm in SIDES.items()}
@@ -173,7 +183,7 @@ class ControllerNode(Node):
         self.create_service(Trigger, "/r1_wbc/estop", self._srv_estop)
         self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
         self.add_on_set_parameters_callback(self._on_parameters)
-        self.create_timer(publish.graph_check_period, self._check_graph)
+        self.create_timer(publish.graph_check_period, self._manage_motor_topics)
 
         self.loop = DeadlineLoop(1.0 / config.control_rate_hz, self._tick, self._on_tick_error)
         self.get_logger().info(f"controller at {config.control_rate_hz:g} Hz; waiting for driver feedback")
@@ -286,22 +296,46 @@ class ControllerNode(Node):
             self._queue(PayloadChange(arm, payload.mass, payload.com))
         return SetParametersResult(successful=True)
 
-    def _check_graph(self) -> None:
-        """Other nodes publishing on our motor topics (our own publisher is one entry of this node's name)."""
+    def _manage_motor_topics(self) -> None:
+        """Find other publishers of our motor topics on the ROS graph, and keep a publisher of our own exactly for
+        the groups the loop commands (created only where nobody else publishes).
+
+        Our own publisher is the one entry of this node's name and namespace. Another publisher counts once it has
+        been seen on :data:`FOREIGN_CHECKS` consecutive checks (a stalled process's discovery can list an entry
+        twice for a moment); a publisher is not created while any other one is listed."""
         me = (self.get_name(), self.get_namespace())
         foreign = {}
         for group, key in MOTOR_TOPICS.items():
-            publishers = [(info.node_name, info.node_namespace)
-                          for info in self.get_publishers_info_by_topic(self.topics.name(key))]
-            if me in publishers:
+            topic = self.topics.name(key)
+            publishers = [(info.node_name, info.node_namespace) for info in self.get_publishers_info_by_topic(topic)]
+            if group in self.motor_pubs and me in publishers:
                 publishers.remove(me)
-            foreign[group] = tuple(sorted(f"{ns.rstrip('/')}/{name}" for name, ns in publishers))
+            self._seen_foreign[group] = self._seen_foreign[group] + 1 if publishers else 0
+            confirmed = self._seen_foreign[group] >= FOREIGN_CHECKS
+            foreign[group] = tuple(sorted(f"{ns.rstrip('/')}/{name}" for name, ns in publishers)) if confirmed else ()
+            wanted = group in self._commanding
+            if wanted and not publishers and group not in self.motor_pubs:
+                self.motor_pubs[group] = self.create_publisher(MotorControl, topic, 10)
+            elif not wanted and group in self.motor_pubs:
+                self.destroy_publisher(self.motor_pubs.pop(group))
         self._foreign = foreign
+        self._graph_checked = True
 
     # --- the loop -------------------------------------------------------------------------------------
 
     def _ros_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _stamp(self, now: float) -> float:
+        """``now`` (s, monotonic) on the wall clock (ROS time), so that command stamps are exactly as far apart as
+        the periods the core advances by. The offset between the clocks is re-read when it moved by over 1 ms (a
+        clock step), from a pair of readings not split by a thread switch."""
+        before = time.monotonic()
+        wall = time.time()
+        after = time.monotonic()
+        if after - before < 5e-5 and abs(wall - 0.5 * (before + after) - self._clock_offset) > 1e-3:
+            self._clock_offset = wall - 0.5 * (before + after)
+        return now + self._clock_offset
 
     def _on_tick_error(self, exc: BaseException) -> None:
         self.get_logger().error(f"control tick failed: {type(exc).__name__}: {exc}", throttle_duration_sec=1.0)
@@ -363,13 +397,13 @@ class ControllerNode(Node):
     def _tick(self, now: float, period: float) -> None:
         # The tick's start on ROS time, the stamp of every command it sends: the ROS clock read now, less the time
         # since the loop's monotonic reading (so that stamps are as far apart as the periods the core advances by).
-        stamp = self._ros_now() - (time.monotonic() - now)
+        stamp = self._stamp(now)
         self._take_feedback()
         commands, replies = self._take_commands()
         core = self.core
         if not core.started:
             missing = self.state.missing()
-            if missing:
+            if missing or not self._graph_checked:
                 self._answer(commands, replies, core.refuse_before_start(commands))
                 if now - self._last_wait_log > WAIT_LOG_PERIOD:
                     self._last_wait_log = now
@@ -379,11 +413,16 @@ class ControllerNode(Node):
             core.start(self.state, now)
             self.get_logger().info("feedback from every group: holding the measured pose")
         output = core.step(self.state, now, period, commands, self._foreign)
+        commanding = {group for group, command in output.commands.items() if command is not None}
+        if output.chassis is not None or output.directives.get(CHASSIS, RUN).action != Action.YIELD:
+            commanding.add(CHASSIS)
+        self._commanding = commanding
+        publishers = self.motor_pubs
         for group, command in output.commands.items():
-            if command is not None:
-                self.motor_pubs[group].publish(codec.encode_motor_command(command, stamp, name=group))
-        if output.chassis is not None:
-            self.motor_pubs[CHASSIS].publish(codec.encode_chassis_command(output.chassis, stamp))
+            if command is not None and group in publishers:
+                publishers[group].publish(codec.encode_motor_command(command, stamp, name=group))
+        if output.chassis is not None and CHASSIS in publishers:
+            publishers[CHASSIS].publish(codec.encode_chassis_command(output.chassis, stamp))
         self._answer(commands, replies, output.outcomes)
         for event in output.events:
             self._log(event)
@@ -411,9 +450,15 @@ class ControllerNode(Node):
     def _log(self, event: Event) -> None:
         if event.source == "safety" and event.text.startswith("corrected"):
             self._guard_reports.append(event.text)
+        # One call site per severity: rclpy refuses a call site whose severity changes between calls.
         logger = self.get_logger()
         text = f"safety: {event}" if event.level >= Level.WARNING and event.source != "ik" else str(event)
-        {Level.INFO: logger.info, Level.WARNING: logger.warning, Level.ERROR: logger.error}[event.level](text)
+        if event.level >= Level.ERROR:
+            logger.error(text)
+        elif event.level >= Level.WARNING:
+            logger.warning(text)
+        else:
+            logger.info(text)
 
     def _publish_status(self, now: float, stamp: float) -> None:
         status_due, diagnostics_due = self._every["status"].due(now), self._every["diagnostics"].due(now)

@@ -155,6 +155,8 @@ def run_task(task: Task, robot: RobotModel, config: R1Config, options: SessionOp
     started = time.monotonic()
     t0_ns = time.time_ns()
     signal.signal(signal.SIGTERM, _raise_interrupt)
+    # Ctrl-C interrupts even where the parent left SIGINT ignored (a job started in the background of a script).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     out.write(f"r1-wbc: task {task.name!r} ({len(task.steps)} steps) from {task.source}; run folder {folder}\n")
     try:
