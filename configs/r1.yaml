@@ -3,6 +3,8 @@
 # Loading checks ranges and that operational limits lie inside the URDF's (r1-wbc check shows the result).
 
 control_rate_hz: 200          # controller loop rate, 10..1000 Hz
+realtime_priority: 50         # SCHED_FIFO priority of the control loop thread, 1..99 (0: normal scheduling); where
+                              # the OS refuses it (no root, CAP_SYS_NICE or rtprio limit) the loop runs normally
 motor_mode: 0                 # MotorControl.mode sent for the hybrid (kp, kd, t_ff) mode; undocumented by the driver
 gravity_feedforward: true     # t_ff = g(q). false only for tests that show what the feedforward does: never on a robot
 
@@ -97,8 +99,8 @@ safety:                       # the supervisor between controller and driver (r1
 
 publish:                      # rates (Hz) of what the controller publishes besides its motor commands (every tick)
   gripper_rate_hz: 100.0      # position_control_gripper_* stroke set points
-  hand_pose_rate_hz: 100.0    # /motion_control/pose_ee_arm_* (forward kinematics of the feedback)
-  odometry_rate_hz: 100.0     # /odom
+  hand_pose_rate_hz: 50.0     # /motion_control/pose_ee_arm_* (forward kinematics of the feedback)
+  odometry_rate_hz: 50.0      # /odom (integrated at every control tick from the latest chassis feedback)
   status_rate_hz: 10.0        # /r1_wbc/status (r1_wbc_msgs/ControllerStatus)
   diagnostics_rate_hz: 1.0    # /diagnostics (DiagnosticArray, for people and generic tools)
   graph_check_period: 0.5     # s between looks at the ROS graph for other publishers of our motor topics

@@ -6,6 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from hdas_msg.msg import MotorControl
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
@@ -107,3 +112,41 @@ def test_the_header_stamp_is_read_from_serialized_bytes():
     assert codec.raw_header_stamp(serialize_message(msg)) == (msg.header.stamp.sec, msg.header.stamp.nanosec)
     with pytest.raises(codec.CodecError, match="not a CDR message"):
         codec.raw_header_stamp(b"\x07\x01\x00\x00")
+
+
+# --- the hot path's own serialization, against rclpy's -----------------------------------------------------
+
+finite_values = st.lists(st.floats(-1e6, 1e6, allow_nan=False), max_size=9)
+
+
+@settings(max_examples=200)
+@given(finite_values, finite_values, finite_values, st.lists(st.text(max_size=12), max_size=4), st.text(max_size=9),
+       st.integers(0, 2**31 - 1), st.integers(0, 999_999_999))
+def test_parse_joint_state_reads_what_rclpy_serializes(position, velocity, effort, names, frame, sec, nanosec):
+    msg = JointState(name=names, position=position, velocity=velocity, effort=effort)
+    msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec = frame, sec, nanosec
+    fields = codec.parse_joint_state(serialize_message(msg))
+    assert fields.stamp == pytest.approx(sec + 1e-9 * nanosec, abs=1e-9)
+    for key in ("position", "velocity", "effort"):
+        np.testing.assert_array_equal(getattr(fields, key), np.asarray(getattr(msg, key), float))
+
+
+@settings(max_examples=200)
+@given(st.integers(1, 8).flatmap(lambda n: st.tuples(*(st.lists(st.floats(-1e4, 1e4, width=32), min_size=n,
+                                                                  max_size=n) for _ in range(5)))),
+       st.text(max_size=10), st.floats(0.0, 2e9), st.integers(0, 255))
+def test_serialize_motor_command_writes_what_rclpy_serializes(arrays, name, stamp, mode):
+    command = MotorCommand(*(np.array(a) for a in arrays), mode=mode)
+    ours = codec.serialize_motor_command(command, stamp, name)
+    theirs = serialize_message(codec.encode_motor_command(command, stamp, name))
+    assert len(ours) == len(theirs)  # the same layout (rclpy leaves its padding bytes uninitialised)
+    decoded, expected = deserialize_message(ours, MotorControl), deserialize_message(theirs, MotorControl)
+    assert decoded.header == expected.header and decoded.name == name and decoded.mode == mode
+    for key in codec.MOTOR_FIELDS:
+        np.testing.assert_array_equal(np.asarray(getattr(decoded, key)), np.asarray(getattr(expected, key)))
+
+
+def test_serialize_motor_command_refuses_non_finite_values():
+    command = MotorCommand(np.zeros(3), np.zeros(3), np.ones(3), np.ones(3), np.array([0.0, math.nan, 0.0]))
+    with pytest.raises(codec.CodecError, match=r"MotorCommand.t_ff holds non-finite values"):
+        codec.serialize_motor_command(command, 1.0)

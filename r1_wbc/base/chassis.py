@@ -130,12 +130,12 @@ class ChassisController:
             self.timed_out = True
         self.ramp.set_target(self.target)
         velocity, _acceleration = self.ramp.step(period)
-        at_rest = bool(np.all(np.abs(velocity) < AT_REST) and not np.any(self.target))
+        at_rest = bool((np.abs(velocity) < AT_REST).all() and not self.target.any())
         if at_rest and self.brake:
             step = self.limits.rate * period
             self.angles = np.clip(self.lock_angles, self.angles - step, self.angles + step)
             return ChassisCommand(self.angles.copy(), np.zeros(self.kinematics.count))
-        if at_rest and not np.any(velocity):  # at rest: the wheels keep their angles
+        if at_rest and not velocity.any():  # at rest: the wheels keep their angles
             return ChassisCommand(self.angles.copy(), np.zeros(self.kinematics.count))
         states = self.kinematics.module_commands(ChassisSpeeds(*velocity), self.angles, measured.steering,
                                                  self.limits, period)

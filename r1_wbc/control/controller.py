@@ -63,6 +63,7 @@ SETTLED_TIME = 0.25       # s
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
+IDLE_STATUS_PERIOD = 1.0  # s between IK status updates while no hand has a target
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
 
 
@@ -165,6 +166,7 @@ class WholeBodyController:
         self._ik_owed = 0.0
         self._reported_modes: dict[str, Mode] = dict(self.modes)
         self.clamped_joints: set[str] = set()
+        self._ik_status: tuple[float, IKStatus] | None = None  # (when, what)
 
     # --- start and user commands ------------------------------------------------------------------------
 
@@ -572,6 +574,10 @@ class WholeBodyController:
 
     # --- reporting --------------------------------------------------------------------------------------
 
-    def ik_status(self) -> IKStatus:
-        """The IK's hand errors and limiting causes (computes every pair distance: call it at status rate)."""
-        return self.ik.status(self.torque_limited)
+    def ik_status(self, now: float) -> IKStatus:
+        """The IK's hand errors and limiting causes at ``now`` (s): computed afresh while a hand has a target, else
+        at most every :data:`IDLE_STATUS_PERIOD` (it computes every collision pair's distance)."""
+        active = any(target is not None for target in self.hand_targets.values())
+        if active or self._ik_status is None or now - self._ik_status[0] >= IDLE_STATUS_PERIOD:
+            self._ik_status = (now, self.ik.status(self.torque_limited))
+        return self._ik_status[1]

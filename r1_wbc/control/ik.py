@@ -112,6 +112,7 @@ class WholeBodyIK:
         self.last_solve_time = 0.0
         self._velocity_scale = {group: 1.0 for group in MOTOR_GROUPS}
         self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
+        self._pairs: dict[tuple[int, int], tuple[str, tuple[str, ...]]] = {}
 
     def _set_posture_reference(self, config: R1Config) -> None:
         for group in MOTOR_GROUPS:
@@ -235,17 +236,15 @@ class WholeBodyIK:
 
         Computes every pair's distance: call it at status rate, not every tick."""
         status = IKStatus(solve_time=self.last_solve_time)
-        model = self.robot.collision_model
         limiting_pairs: dict[str, list[str]] = {arm: [] for arm in ARMS}
+        near = self.config.ik.collision_margin + COLLISION_NEAR
         for distance in self.robot.distances():
-            a = model.geometryObjects[distance.objA].name.rsplit("_", 1)[0]
-            b = model.geometryObjects[distance.objB].name.rsplit("_", 1)[0]
+            pair, arms = self._pair(distance.objA, distance.objB)
             if distance.min_distance < status.min_distance:
-                status.min_distance, status.closest_pair = float(distance.min_distance), f"{a}/{b}"
-            if distance.min_distance <= self.config.ik.collision_margin + COLLISION_NEAR:
-                for arm in ARMS:
-                    if a.startswith(arm.split("_")[0]) or b.startswith(arm.split("_")[0]):
-                        limiting_pairs[arm].append(f"{a}/{b}")
+                status.min_distance, status.closest_pair = float(distance.min_distance), pair
+            if distance.min_distance <= near:
+                for arm in arms:
+                    limiting_pairs[arm].append(pair)
         at_limit = self._joints_at_limit()
         for arm in ARMS:
             if not self.has_target[arm]:
@@ -263,6 +262,16 @@ class WholeBodyIK:
                     reason = "out of reach"
             status.hands[arm] = HandStatus(position_error, orientation_error, reason)
         return status
+
+    def _pair(self, a: int, b: int) -> tuple[str, tuple[str, ...]]:
+        """The name of the collision pair of geometries ``a`` and ``b`` ("link/link") and the arms it involves."""
+        key = (a, b)
+        if key not in self._pairs:
+            model = self.robot.collision_model
+            names = [model.geometryObjects[i].name.rsplit("_", 1)[0] for i in key]
+            arms = tuple(arm for arm in ARMS if any(name.startswith(arm.split("_")[0]) for name in names))
+            self._pairs[key] = ("/".join(names), arms)
+        return self._pairs[key]
 
     def _joints_at_limit(self) -> list[str]:
         names = []

@@ -10,6 +10,7 @@ counted as missed and skipped, never made up by a burst of ticks.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections import deque
@@ -69,13 +70,13 @@ class LoopTiming:
         self.missed_deadlines += count
 
     def report(self) -> LoopReport:
-        durations = np.asarray(self.durations) if self.durations else np.zeros(1)
-        starts = np.asarray(self.starts)
+        durations = np.fromiter(self.durations, float, len(self.durations)) if self.durations else np.zeros(1)
+        starts = np.fromiter(self.starts, float, len(self.starts))
         gaps = np.diff(starts) if len(starts) > 1 else np.zeros(1)
         span = starts[-1] - starts[0] if len(starts) > 1 else 0.0
+        tick_p50, tick_p99 = np.percentile(durations, (50, 99))
         return LoopReport(rate_hz=(len(starts) - 1) / span if span > 0 else 0.0, target_rate_hz=1.0 / self.period_s,
-                          tick_p50_s=float(np.percentile(durations, 50)),
-                          tick_p99_s=float(np.percentile(durations, 99)), tick_max_s=float(durations.max()),
+                          tick_p50_s=float(tick_p50), tick_p99_s=float(tick_p99), tick_max_s=float(durations.max()),
                           gap_p99_s=float(np.percentile(gaps, 99)), gap_max_s=float(gaps.max()),
                           late_share=float(np.mean(gaps > LATE_FACTOR * self.period_s)) if len(starts) > 1 else 0.0,
                           ticks=self.ticks, late_ticks=self.late_ticks, missed_deadlines=self.missed_deadlines)
@@ -89,10 +90,13 @@ class DeadlineLoop:
     next deadline (a controller that stops ticking leaves the robot on its last command)."""
 
     def __init__(self, period_s: float, tick: Callable[[float, float], None],
-                 on_error: Callable[[BaseException], None], name: str = "r1_wbc_control") -> None:
+                 on_error: Callable[[BaseException], None], name: str = "r1_wbc_control",
+                 realtime_priority: int = 0) -> None:
         if not period_s > 0.0:
             raise ValueError(f"loop period {period_s} s must be > 0")
         self.period_s = period_s
+        self.realtime_priority = realtime_priority
+        self.scheduling = "not started"  # what the thread got: "SCHED_FIFO priority N", or why not
         self.tick = tick
         self.on_error = on_error
         self.timing = LoopTiming(period_s)
@@ -112,7 +116,21 @@ class DeadlineLoop:
     def running(self) -> bool:
         return self._thread.is_alive() and not self._stop.is_set()
 
+    def _schedule(self) -> None:
+        """This thread at ``SCHED_FIFO`` with ``realtime_priority``, where the OS permits it (Linux: root, or
+        CAP_SYS_NICE, or an rtprio limit): it then preempts the process's other threads and the other processes
+        when a deadline comes. Refused, the loop runs on normal scheduling (and :attr:`scheduling` says why)."""
+        if self.realtime_priority <= 0:
+            self.scheduling = "normal scheduling (realtime_priority 0)"
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
+            self.scheduling = f"SCHED_FIFO priority {self.realtime_priority}"
+        except (OSError, AttributeError) as exc:  # no permission, or not Linux
+            self.scheduling = f"normal scheduling (SCHED_FIFO refused: {exc})"
+
     def _run(self) -> None:
+        self._schedule()
         period = self.period_s
         deadline = time.monotonic()
         previous: float | None = None

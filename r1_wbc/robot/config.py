@@ -248,17 +248,19 @@ class PublishConfig(StrictModel):
     """Rates (Hz) of what the controller publishes besides its motor commands, which go out every control tick."""
 
     gripper_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0       # position_control_gripper_* set points
-    hand_pose_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0     # /motion_control/pose_ee_arm_*
-    odometry_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0      # /odom
+    hand_pose_rate_hz: bounded(gt=0.0, le=1000.0) = 50.0      # /motion_control/pose_ee_arm_*
+    odometry_rate_hz: bounded(gt=0.0, le=1000.0) = 50.0       # /odom
     status_rate_hz: bounded(gt=0.0, le=100.0) = 10.0          # /r1_wbc/status (r1_wbc_msgs/ControllerStatus)
     diagnostics_rate_hz: bounded(gt=0.0, le=10.0) = 1.0       # /diagnostics (diagnostic_msgs/DiagnosticArray)
     graph_check_period: bounded(gt=0.0, le=10.0) = 0.5        # s between looks for other publishers of our motor topics
 
 
 class R1Config(StrictModel):
-    """The whole stack's configuration. ``control_rate_hz`` is the controller's loop rate (Hz)."""
+    """The whole stack's configuration. ``control_rate_hz`` is the controller's loop rate (Hz); ``realtime_priority``
+    the SCHED_FIFO priority of its loop thread (0: normal scheduling; refused by the OS, the loop runs normally)."""
 
     control_rate_hz: bounded(ge=10.0, le=1000.0) = 200.0
+    realtime_priority: Annotated[int, Field(ge=0, le=99)] = 50
     motor_mode: Annotated[int, Field(ge=0, le=255)] = 0
     gravity_feedforward: bool = Field(
         True, description="send t_ff = g(q); false exists only to show what the feedforward does (tests)")

@@ -3,15 +3,24 @@
 Decoders turn driver messages into core values (:mod:`r1_wbc.control.state`) and reject messages of the wrong length or
 with non-finite values with :class:`CodecError`, naming the field and the expected layout. Encoders turn core
 values into messages. Both directions exist for every message, because the simulated R1 speaks the driver's side.
+
+The control loop's hot path skips rclpy's message objects: :func:`parse_joint_state` reads the fields of a
+serialized ``sensor_msgs/JointState`` that the decoders use, and :func:`serialize_motor_command` writes a
+``hdas_msg/MotorControl`` straight to its serialized form (the OMG CDR encoding rmw_fastrtps uses: a 4-byte
+encapsulation header, little-endian primitives each aligned to its size from the end of that header). Both are
+checked against rclpy's own serialization in the tests; a message in another encoding goes through rclpy.
 """
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from hdas_msg.msg import FeedbackStatus, FeedbackStatusDetail, MotorControl
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 
@@ -44,20 +53,100 @@ def raw_header_stamp(data: bytes) -> tuple[int, int]:
     return int.from_bytes(data[4:8], order, signed=True), int.from_bytes(data[8:12], order)
 
 
+CDR_LE = b"\x00\x01"  # encapsulation: plain CDR, little-endian
+MOTOR_FIELDS = ("p_des", "v_des", "kp", "kd", "t_ff")
+
+
+@dataclass(frozen=True)
+class JointStateFields:
+    """What the decoders read of a ``sensor_msgs/JointState``: the stamp (s) and the three value arrays."""
+
+    stamp: float
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+def _align(offset: int, size: int) -> int:
+    return (offset + size - 1) // size * size
+
+
+def parse_joint_state(data: bytes) -> JointStateFields:
+    """The stamp and value arrays of a serialized ``sensor_msgs/JointState`` (names are skipped)."""
+    if data[:2] != CDR_LE:  # another encoding: rclpy knows it
+        msg = deserialize_message(data, JointState)
+        return JointStateFields(stamp_to_seconds(msg.header.stamp), np.asarray(msg.position, float),
+                                np.asarray(msg.velocity, float), np.asarray(msg.effort, float))
+    try:
+        body = memoryview(data)[4:]
+        sec, nanosec, frame_length = struct.unpack_from("<iII", body, 0)
+        offset = _align(12 + frame_length, 4)
+        (names,) = struct.unpack_from("<I", body, offset)
+        offset += 4
+        for _ in range(names):
+            offset = _align(offset, 4)
+            (length,) = struct.unpack_from("<I", body, offset)
+            offset += 4 + length
+        arrays = []
+        for _ in range(3):
+            offset = _align(offset, 4)
+            (count,) = struct.unpack_from("<I", body, offset)
+            offset += 4
+            if count:
+                offset = _align(offset, 8)
+            arrays.append(np.frombuffer(body, "<f8", count, offset).copy())
+            offset += 8 * count
+    except (struct.error, ValueError) as exc:
+        raise CodecError(f"not a serialized JointState: {exc}") from None
+    return JointStateFields(sec + 1e-9 * nanosec, *arrays)
+
+
+def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:
+    """A CDR string at ``offset``: its bytes (the alignment to 4 before them included) and the offset after it."""
+    raw = text.encode() + b"\x00"
+    pad = _align(offset, 4) - offset
+    return b"\x00" * pad + struct.pack("<I", len(raw)) + raw, offset + pad + 4 + len(raw)
+
+
+def serialize_motor_command(command: MotorCommand, stamp: float, name: str = "") -> bytes:
+    """A hybrid-mode ``hdas_msg/MotorControl`` for one group, serialized (CDR, little-endian); every value must be
+    finite. The same bytes as ``serialize_message(encode_motor_command(...))``, without building the message."""
+    values = np.array([getattr(command, key) for key in MOTOR_FIELDS], dtype=float)
+    finite = np.isfinite(values)
+    if not finite.all():
+        key = MOTOR_FIELDS[int(np.flatnonzero(~finite.all(axis=1))[0])]
+        raise CodecError(f"MotorCommand.{key} holds non-finite values: {np.asarray(getattr(command, key)).tolist()}")
+    sec, nanosec = _split_stamp(stamp)
+    parts = [CDR_LE + b"\x00\x00", struct.pack("<iI", sec, nanosec)]
+    frame, offset = _cdr_string("", 8)
+    label, offset = _cdr_string(name, offset)
+    parts += [frame, label, b"\x00" * (_align(offset, 4) - offset)]
+    count = struct.pack("<I", values.shape[1])
+    for row in values.astype("<f4"):
+        parts += [count, row.tobytes()]
+    parts.append(struct.pack("<B", int(command.mode)))
+    return b"".join(parts)
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
-def seconds_to_stamp(seconds: float) -> Time:
+def _split_stamp(seconds: float) -> tuple[int, int]:
     sec = int(np.floor(seconds))
-    return Time(sec=sec, nanosec=min(round((seconds - sec) * 1e9), 999_999_999))
+    return sec, min(round((seconds - sec) * 1e9), 999_999_999)
+
+
+def seconds_to_stamp(seconds: float) -> Time:
+    sec, nanosec = _split_stamp(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def _field(values: Sequence[float], what: str, size: int, layout: str) -> np.ndarray:
     array = np.asarray(values, dtype=float)
     if array.shape != (size,):
         raise CodecError(f"{what} has {array.size} entries, expected {size} {layout}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         bad = [i for i, x in enumerate(array) if not np.isfinite(x)]
         raise CodecError(f"{what} has non-finite entries at indices {bad}: {array.tolist()}")
     return array
@@ -72,34 +161,36 @@ def _optional_field(values: Sequence[float], what: str, size: int, layout: str) 
 
 # --- feedback: driver -> core -------------------------------------------------------------------------------
 
-def decode_arm_feedback(msg: JointState, topic: str = "arm feedback") -> tuple[JointFeedback, float]:
+def _stamp_of(msg: JointState | JointStateFields) -> float:
+    return msg.stamp if isinstance(msg, JointStateFields) else stamp_to_seconds(msg.header.stamp)
+
+
+def decode_arm_feedback(msg: JointState | JointStateFields, topic: str = "arm feedback") -> tuple[JointFeedback, float]:
     """An arm's JointState ``[J1..J6, gripper_joint]`` → (feedback of J1..J6, gripper joint position)."""
     position = _field(msg.position, f"{topic}: position", ARM_FEEDBACK_SIZE, ARM_FEEDBACK_LAYOUT)
     velocity = _field(msg.velocity, f"{topic}: velocity", ARM_FEEDBACK_SIZE, ARM_FEEDBACK_LAYOUT)
     effort = _optional_field(msg.effort, f"{topic}: effort", ARM_FEEDBACK_SIZE, ARM_FEEDBACK_LAYOUT)
-    feedback = JointFeedback(position[:ARM_JOINTS], velocity[:ARM_JOINTS], effort[:ARM_JOINTS],
-                             stamp_to_seconds(msg.header.stamp))
+    feedback = JointFeedback(position[:ARM_JOINTS], velocity[:ARM_JOINTS], effort[:ARM_JOINTS], _stamp_of(msg))
     return feedback, float(position[ARM_JOINTS])
 
 
-def decode_torso_feedback(msg: JointState, topic: str = "torso feedback") -> JointFeedback:
+def decode_torso_feedback(msg: JointState | JointStateFields, topic: str = "torso feedback") -> JointFeedback:
     """The torso's JointState ``[J1..J4]`` (effort unused) → feedback."""
     layout = "[J1..J4]"
     return JointFeedback(_field(msg.position, f"{topic}: position", TORSO_JOINTS, layout),
                          _field(msg.velocity, f"{topic}: velocity", TORSO_JOINTS, layout),
-                         _optional_field(msg.effort, f"{topic}: effort", TORSO_JOINTS, layout),
-                         stamp_to_seconds(msg.header.stamp))
+                         _optional_field(msg.effort, f"{topic}: effort", TORSO_JOINTS, layout), _stamp_of(msg))
 
 
-def decode_chassis_feedback(msg: JointState, topic: str = "chassis feedback") -> ChassisFeedback:
+def decode_chassis_feedback(msg: JointState | JointStateFields, topic: str = "chassis feedback") -> ChassisFeedback:
     """The chassis JointState: position = 3 steering angles, velocity = 3 wheel speeds and 3 zeros."""
     steering = _field(msg.position, f"{topic}: position", CHASSIS_MODULES, "[steer_fl, steer_fr, steer_rear]")
     velocity = _field(msg.velocity, f"{topic}: velocity", CHASSIS_VELOCITY_SIZE,
                       "[v_fl, v_fr, v_rear, 0, 0, 0]")
-    return ChassisFeedback(steering, velocity[:CHASSIS_MODULES], stamp_to_seconds(msg.header.stamp))
+    return ChassisFeedback(steering, velocity[:CHASSIS_MODULES], _stamp_of(msg))
 
 
-def decode_gripper_feedback(msg: JointState, topic: str = "gripper feedback") -> float:
+def decode_gripper_feedback(msg: JointState | JointStateFields, topic: str = "gripper feedback") -> float:
     """A gripper's JointState: position = ``[stroke_mm]``, 0–100 mm."""
     (stroke_mm,) = _field(msg.position, f"{topic}: position", 1, "[stroke_mm]")
     return float(stroke_mm)
@@ -189,6 +280,14 @@ def encode_chassis_command(command: ChassisCommand, stamp: float) -> MotorContro
     return encode_motor_command(MotorCommand(np.asarray(command.steering, float),
                                              np.asarray(command.wheel_speed, float), zeros, zeros, zeros),
                                 stamp, name="chassis")
+
+
+def serialize_chassis_command(command: ChassisCommand, stamp: float) -> bytes:
+    """:func:`encode_chassis_command`, serialized (see :func:`serialize_motor_command`)."""
+    zeros = np.zeros(CHASSIS_MODULES)
+    return serialize_motor_command(MotorCommand(np.asarray(command.steering, float),
+                                                np.asarray(command.wheel_speed, float), zeros, zeros, zeros),
+                                   stamp, name="chassis")
 
 
 def decode_chassis_command(msg: MotorControl, topic: str = "chassis command") -> ChassisCommand:

@@ -3,8 +3,8 @@
 A thin adapter around :class:`r1_wbc.safety.tick.SupervisedTick`. Two threads:
 
 - the **executor** (rclpy's ``EventsExecutor``, driven by ``r1_wbc.ros.runtime.spin_node``) runs the callbacks, and
-  they only *store*: the latest serialized feedback message of each driver topic with its arrival time (every chassis
-  message, for the odometry), and validated user commands in a queue;
+  they only *store*: the latest serialized feedback message of each driver topic with its arrival time, and
+  validated user commands in a queue;
 - the **control loop** (:class:`r1_wbc.control.loop.DeadlineLoop`) ticks at absolute deadlines of
   ``1/control_rate_hz``: it decodes the feedback that arrived since the last tick, applies the queued commands, runs
   the supervised tick for the real elapsed period and publishes the motor commands, then the rate-limited outputs
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import gc
 import math
+import sys
 import time
 from collections import deque
 from concurrent.futures import Future
@@ -92,21 +93,26 @@ STATUS_GROUPS = {"arm_left": "left_arm", "arm_right": "right_arm", "torso": "tor
 MOTOR_TOPICS = {"left_arm": "control_arm_left", "right_arm": "control_arm_right", "torso": "control_torso",
                 CHASSIS: "control_chassis"}
 GRIPPER_COMMANDS = {"left_gripper": "position_control_gripper_left", "right_gripper": "position_control_gripper_right"}
-CHASSIS_BACKLOG = 64      # chassis messages kept between ticks (each is integrated into the odometry)
 SERVICE_TIMEOUT = 2.0     # s a service waits for the tick that applies its request
 RECENT = 5                # rejected commands, guard reports and chassis warnings kept for the status
 WAIT_LOG_PERIOD = 2.0     # s between "waiting for feedback" lines
 FOREIGN_CHECKS = 2        # consecutive graph checks that confirm another publisher of a motor topic
+GC_THRESHOLD = 20_000     # allocations between collections of the youngest generation (Python's default: 700)
+SWITCH_INTERVAL = 5e-4    # s (Python's default: 5e-3)
 
 
 class Every:
-    """True once per ``period`` seconds of the monotonic ``now`` given to :meth:`due`."""
+    """True once per ``period`` seconds of the monotonic ``now`` given to :meth:`due`, the first time ``phase``
+    seconds after the first call (outputs of different rates given different phases rarely fall on one tick)."""
 
-    def __init__(self, rate_hz: float) -> None:
+    def __init__(self, rate_hz: float, phase: float = 0.0) -> None:
         self.period = 1.0 / rate_hz
-        self.next = 0.0
+        self.phase = phase
+        self.next: float | None = None
 
     def due(self, now: float) -> bool:
+        if self.next is None:
+            self.next = now + self.phase
         if now < self.next:
             return False
         self.next = max(self.next + self.period, now)
@@ -125,7 +131,8 @@ class ControllerNode(Node):
         self.state = RobotState(robot)  # touched by the loop thread only
         # Written by callbacks, taken by the loop (single assignments and deque operations: atomic under the GIL).
         self._latest: dict[str, tuple[bytes, float, float]] = {}
-        self._chassis: deque[tuple[bytes, float, float]] = deque(maxlen=CHASSIS_BACKLOG)
+        self._latest_chassis: tuple[bytes, float, float] | None = None
+        self._taken_chassis: tuple[bytes, float, float] | None = None  # (loop thread) the latest one decoded
         self._inbox: deque[tuple[Command, Future | None]] = deque()
         self._foreign: dict[str, tuple[str, ...]] = {}  # confirmed other publishers per motor topic
         # Motor publishers exist only for the groups we command (written by the graph timer; a yielded group has
@@ -142,9 +149,10 @@ class ControllerNode(Node):
         self._chassis_warnings: deque[str] = deque(maxlen=RECENT)
         self._last_wait_log = 0.0
         publish = config.publish
-        self._every = {"gripper": Every(publish.gripper_rate_hz), "hands": Every(publish.hand_pose_rate_hz),
-                       "odometry": Every(publish.odometry_rate_hz), "status": Every(publish.status_rate_hz),
-                       "diagnostics": Every(publish.diagnostics_rate_hz)}
+        period = 1.0 / config.control_rate_hz
+        self._every = {"gripper": Every(publish.gripper_rate_hz), "hands": Every(publish.hand_pose_rate_hz, period),
+                       "odometry": Every(publish.odometry_rate_hz, 2 * period),
+                       "status": Every(publish.status_rate_hz, 3 * period)}
 
         for key in (*JOINT_FEEDBACK, *GRIPPER_FEEDBACK):
             self.create_subscription(JointState, topics.name(key), self._store(key), 10, raw=True)
@@ -184,13 +192,26 @@ class ControllerNode(Node):
         self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.create_timer(publish.graph_check_period, self._manage_motor_topics)
+        self._status: ControllerStatus | None = None  # built by the loop, published by these timers
+        self._sent_status: ControllerStatus | None = None
+        self.create_timer(1.0 / publish.status_rate_hz, self._send_status)
+        self.create_timer(1.0 / publish.diagnostics_rate_hz, self._send_diagnostics)
 
-        self.loop = DeadlineLoop(1.0 / config.control_rate_hz, self._tick, self._on_tick_error)
+        self.loop = DeadlineLoop(1.0 / config.control_rate_hz, self._tick, self._on_tick_error,
+                                 realtime_priority=config.realtime_priority)
         self.get_logger().info(f"controller at {config.control_rate_hz:g} Hz; waiting for driver feedback")
 
     def start(self) -> None:
-        """Start the control loop (its own thread)."""
-        gc.freeze()  # what exists now lives as long as the node: keep it out of the collector's scans
+        """Start the control loop (its own thread).
+
+        Two interpreter settings serve its timing: what exists now lives as long as the node, so it is frozen out of
+        the garbage collector's scans (and the youngest generation is collected less often, each collection a pause
+        of the tick that triggers it); and a thread holding the GIL is asked to hand it over after
+        :data:`SWITCH_INTERVAL` instead of Python's 5 ms, so that the loop, woken at its deadline, waits no longer
+        for a callback in the executor's thread."""
+        gc.freeze()
+        gc.set_threshold(GC_THRESHOLD, *gc.get_threshold()[1:])
+        sys.setswitchinterval(SWITCH_INTERVAL)
         self.loop.start()
 
     def stop(self) -> None:
@@ -205,7 +226,7 @@ class ControllerNode(Node):
         return store
 
     def _store_chassis(self, data: bytes) -> None:
-        self._chassis.append((data, time.monotonic(), time.time()))
+        self._latest_chassis = (data, time.monotonic(), time.time())
 
     def _queue(self, command: Command, reply: Future | None = None) -> None:
         self._inbox.append((command, reply))
@@ -351,31 +372,30 @@ class ControllerNode(Node):
             try:
                 if key in JOINT_FEEDBACK:
                     group = JOINT_FEEDBACK[key]
-                    msg = deserialize_message(data, JointState)
-                    feedback = (codec.decode_torso_feedback(msg, topics.name(key)) if group == "torso"
-                                else codec.decode_arm_feedback(msg, topics.name(key))[0])
+                    fields = codec.parse_joint_state(data)
+                    feedback = (codec.decode_torso_feedback(fields, topics.name(key)) if group == "torso"
+                                else codec.decode_arm_feedback(fields, topics.name(key))[0])
                     state.update_joints(group, feedback, received, _latency(wall, feedback.stamp))
                 elif key in GRIPPER_FEEDBACK:
-                    msg = deserialize_message(data, JointState)
-                    stroke = codec.decode_gripper_feedback(msg, topics.name(key))
-                    state.update_stroke(GRIPPER_FEEDBACK[key], stroke, received,
-                                        _latency(wall, codec.stamp_to_seconds(msg.header.stamp)))
+                    fields = codec.parse_joint_state(data)
+                    stroke = codec.decode_gripper_feedback(fields, topics.name(key))
+                    state.update_stroke(GRIPPER_FEEDBACK[key], stroke, received, _latency(wall, fields.stamp))
                 else:
                     group = STATUS_GROUPS[key.removeprefix("feedback_status_")]
                     state.update_driver_status(group, codec.decode_status(deserialize_message(data, FeedbackStatus),
                                                                           group).errors)
             except codec.CodecError as exc:
                 self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
-        while self._chassis:
-            data, received, wall = self._chassis.popleft()
+        entry = self._latest_chassis
+        if entry is not None and entry is not self._taken_chassis:
+            self._taken_chassis = entry
+            data, received, wall = entry
             try:
-                feedback = codec.decode_chassis_feedback(deserialize_message(data, JointState),
-                                                         topics.name("feedback_chassis"))
+                feedback = codec.decode_chassis_feedback(codec.parse_joint_state(data), topics.name("feedback_chassis"))
+                if state.update_chassis(feedback, received, _latency(wall, feedback.stamp)):
+                    self.core.chassis.update_odometry(feedback)
             except codec.CodecError as exc:
                 self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
-                continue
-            if state.update_chassis(feedback, received, _latency(wall, feedback.stamp)):
-                self.core.chassis.update_odometry(feedback)
         state.assemble()
 
     def _take_commands(self) -> tuple[list[Command], list[Future | None]]:
@@ -411,7 +431,8 @@ class ControllerNode(Node):
                 self._publish_status(now, stamp)
                 return
             core.start(self.state, now)
-            self.get_logger().info("feedback from every group: holding the measured pose")
+            self.get_logger().info(f"feedback from every group: holding the measured pose (loop thread: "
+                                   f"{self.loop.scheduling})")
         output = core.step(self.state, now, period, commands, self._foreign)
         commanding = {group for group, command in output.commands.items() if command is not None}
         if output.chassis is not None or output.directives.get(CHASSIS, RUN).action != Action.YIELD:
@@ -420,9 +441,9 @@ class ControllerNode(Node):
         publishers = self.motor_pubs
         for group, command in output.commands.items():
             if command is not None and group in publishers:
-                publishers[group].publish(codec.encode_motor_command(command, stamp, name=group))
+                publishers[group].publish(codec.serialize_motor_command(command, stamp, name=group))
         if output.chassis is not None and CHASSIS in publishers:
-            publishers[CHASSIS].publish(codec.encode_chassis_command(output.chassis, stamp))
+            publishers[CHASSIS].publish(codec.serialize_chassis_command(output.chassis, stamp))
         self._answer(commands, replies, output.outcomes)
         for event in output.events:
             self._log(event)
@@ -461,16 +482,22 @@ class ControllerNode(Node):
             logger.info(text)
 
     def _publish_status(self, now: float, stamp: float) -> None:
-        status_due, diagnostics_due = self._every["status"].due(now), self._every["diagnostics"].due(now)
-        if not (status_due or diagnostics_due):
-            return
-        status = controller_status(self.core, self.state, now, stamp, self.loop.timing.report(),
-                                   list(self._rejected), self._rejected_count, list(self._chassis_warnings),
-                                   list(self._guard_reports))
-        if status_due:
+        """Build the status (the loop's own state, read here) at the status rate; the executor thread publishes
+        it, and the diagnostics made from it, so that their serialization costs the loop nothing."""
+        if self._every["status"].due(now):
+            self._status = controller_status(self.core, self.state, now, stamp, self.loop.timing.report(),
+                                             list(self._rejected), self._rejected_count,
+                                             list(self._chassis_warnings), list(self._guard_reports))
+
+    def _send_status(self) -> None:
+        status = self._status
+        if status is not None and status is not self._sent_status:
+            self._sent_status = status
             self.status_pub.publish(status)
-        if diagnostics_due:
-            self.diagnostics_pub.publish(diagnostics(status))
+
+    def _send_diagnostics(self) -> None:
+        if self._status is not None:
+            self.diagnostics_pub.publish(diagnostics(self._status))
 
     def _publish_hand_poses(self, stamp: float) -> None:
         poses = self.robot.frame_poses(self.state.q, [GRIPPER_FRAMES[arm] for arm in ARMS], TORSO_FRAME)

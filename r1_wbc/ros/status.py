@@ -50,15 +50,15 @@ def loop_status(report: LoopReport) -> LoopStatus:
 def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp: float, loop: LoopReport,
                       rejected: Sequence[str], rejected_count: int, chassis_warnings: Sequence[str],
                       guard_reports: Sequence[str]) -> ControllerStatus:
-    """The status at ``now`` (s, monotonic), stamped ``stamp`` (s, ROS time). Computes every collision pair's
-    distance (the IK status): call it at status rate, not every tick."""
+    """The status at ``now`` (s, monotonic), stamped ``stamp`` (s, ROS time). Call it at status rate, not every
+    tick (it may compute every collision pair's distance)."""
     msg = ControllerStatus(commanding=tick.started, missing=state.missing(), loop=loop_status(loop),
                            estop=tick.supervisor.estop, guard_checked=tick.guard.checked,
                            guard_corrected=tick.guard.corrected, guard_reports=list(guard_reports),
                            rejected_count=rejected_count, rejected=list(rejected))
     msg.header.stamp = seconds_to_stamp(stamp)
     controller, supervisor = tick.controller, tick.supervisor
-    ik = controller.ik_status() if tick.started else None
+    ik = controller.ik_status(now) if tick.started else None
     if ik is not None:
         msg.ik_solve_time, msg.min_collision_distance, msg.closest_pair = ik.solve_time, ik.min_distance, \
             ik.closest_pair

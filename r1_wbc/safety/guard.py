@@ -201,7 +201,7 @@ class OutputGuard:
         low, high = self._low[group], self._high[group]
         np.maximum(bounds.lower, sent.p_des - max_step, out=low[0])
         np.minimum(bounds.upper, sent.p_des + max_step, out=high[0])
-        if np.all((values >= low - EPSILON) & (values <= high + EPSILON)):
+        if ((values >= low - EPSILON) & (values <= high + EPSILON)).all():
             self.sent[group] = Sent(values[0], values[2], values[3], values[4])
             self._count()
             return MotorCommand(values[0], values[1], values[2], values[3], values[4], mode=command.mode)
