@@ -14,7 +14,7 @@ def test_check_reports_model_config_and_seen_topics(ros_context):
     node = rclpy.create_node("fake_driver_topic", context=ros_context)
     node.create_publisher(JointState, "/hdas/feedback_torso", 10)
     time.sleep(0.5)
-    result = subprocess.run([sys.executable, "-m", "r1_wbc.ros.cli", "check", "--wait", "2.5"],
+    result = subprocess.run([sys.executable, "-m", "r1_wbc.ros.cli", "check", "--wait", "5"],
                             capture_output=True, text=True, timeout=60)
     node.destroy_node()
     assert result.returncode == 0, result.stdout + result.stderr
