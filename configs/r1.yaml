@@ -11,6 +11,19 @@ gravity_feedforward: true     # t_ff = g(q). false only for tests that show what
 topics:
   prefix: ""                  # e.g. "/teleoperation": prepended to every driver topic name
   names: {}                   # override single names, e.g. {control_torso: /my/control_torso}
+  chassis_target_type: TwistStamped  # of /motion_target/target_speed_chassis: TwistStamped (the vendor's ROS 2
+                              # stacks) or Twist (ROS 1-era bridges); /cmd_vel is always Twist
+
+qos:                          # how our subscriptions and motor command publishers connect
+  subscriptions: best_effort  # best_effort connects to best-effort, reliable and transient-local publishers alike
+                              # (a reliable subscription never connects to a best-effort publisher)
+  commands: reliable          # motor commands: reliable connects to every driver subscription
+  depth: 10
+
+clocks:                       # staleness is judged on arrival on our own clock; stamps order messages, and count
+  driver_synchronised: true   # for the feedback's latency only if the driver's clock is synchronised with ours (the
+                              # driver on this computer; set false for a driver on another one)
+  clients_synchronised: false # for a target's age only if the clients' clocks are (workstations often are not)
 
 # A1 arms. Positions: the A1's documented ranges (J1 +-165, J2 0..180, J3 -190..0, J4 +-165, J5 +-95, J6 +-105 deg),
 # tighter than the URDF for J2 and J6. Velocity: vendor caps; acceleration and jerk: the vendor's 1.5 x speed rule.
@@ -96,6 +109,8 @@ safety:                       # the supervisor between controller and driver (r1
   stream_timeout: 0.5         # a target stream (targets < this apart) silent for this long brakes to a stop
   foreign_command_quiet: 1.0  # another node published on one of our motor topics: we resume after it has been gone
                               # from the ROS graph this long
+  fault_release: reset        # a driver fault the driver no longer reports: released by /r1_wbc/reset (reset), or
+  fault_quiet_time: 2.0       # also after this many seconds without an error (quiet)
 
 publish:                      # rates (Hz) of what the controller publishes besides its motor commands (every tick)
   gripper_rate_hz: 100.0      # position_control_gripper_* stroke set points

@@ -117,10 +117,11 @@ def test_the_header_stamp_is_read_from_serialized_bytes():
 # --- the hot path's own serialization, against rclpy's -----------------------------------------------------
 
 finite_values = st.lists(st.floats(-1e6, 1e6, allow_nan=False), max_size=9)
+names = st.text(st.characters(min_codepoint=32, max_codepoint=126), max_size=12)  # ROS strings: no NUL inside
 
 
 @settings(max_examples=200)
-@given(finite_values, finite_values, finite_values, st.lists(st.text(max_size=12), max_size=4), st.text(max_size=9),
+@given(finite_values, finite_values, finite_values, st.lists(names, max_size=4), names,
        st.integers(0, 2**31 - 1), st.integers(0, 999_999_999))
 def test_parse_joint_state_reads_what_rclpy_serializes(position, velocity, effort, names, frame, sec, nanosec):
     msg = JointState(name=names, position=position, velocity=velocity, effort=effort)
@@ -134,7 +135,7 @@ def test_parse_joint_state_reads_what_rclpy_serializes(position, velocity, effor
 @settings(max_examples=200)
 @given(st.integers(1, 8).flatmap(lambda n: st.tuples(*(st.lists(st.floats(-1e4, 1e4, width=32), min_size=n,
                                                                   max_size=n) for _ in range(5)))),
-       st.text(max_size=10), st.floats(0.0, 2e9), st.integers(0, 255))
+       names, st.floats(0.0, 2e9), st.integers(0, 255))
 def test_serialize_motor_command_writes_what_rclpy_serializes(arrays, name, stamp, mode):
     command = MotorCommand(*(np.array(a) for a in arrays), mode=mode)
     ours = codec.serialize_motor_command(command, stamp, name)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from r1_wbc.control.commands import CommandError, check_age, joint_target, pose_target
+from r1_wbc.control.commands import CommandError, check_age, in_base, joint_target, pose_target
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import RobotModel
 
@@ -24,12 +24,22 @@ def q(robot):
     return robot.configuration(CONFIG.ready_pose)
 
 
-def test_an_empty_frame_means_torso_link4_and_the_target_is_fixed_in_base_link(robot, q):
+def test_an_empty_frame_means_torso_link4_where_the_target_is_tracked(robot, q):
     target = pose_target(robot, q, "left_arm", "", np.array([0.3, 0.2, 0.1]), np.array([0.0, 0.0, 0.0, 1.0]))
-    torso = robot.frame_pose(q, "torso_link4").homogeneous
-    expected = torso.copy()
-    expected[:3, 3] = torso[:3, :3] @ [0.3, 0.2, 0.1] + torso[:3, 3]
+    assert target.frame == "torso_link4"
+    expected = np.eye(4)
+    expected[:3, 3] = [0.3, 0.2, 0.1]
     np.testing.assert_allclose(target.pose, expected, atol=1e-12)
+    torso = robot.frame_pose(q, "torso_link4").homogeneous
+    np.testing.assert_allclose(in_base(robot, q, target), torso @ expected, atol=1e-12)
+
+
+def test_a_target_in_another_frame_is_fixed_in_base_link_at_its_arrival(robot, q):
+    target = pose_target(robot, q, "left_arm", "left_gripper_link", np.array([0.0, 0.0, 0.05]),
+                         np.array([0.0, 0.0, 0.0, 1.0]))
+    hand = robot.frame_pose(q, "left_gripper_link").homogeneous
+    assert target.frame == "base_link"
+    np.testing.assert_allclose(target.pose[:3, 3], hand[:3, :3] @ [0.0, 0.0, 0.05] + hand[:3, 3], atol=1e-12)
     assert not target.position_only
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from harness import Stack
 from nav_msgs.msg import Odometry
 from PIL import Image
@@ -96,7 +96,8 @@ class Recorder:
             return self.messages[-1][1] if self.messages else None
 
 
-def is_zero(twist: Twist) -> bool:
+def is_zero(stamped: TwistStamped) -> bool:
+    twist = stamped.twist
     return twist.linear.x == 0.0 and twist.linear.y == 0.0 and twist.angular.z == 0.0
 
 
@@ -117,7 +118,7 @@ def test_operator_page_shows_and_commands_the_robot(tmp_path):
     with Stack(tmp_path) as stack:
         stack.wait_for_commands(timeout=90.0)
         targets = Recorder(stack, PoseStamped, "/motion_target/target_pose_arm_left")
-        twists = Recorder(stack, Twist, "/motion_target/target_speed_chassis")
+        twists = Recorder(stack, TwistStamped, "/motion_target/target_speed_chassis")
         odometry = Recorder(stack, Odometry, "/odom")
         stack.start_process("ui", "ui", "--config", str(stack.config_path), "--port", "0")
         url_pattern = re.compile(r"operator UI at (http://127\.0\.0\.1:\d+)")
@@ -202,14 +203,15 @@ def test_operator_page_shows_and_commands_the_robot(tmp_path):
             pressed = time.monotonic()
             # Few steps: while the base moves, software WebGL redraws the whole scene and each mouse event waits.
             released = drag(page, project(grab, box), project(grab + (0.15, 0.0, 0.0), box), steps=5, hold_s=1.0)
-            held = [t for t in twists.since(pressed) if t.linear.x > 0.05]
+            held = [t for t in twists.since(pressed) if t.twist.linear.x > 0.05]
             assert held, "holding the pad sent no forward twist"
             stack.wait_until(lambda: any(is_zero(t) for t in twists.since(released)), 10.0,
                              "a zero twist after the release")
             time.sleep(1.5)
             after = twists.since(released)
             first_zero = next(i for i, t in enumerate(after) if is_zero(t))
-            late = [(t.linear.x, t.linear.y, t.angular.z) for t in after[first_zero:] if not is_zero(t)]
+            late = [(t.twist.linear.x, t.twist.linear.y, t.twist.angular.z) for t in after[first_zero:]
+                    if not is_zero(t)]
             assert not late, f"twists went on after the pad's release stopped the base: {late}"
             moved = odometry.last().pose.pose.position.x
             assert moved > 0.05, f"the base moved {moved:.3f} m while the pad was held"

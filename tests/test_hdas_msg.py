@@ -8,14 +8,8 @@ import time
 
 import pytest
 import rclpy
-from hdas_msg.msg import (
-    Bms,
-    ControllerSignal,
-    ControllerSignalStamped,
-    FeedbackStatus,
-    FeedbackStatusDetail,
-    MotorControl,
-)
+from hdas_msg.msg import (Bms, ControllerSignal, ControllerSignalStamped, FeedbackStatus, FeedbackStatusDetail,
+                          MotorControl)
 from hdas_msg.srv import FunctionFrame
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy

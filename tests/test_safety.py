@@ -12,18 +12,8 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from rig import CONFIG, ROBOT, Rig, ready
 
-from r1_wbc.control.commands import (
-    BaseAccelerationLimits,
-    BaseTwist,
-    CommandError,
-    EmergencyStop,
-    FreeDrive,
-    SafetyReset,
-    StrokeTarget,
-    check_age,
-    joint_target,
-    pose_request,
-)
+from r1_wbc.control.commands import (BaseAccelerationLimits, BaseTwist, CommandError, EmergencyStop, FreeDrive,
+                                     SafetyReset, StrokeTarget, check_age, joint_target, pose_request)
 from r1_wbc.control.controller import Mode
 from r1_wbc.control.directives import Action
 from r1_wbc.control.state import ChassisCommand, MotorCommand

@@ -16,9 +16,10 @@ import numpy as np
 import pinocchio as pin
 
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 
 QUATERNION_TOLERANCE = 1e-3
+TRACKED_FRAMES = (BASE_FRAME, TORSO_FRAME)  # hand targets in these frames are tracked in them
 
 
 class CommandError(ValueError):
@@ -27,11 +28,13 @@ class CommandError(ValueError):
 
 @dataclass(frozen=True)
 class PoseTarget:
-    """A hand target fixed in ``base_link``: 4×4 pose (m), and whether only its position counts."""
+    """A hand target: 4×4 pose (m) in ``frame``, the frame it is tracked in (``base_link``, or ``torso_link4``,
+    where it stays while the torso moves), and whether only its position counts."""
 
     arm: str
     pose: np.ndarray
     position_only: bool
+    frame: str = BASE_FRAME
 
 
 @dataclass(frozen=True)
@@ -47,11 +50,29 @@ class PoseRequest:
 
 @dataclass(frozen=True)
 class JointTarget:
-    """A joint-space target for a motor group (rad, driver order) with optional per-joint speed caps (rad/s)."""
+    """A joint-space target for a motor group (rad, driver order) with optional per-joint speed caps (rad/s);
+    ``note`` says how the command was read where it was not plain (e.g. zero speeds taken as no cap)."""
 
     group: str
     positions: np.ndarray
     velocity_cap: np.ndarray | None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class TorsoTwist:
+    """A velocity of ``torso_link4`` in base_link's axes, in the four directions the torso can move it: forward
+    ``vx`` and up ``vz`` (m/s), pitch ``wy`` and yaw ``wz`` (rad/s) (the vendor's ``target_speed_torso``)."""
+
+    vx: float
+    vz: float
+    wy: float
+    wz: float
+
+    def __post_init__(self) -> None:
+        values = [self.vx, self.vz, self.wy, self.wz]
+        if not all(np.isfinite(values)):
+            raise CommandError(f"torso twist {values} has non-finite values")
 
 
 @dataclass(frozen=True)
@@ -124,8 +145,8 @@ class SafetyReset:
     """Release the emergency stop and the driver faults the driver no longer reports."""
 
 
-Command = (PoseRequest | JointTarget | StrokeTarget | FreeDrive | PayloadChange | BaseTwist | BaseAccelerationLimits
-           | BaseBrake | RemoteMode | EmergencyStop | SafetyReset)
+Command = (PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange | BaseTwist
+           | BaseAccelerationLimits | BaseBrake | RemoteMode | EmergencyStop | SafetyReset)
 
 
 def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
@@ -172,12 +193,22 @@ def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
 
 
 def resolve(robot: RobotModel, q: np.ndarray, request: PoseRequest) -> PoseTarget:
-    """``request`` fixed in ``base_link`` at configuration ``q``: ``T_base_target = T_base_frame(q) · T_frame_target``
-    (a position-only target keeps the identity orientation)."""
+    """The frame ``request`` is tracked in: ``torso_link4`` (the vendor's frame for hand targets) and ``base_link``
+    as given; any other frame fixed in ``base_link`` at configuration ``q``, ``T_base_target = T_base_frame(q) ·
+    T_frame_target`` (a position-only target keeps the identity orientation)."""
+    if request.frame in TRACKED_FRAMES:
+        return PoseTarget(request.arm, request.pose.copy(), request.position_only, request.frame)
     pose = robot.frame_pose(q, request.frame).homogeneous @ request.pose
     if request.position_only:
         pose[:3, :3] = np.eye(3)
-    return PoseTarget(request.arm, pose, request.position_only)
+    return PoseTarget(request.arm, pose, request.position_only, BASE_FRAME)
+
+
+def in_base(robot: RobotModel, q: np.ndarray, target: PoseTarget) -> np.ndarray:
+    """``target``'s pose in ``base_link`` at configuration ``q`` (4×4)."""
+    if target.frame == BASE_FRAME:
+        return target.pose
+    return robot.frame_pose(q, target.frame).homogeneous @ target.pose
 
 
 def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position: np.ndarray,
@@ -190,7 +221,8 @@ def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position
 def joint_target(config: R1Config, group: str, names: list[str], positions: list[float],
                  velocities: list[float]) -> JointTarget:
     """A joint target for ``group`` from a JointState's fields: ``names`` (empty: driver order), ``positions``
-    (rad) and ``velocities`` (empty, or the per-joint speed cap in rad/s, the vendor's meaning)."""
+    (rad) and ``velocities`` (empty or all zero: the configured caps; else the per-joint speed cap in rad/s, the
+    vendor's meaning)."""
     if group not in MOTOR_GROUPS:
         raise CommandError(f"unknown group {group!r}")
     joints = GROUP_JOINTS[group]
@@ -202,6 +234,9 @@ def joint_target(config: R1Config, group: str, names: list[str], positions: list
     caps = np.asarray(velocities, dtype=float) if len(velocities) else None
     if caps is not None and caps.shape != (n,):
         raise CommandError(f"{what}: {caps.size} velocities, expected none or {n}")
+    note = ""
+    if caps is not None and np.all(caps == 0.0):  # what some clients send for "no cap": the configured caps
+        caps, note = None, "velocity all zero: moving at the configured speed caps"
     if names:
         unknown = [name for name in names if name not in joints]
         if unknown or len(set(names)) != n:
@@ -219,4 +254,4 @@ def joint_target(config: R1Config, group: str, names: list[str], positions: list
         if not limits.position_lower[i] <= values[i] <= limits.position_upper[i]:
             raise CommandError(f"{what}: {joint} = {values[i]:.4f} rad is outside "
                                f"[{limits.position_lower[i]}, {limits.position_upper[i]}] rad")
-    return JointTarget(group, values, caps)
+    return JointTarget(group, values, caps, note)

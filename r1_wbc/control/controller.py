@@ -8,6 +8,10 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
 - **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target. A hand
   target brings every group that is not in free-drive or a joint move under the IK, so the torso joins in and the
   other hand keeps its pose; once every hand has settled, those groups return to hold where they are.
+- **velocity** (torso): ``q_c`` integrates the joint velocities that realise a twist of ``torso_link4``,
+  ``q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·t`` with ``J`` the rows (vx, vz, ωy, ωz) of its Jacobian, each joint's speed bounded by
+  its limit and by ``√(2·a_max·d)`` at a distance ``d`` from its position limit, through a jerk-limited ramp; a
+  twist stream silent for ``safety.stream_timeout`` ramps to rest, and the torso holds.
 
 Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: ``kp`` = 0) times the group's gain
 scale, and ``t_ff = M(q)·a_c + C(q, v_c)·v_c + g(q)`` at the measured ``q`` (just g(q) at rest), clamped to the
@@ -36,24 +40,16 @@ import numpy as np
 import pinocchio as pin
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
-from r1_wbc.control.commands import (
-    CommandError,
-    FreeDrive,
-    JointTarget,
-    PayloadChange,
-    PoseRequest,
-    PoseTarget,
-    StrokeTarget,
-    resolve,
-)
+from r1_wbc.control.commands import (CommandError, FreeDrive, JointTarget, PayloadChange, PoseRequest, PoseTarget,
+                                     StrokeTarget, TorsoTwist, resolve)
 from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
 from r1_wbc.control.state import MotorCommand, RobotState
-from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError
+from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TIME (what remains is slow posture drift in the null space, not worth the motion).
@@ -63,6 +59,9 @@ SETTLED_TIME = 0.25       # s
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
+TORSO_TWIST_ROWS = (0, 2, 4, 5)  # of a frame Jacobian: vx, vz, ωy, ωz, the directions the torso moves its top in
+TORSO_DAMPING = 0.05      # λ of the torso's damped least squares (m or rad)
+AT_REST = 1e-6            # rad/s
 IDLE_STATUS_PERIOD = 1.0  # s between IK status updates while no hand has a target
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
 
@@ -96,6 +95,7 @@ class Mode(str, Enum):
     FREE_DRIVE = "free_drive"
     JOINT_MOVE = "joint_move"
     IK = "ik"
+    VELOCITY = "velocity"  # the torso, following a twist of torso_link4 (``target_speed_torso``)
 
 
 @dataclass(frozen=True)
@@ -129,6 +129,12 @@ class WholeBodyController:
                                             (cartesian.angular_velocity, cartesian.angular_acceleration,
                                              cartesian.angular_jerk)) for arm in ARMS}
         self.hand_targets: dict[str, PoseTarget | None] = {arm: None for arm in ARMS}
+        self.notes = {g: "" for g in MOTOR_GROUPS}  # how each group's latest command was read, where not plain
+        torso = config.group("torso")
+        self.torso_ramp = VelocityRamp(robot.group_size("torso"), torso.array("acceleration"), torso.array("jerk"))
+        self.torso_twist = np.zeros(4)
+        self.torso_twist_at = -np.inf
+        self.smoother_frames = {arm: BASE_FRAME for arm in ARMS}  # the frame each hand's smoothing runs in
         self.motions = {g: JointMotion(robot.group_size(g), config.group(g).array("velocity"),
                                        config.group(g).array("acceleration"), config.group(g).array("jerk"),
                                        config.group(g).array("position_lower"), config.group(g).array("position_upper"))
@@ -171,24 +177,30 @@ class WholeBodyController:
     # --- start and user commands ------------------------------------------------------------------------
 
     def start(self, state: RobotState) -> None:
-        """Enter hold for every group at the measured pose (the first command must not move the robot)."""
+        """Enter hold for torso and arms at the measured pose (the first command must not move the robot); their
+        feedback must be in ``state``. A gripper starts at its measured stroke when its own feedback arrives."""
         for group in MOTOR_GROUPS:
             self.hold_measured(group, state)
-        self.stroke_mm = dict(state.stroke_mm)
-        self.stroke_target_mm = dict(state.stroke_mm)
+        self._start_grippers(state)
         self.started = True
 
-    def apply(self, command: PoseRequest | JointTarget | StrokeTarget | FreeDrive | PayloadChange,
-              state: RobotState, directives: Mapping[str, Directive]) -> str:
-        """Apply a user command (``state`` assembled, ``directives`` of this tick); returns a sentence for the log.
+    def _start_grippers(self, state: RobotState) -> None:
+        for gripper, stroke in state.stroke_mm.items():
+            if gripper not in self.stroke_mm:
+                self.stroke_mm[gripper] = self.stroke_target_mm[gripper] = stroke
 
-        Raises :class:`CommandError` (nothing changes) when the command is refused."""
+    def apply(self, command: PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange,
+              state: RobotState, directives: Mapping[str, Directive], now: float) -> str:
+        """Apply a user command at ``now`` (s; ``state`` assembled, ``directives`` of this tick); returns a sentence
+        for the log. Raises :class:`CommandError` (nothing changes) when the command is refused."""
         if not self.started:
             raise CommandError("not commanding yet: waiting for driver feedback")
         if isinstance(command, PoseRequest):
             return self._set_hand_target(resolve(self.robot, state.q, command), directives)
         if isinstance(command, JointTarget):
             return self._set_joint_target(command, directives)
+        if isinstance(command, TorsoTwist):
+            return self._set_torso_twist(command, directives, now)
         if isinstance(command, StrokeTarget):
             return self._set_stroke_target(command, directives)
         if isinstance(command, FreeDrive):
@@ -226,8 +238,10 @@ class WholeBodyController:
 
     def _set_stroke_target(self, command: StrokeTarget, directives: Mapping[str, Directive]) -> str:
         gripper = command.gripper
+        if gripper not in GRIPPERS:
+            raise CommandError(f"unknown gripper {gripper!r}; grippers: {', '.join(GRIPPERS)}")
         if gripper not in self.stroke_target_mm:
-            raise CommandError(f"unknown gripper {gripper!r}; grippers: {', '.join(self.stroke_target_mm)}")
+            raise CommandError(f"{gripper} stroke refused: no feedback from the gripper yet")
         self._check_accepted(gripper, f"{gripper} stroke", directives)
         limits = self.config.gripper
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
@@ -248,10 +262,40 @@ class WholeBodyController:
             self._safe_hold(group)
             raise CommandError(f"{group} joint target: {exc}; holding") from None
         self.modes[group] = Mode.JOINT_MOVE
-        return f"{group}: joint move of {duration:.2f} s"
+        self.notes[group] = target.note
+        return f"{group}: joint move of {duration:.2f} s" + (f" ({target.note})" if target.note else "")
+
+    def _set_torso_twist(self, twist: TorsoTwist, directives: Mapping[str, Directive], now: float) -> str:
+        """Move ``torso_link4`` at ``twist`` (velocity mode), continuing from the torso's commanded state."""
+        self._check_accepted("torso", "torso twist", directives)
+        if self.modes["torso"] != Mode.VELOCITY:
+            self.torso_ramp.start(self.v_c["torso"], self.a_c["torso"])
+            self.modes["torso"] = Mode.VELOCITY
+        self.torso_twist = np.array([twist.vx, twist.vz, twist.wy, twist.wz])
+        self.torso_twist_at = now
+        return f"torso: twist {self.torso_twist.tolist()}"
+
+    def _step_torso_velocity(self, now: float, period: float) -> None:
+        """One period of the torso's velocity mode (see the module docstring)."""
+        limits, index = self.config.group("torso"), self.robot.v_index["torso"]
+        twist = self.torso_twist if now - self.torso_twist_at <= self.config.safety.stream_timeout else np.zeros(4)
+        jacobian = self.robot.frame_jacobian(self.commanded_configuration(), TORSO_FRAME)[TORSO_TWIST_ROWS, :][:, index]
+        wanted = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + TORSO_DAMPING**2 * np.eye(4), twist)
+        q = self.q_c["torso"]
+        braking = np.sqrt(2.0 * self.accel_limit["torso"] * np.maximum(0.0, np.where(
+            wanted > 0.0, limits.array("position_upper") - q, q - limits.array("position_lower"))))
+        wanted = np.sign(wanted) * np.minimum(np.abs(wanted), np.minimum(braking, self.velocity_limit["torso"]))
+        self.torso_ramp.set_target(wanted)
+        velocity, acceleration = self.torso_ramp.step(period)
+        self.q_c["torso"] = np.clip(q + velocity * period, limits.position_lower, limits.position_upper)
+        self.v_c["torso"], self.a_c["torso"] = velocity, acceleration
+        if not twist.any() and np.all(np.abs(velocity) < AT_REST):
+            self._hold("torso", self.q_c["torso"])
 
     def _set_hand_target(self, target: PoseTarget, directives: Mapping[str, Directive]) -> str:
-        """Approach a hand pose (base_link) along a jerk-limited path, solved by the whole-body IK each tick."""
+        """Approach a hand pose (in its frame: base_link or torso_link4) along a jerk-limited path, solved by the
+        whole-body IK each tick. The smoothing runs in the target's frame; a target in another frame than the one
+        before restarts it from rest at the hand's current pose there."""
         arm = target.arm
         self._check_accepted(arm, f"{arm} pose target", directives)
         if self.modes[arm] == Mode.FREE_DRIVE:
@@ -265,7 +309,9 @@ class WholeBodyController:
                 self._enter_ik(group)
                 self.ik.set_external(group, None)
                 if group in ARMS:  # a hand joining the IK starts smoothing from where it is
-                    self.smoothers[group].reset(self.ik.hand_pose(group))
+                    self._reset_smoother(group, target.frame if group == arm else BASE_FRAME)
+        if self.smoother_frames[arm] != target.frame:
+            self._reset_smoother(arm, target.frame)
         self.hand_targets[arm] = target
         try:
             self.smoothers[arm].set_target(target.pose)
@@ -311,7 +357,7 @@ class WholeBodyController:
             self._enter_ik(group)  # from rest where it stood
             self.ik.set_external(group, None)
             if group in ARMS and self.hand_targets[group] is not None:
-                self.smoothers[group].reset(self.ik.hand_pose(group))
+                self._reset_smoother(group, self.hand_targets[group].frame)
                 self._retarget(group, self.hand_targets[group].pose)
 
     def _replan(self, group: str, target: np.ndarray) -> None:
@@ -355,7 +401,8 @@ class WholeBodyController:
             pose = np.eye(4)
             pose[:3, :3] = smoother.reference @ pin.exp3(stop[3:])
             pose[:3, 3] = stop[:3]
-            self.hand_targets[group] = PoseTarget(group, pose, self.hand_targets[group].position_only)
+            self.hand_targets[group] = PoseTarget(group, pose, self.hand_targets[group].position_only,
+                                                  self.hand_targets[group].frame)
             self._retarget(group, pose)
 
     def _obey(self, group: str, directive: Directive, state: RobotState) -> None:
@@ -365,6 +412,11 @@ class WholeBodyController:
         if action == Action.YIELD:
             if previous != Action.YIELD:
                 self._safe_hold(group)
+            return
+        if action == Action.FOLLOW:  # disabled motors: p_des on the measured pose, nothing to jump at the enable
+            self._safe_hold(group)
+            self.hold_measured(group, state)
+            self.stopped.discard(group)
             return
         if previous == Action.YIELD:  # back from another node's commands: start over from the measured pose
             self.hold_measured(group, state)
@@ -405,10 +457,15 @@ class WholeBodyController:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
         period = min(max(period, 0.0), MAX_PERIOD)
         events: list[Event] = []
+        self._start_grippers(state)
         for group in (*MOTOR_GROUPS, *GRIPPERS):
             directive = directives.get(group, RUN)
             if group in GRIPPERS:
-                if not directive.running and self.actions[group] == Action.RUN:
+                if group not in self.stroke_mm:
+                    continue
+                if directive.action == Action.FOLLOW:  # disabled: the set point follows the measured stroke
+                    self.stroke_mm[group] = self.stroke_target_mm[group] = state.stroke_mm[group]
+                elif not directive.running and self.actions[group] == Action.RUN:
                     self.stroke_target_mm[group] = self.stroke_mm[group]  # keep the stroke it has
                 self.actions[group] = directive.action
             else:
@@ -422,6 +479,8 @@ class WholeBodyController:
                 self.q_c[group] = state.position(group).copy()
                 self.v_c[group][:] = 0.0
                 self.a_c[group][:] = 0.0
+            elif mode == Mode.VELOCITY:
+                self._step_torso_velocity(now, period)
             elif mode == Mode.JOINT_MOVE:
                 sample = self.motions[group].step(period)
                 self.q_c[group], self.v_c[group], self.a_c[group] = sample.position, sample.velocity, \
@@ -467,7 +526,7 @@ class WholeBodyController:
                 if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
                     continue
                 self.smoothers[arm].step(dt)
-                self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only)
+                self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only, target.frame)
             try:
                 solved = self._solve_ik()
             except RuntimeError as exc:  # an infeasible QP: stop where the commanded state is
@@ -508,6 +567,11 @@ class WholeBodyController:
                 if self.modes[group] == Mode.IK:
                     self._hold(group, self.q_c[group])
         return []
+
+    def _reset_smoother(self, arm: str, frame: str) -> None:
+        """``arm``'s smoothing at rest at the hand's current IK pose in ``frame``."""
+        self.smoothers[arm].reset(self.ik.hand_pose(arm, frame))
+        self.smoother_frames[arm] = frame
 
     def _enter_ik(self, group: str) -> None:
         """``group`` joins the IK from its commanded state (the IK's own state starts there)."""
@@ -573,6 +637,13 @@ class WholeBodyController:
         return commands, clamped
 
     # --- reporting --------------------------------------------------------------------------------------
+
+    def commanded_configuration(self) -> np.ndarray:
+        """The model configuration (Pinocchio layout) at the commanded positions of torso and arms."""
+        q = self.robot.neutral()
+        for group in MOTOR_GROUPS:
+            self.robot.set_group(q, group, self.q_c[group])
+        return q
 
     def ik_status(self, now: float) -> IKStatus:
         """The IK's hand errors and limiting causes at ``now`` (s): computed afresh while a hand has a target, else

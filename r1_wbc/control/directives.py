@@ -12,6 +12,8 @@ Actions, per group (torso, arms, grippers, chassis):
 - ``STOP`` (a latched reason: e-stop, driver fault): end the motion, hold where commanded; back to ``RUN``,
   ``p_des`` moves from the held pose to the measured one along a jerk-limited move (the group may have sagged).
 - ``YIELD`` (another node commands the group): send nothing; back from it, hold the measured pose.
+- ``FOLLOW`` (the driver reports the group's motors disabled): ``p_des`` follows the measured pose (``v_des`` = 0),
+  so that nothing jumps when the driver enables them; back to ``RUN``, hold where the group is.
 
 ``damped``: hold with ``kp`` ramped down to ``damped_kp_scale``·kp over ``gain_ramp_time`` (kd and gravity kept:
 the arms have no brakes, torque is never removed). ``brake``: end the current motion along its jerk-limited stop
@@ -30,6 +32,7 @@ class Action(str, Enum):
     PAUSE = "pause"
     STOP = "stop"
     YIELD = "yield"
+    FOLLOW = "follow"
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,10 @@ primitives, ``d(q) + J_d·Δq ≥ margin`` (hard constraints), then integrates `
 The torso joins in through the same least squares. Its motion costs more than the arms' (``w_m``): it carries
 the whole upper body, whose dynamic loads its 100 Nm motors must bear, and it moves a hand a long way per radian.
 So the arms do what they can, and a hand target below or far in front of the shoulders is reached by bending the
-torso. A hand without a target keeps its last pose (so that
-a moving torso does not drag it along); a group driven from elsewhere (free-drive, a joint move) is masked and
-its joints are set from outside each tick.
+torso. A hand target is tracked in base_link, or relative to torso_link4 (the vendor's convention: it stays in the
+torso frame while the torso moves). A hand without a target keeps its last pose in base_link (so that a moving
+torso does not drag it along); a group driven from elsewhere (free-drive, a joint move) is masked and its joints
+are set from outside each tick.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import pinocchio as pin
 import placo
 
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
+from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME,
+                                RobotModel)
 
 MASKED_GROUPS = ("steering", "wheels", "left_gripper", "right_gripper")
 REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as there
@@ -80,11 +82,17 @@ class WholeBodyIK:
         self.solver.enable_joint_limits(True)
         self.solver.enable_velocity_limits(True)
 
+        # Each hand has two tasks, one active at a time: its pose in base_link, and its pose relative to
+        # torso_link4 (a target in the torso frame stays there while the torso moves: the vendor's convention).
         self.hand_tasks = {}
+        self.torso_hand_tasks = {}
         for arm in ARMS:
             task = self.solver.add_frame_task(GRIPPER_FRAMES[arm], np.eye(4))
             task.configure(arm, "soft", ik.position_weight, ik.orientation_weight)
             self.hand_tasks[arm] = task
+            relative = self.solver.add_relative_frame_task(TORSO_FRAME, GRIPPER_FRAMES[arm], np.eye(4))
+            relative.configure(f"{arm}_in_torso", "soft", 0.0, 0.0)
+            self.torso_hand_tasks[arm] = relative
         # Posture preferences: the ready pose (elbows bent, away from the stretched-arm singularity).
         for group in MOTOR_GROUPS:
             task = self.solver.add_joints_task()
@@ -107,6 +115,7 @@ class WholeBodyIK:
             self.collisions.self_collisions_trigger = ik.collision_trigger
 
         self.position_only = {arm: False for arm in ARMS}
+        self.target_frame = {arm: BASE_FRAME for arm in ARMS}
         self.has_target = {arm: False for arm in ARMS}
         self.external: set[str] = set()
         self.last_solve_time = 0.0
@@ -138,23 +147,33 @@ class WholeBodyIK:
         for arm in ARMS:
             self.clear_hand_target(arm)
 
-    def set_hand_target(self, arm: str, pose: np.ndarray, position_only: bool = False) -> None:
-        """Track ``pose`` (4×4, base_link) with ``arm``'s gripper link; orientation ignored if ``position_only``."""
-        task = self.hand_tasks[arm]
-        task.T_world_frame = pose
-        if position_only != self.position_only[arm]:
-            self.position_only[arm] = position_only
+    def set_hand_target(self, arm: str, pose: np.ndarray, position_only: bool = False,
+                        frame: str = BASE_FRAME) -> None:
+        """Track ``pose`` (4×4, in ``frame``: base_link or torso_link4) with ``arm``'s gripper link; orientation
+        ignored if ``position_only``."""
+        if frame == TORSO_FRAME:
+            self.torso_hand_tasks[arm].T_a_b = pose
+        else:
+            self.hand_tasks[arm].T_world_frame = pose
+        if position_only != self.position_only[arm] or frame != self.target_frame[arm]:
+            self.position_only[arm], self.target_frame[arm] = position_only, frame
             self._configure_hand(arm)
         self.has_target[arm] = True
 
     def _configure_hand(self, arm: str) -> None:
+        """Weights on the active task of ``arm`` (the one of its target's frame), none on the other."""
         ik = self.config.ik
-        self.hand_tasks[arm].configure(arm, "soft", ik.position_weight,
-                                       0.0 if self.position_only[arm] else ik.orientation_weight)
+        weights = (ik.position_weight, 0.0 if self.position_only[arm] else ik.orientation_weight)
+        in_torso = self.target_frame[arm] == TORSO_FRAME
+        self.hand_tasks[arm].configure(arm, "soft", *((0.0, 0.0) if in_torso else weights))
+        self.torso_hand_tasks[arm].configure(f"{arm}_in_torso", "soft", *(weights if in_torso else (0.0, 0.0)))
 
     def clear_hand_target(self, arm: str) -> None:
         """Keep ``arm``'s hand where the IK has it now (in base_link)."""
         self.hand_tasks[arm].T_world_frame = self.hand_pose(arm)
+        if self.target_frame[arm] != BASE_FRAME:
+            self.target_frame[arm] = BASE_FRAME
+            self._configure_hand(arm)
         self.has_target[arm] = False
 
     def set_external(self, group: str, positions: np.ndarray | None) -> None:
@@ -176,6 +195,7 @@ class WholeBodyIK:
             self.external.add(group)
             if group in ARMS:
                 self.hand_tasks[group].configure(group, "soft", 0.0, 0.0)
+                self.torso_hand_tasks[group].configure(f"{group}_in_torso", "soft", 0.0, 0.0)
         self._set_group(group, positions)
 
     # --- solving ----------------------------------------------------------------------------------------
@@ -217,14 +237,23 @@ class WholeBodyIK:
                 for joint, limit in zip(GROUP_JOINTS[group], self.config.group(group).velocity):
                     self.robot.set_velocity_limit(joint, scale * limit)
 
-    def hand_pose(self, arm: str) -> np.ndarray:
-        """The IK's current pose of ``arm``'s gripper link (4×4, base_link)."""
-        return self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])
+    def hand_pose(self, arm: str, frame: str = BASE_FRAME) -> np.ndarray:
+        """The IK's current pose of ``arm``'s gripper link (4×4) in ``frame`` (base_link or torso_link4)."""
+        pose = self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])
+        if frame == TORSO_FRAME:
+            return np.linalg.inv(self.robot.get_T_world_frame(TORSO_FRAME)) @ pose
+        return pose
+
+    def frame_pose(self, frame: str) -> np.ndarray:
+        """The IK's current pose of ``frame`` (4×4, base_link)."""
+        return self.robot.get_T_world_frame(frame)
 
     def hand_error(self, arm: str) -> tuple[float, float]:
-        """Position (m) and orientation (rad; 0 for position-only) error of ``arm``'s hand against its task."""
-        pose = self.hand_pose(arm)
-        target = self.hand_tasks[arm].T_world_frame
+        """Position (m) and orientation (rad; 0 for position-only) error of ``arm``'s hand against its task, in the
+        target's frame."""
+        frame = self.target_frame[arm]
+        pose = self.hand_pose(arm, frame)
+        target = self.torso_hand_tasks[arm].T_a_b if frame == TORSO_FRAME else self.hand_tasks[arm].T_world_frame
         position_error = float(np.linalg.norm(target[:3, 3] - pose[:3, 3]))
         orientation_error = 0.0 if self.position_only[arm] else float(
             np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3])))

@@ -216,6 +216,13 @@ class VelocityRamp:
         self._planned = True  # at rest at the target: nothing to plan
         self.time = self.duration = 0.0
 
+    def start(self, velocity: np.ndarray, acceleration: np.ndarray) -> None:
+        """Continue from ``velocity`` and ``acceleration`` (per DoF), with that velocity as the target."""
+        self.velocity = np.asarray(velocity, dtype=float).copy()
+        self.acceleration = np.asarray(acceleration, dtype=float).copy()
+        self.target = self.velocity.copy()
+        self._planned = False
+
     def set_target(self, velocity: np.ndarray) -> None:
         velocity = np.asarray(velocity, dtype=float)
         if not np.array_equal(velocity, self.target):

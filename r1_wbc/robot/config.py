@@ -156,6 +156,12 @@ USER_TOPICS: dict[str, str] = {
     "brake_mode": "/motion_target/brake_mode",
     "odom": "/odom",
     "estop": "/r1_wbc/emergency_stop",
+    # The vendor's ROS 2 stacks (R1 Pro / R1 Lite clients, INTERFACE.md section 4a).
+    "target_position_gripper_left": "/motion_target/target_position_gripper_left",
+    "target_position_gripper_right": "/motion_target/target_position_gripper_right",
+    "target_speed_torso": "/motion_target/target_speed_torso",
+    "chassis_speed": "/motion_control/chassis_speed",
+    "pose_floating_base": "/motion_control/pose_floating_base",
 }
 
 
@@ -168,7 +174,9 @@ class SafetyConfig(StrictModel):
     gravity kept); ``gain_ramp_time``: time for kp to go between full and damped; ``stream_timeout``: a stream of
     targets (two or more within this interval) that stops for this long brakes to a stop;
     ``foreign_command_quiet``: after another node publishing on one of our motor topics has gone from the ROS graph,
-    how long before we command that group again (from its measured pose).
+    how long before we command that group again (from its measured pose); ``fault_release``: a driver fault that the
+    driver no longer reports is released by ``/r1_wbc/reset`` only (``reset``) or also once the driver has reported
+    no error for ``fault_quiet_time`` (``quiet``).
     """
 
     feedback_timeout: bounded(gt=0.0, le=1.0) = 0.05
@@ -178,6 +186,8 @@ class SafetyConfig(StrictModel):
     gain_ramp_time: bounded(gt=0.0, le=5.0) = 0.5
     stream_timeout: bounded(gt=0.0, le=10.0) = 0.5
     foreign_command_quiet: bounded(gt=0.0, le=10.0) = 1.0
+    fault_release: Literal["reset", "quiet"] = "reset"
+    fault_quiet_time: bounded(gt=0.0, le=60.0) = 2.0
 
     @model_validator(mode="after")
     def _lost_after_stale(self) -> "SafetyConfig":
@@ -226,10 +236,13 @@ class CartesianConfig(StrictModel):
 
 class TopicsConfig(StrictModel):
     """Topic names, driver side (:data:`DRIVER_TOPICS`) and user side (:data:`USER_TOPICS`); override any by key
-    in ``names``. ``prefix`` (e.g. ``/teleoperation``) is prepended to every name."""
+    in ``names``. ``prefix`` (e.g. ``/teleoperation``) is prepended to every name. ``chassis_target_type``: the
+    type of ``target_speed_chassis`` (TwistStamped on the vendor's ROS 2 stacks, Twist on ROS 1-era bridges);
+    ``cmd_vel`` is always Twist."""
 
     prefix: Annotated[str, Field(pattern=r"^(|/[A-Za-z][A-Za-z0-9_/]*[A-Za-z0-9_])$")] = ""
     names: dict[str, Annotated[str, Field(pattern=r"^/[A-Za-z][A-Za-z0-9_/]*$")]] = Field(default_factory=dict)
+    chassis_target_type: Literal["TwistStamped", "Twist"] = "TwistStamped"
 
     @model_validator(mode="after")
     def _known_keys(self) -> TopicsConfig:
@@ -242,6 +255,26 @@ class TopicsConfig(StrictModel):
         """The full topic name for ``key`` (of :data:`DRIVER_TOPICS` or :data:`USER_TOPICS`), prefix included."""
         default = DRIVER_TOPICS[key] if key in DRIVER_TOPICS else USER_TOPICS[key]
         return self.prefix + self.names.get(key, default)
+
+
+class QoSConfig(StrictModel):
+    """Reliability of the controller's subscriptions (user targets and driver feedback) and of its motor command
+    publishers. A best-effort subscription connects to best-effort, reliable and transient-local publishers alike
+    (a reliable one never connects to a best-effort publisher); a reliable publisher connects to every subscriber.
+    Durability is volatile (a transient-local publisher connects to a volatile subscription), depth ``depth``."""
+
+    subscriptions: Literal["best_effort", "reliable"] = "best_effort"
+    commands: Literal["reliable", "best_effort"] = "reliable"
+    depth: Annotated[int, Field(ge=1, le=1000)] = 10
+
+
+class ClocksConfig(StrictModel):
+    """Whose clocks agree with ours. Staleness is always judged on arrival, on our own monotonic clock; header stamps
+    order messages, and count for the latency of feedback (``driver_synchronised``) or the age of user targets
+    (``clients_synchronised``) only where the clocks are synchronised with this computer's."""
+
+    driver_synchronised: bool = True
+    clients_synchronised: bool = False
 
 
 class PublishConfig(StrictModel):
@@ -274,6 +307,8 @@ class R1Config(StrictModel):
     gripper: GripperConfig = Field(default_factory=GripperConfig)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     publish: PublishConfig = Field(default_factory=PublishConfig)
+    qos: QoSConfig = Field(default_factory=QoSConfig)
+    clocks: ClocksConfig = Field(default_factory=ClocksConfig)
     payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
         default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})
     ready_pose: dict[Literal["torso", "left_arm", "right_arm"], list[FiniteFloat]]

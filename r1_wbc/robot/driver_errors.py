@@ -13,3 +13,15 @@ DRIVER_ERRORS: Mapping[int, str] = MappingProxyType({
     17: "serial disconnected", 18: "device file present but silent", 19: "serial read/write failure",
     20: "feedback reception overflow",
 })
+
+DISABLED_CODES: frozenset[int] = frozenset({0, 1})  # "disabled": a motor not (yet) enabled, not a fault
+
+
+def disabled(errors: Mapping[str, int]) -> dict[str, int]:
+    """The entries of a driver status that mean "disabled" (joint name → code)."""
+    return {joint: code for joint, code in errors.items() if code in DISABLED_CODES}
+
+
+def faults(errors: Mapping[str, int]) -> dict[str, int]:
+    """The entries of a driver status that are faults (every code but "disabled")."""
+    return {joint: code for joint, code in errors.items() if code not in DISABLED_CODES}

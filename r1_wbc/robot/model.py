@@ -150,3 +150,9 @@ class RobotModel:
         pin.framesForwardKinematics(self.model, self.data, q)
         world_reference = self.data.oMf[self.model.getFrameId(reference)]
         return {name: world_reference.actInv(self.data.oMf[self.model.getFrameId(name)]) for name in frames}
+
+    def frame_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """The 6 × nv Jacobian of ``frame`` at ``q``: its linear (m/s) and angular (rad/s) velocity in base_link's
+        axes, at the frame's origin, per joint velocity (the base is the model's fixed root)."""
+        return pin.computeFrameJacobian(self.model, self.data, q, self.model.getFrameId(frame),
+                                        pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Twist, TwistStamped
 from hdas_msg.msg import FeedbackStatus, FeedbackStatusDetail, MotorControl
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -294,6 +295,22 @@ def decode_chassis_command(msg: MotorControl, topic: str = "chassis command") ->
     layout = "[fl, fr, rear]"
     return ChassisCommand(_field(msg.p_des, f"{topic}: p_des", CHASSIS_MODULES, layout),
                           _field(msg.v_des, f"{topic}: v_des", CHASSIS_MODULES, layout))
+
+
+def chassis_twist_type(name: str) -> type:
+    """The message class of ``target_speed_chassis`` for ``topics.chassis_target_type`` (``TwistStamped``/``Twist``)."""
+    return TwistStamped if name == "TwistStamped" else Twist
+
+
+def encode_chassis_twist(twist: Sequence[float], stamp: float, type_name: str) -> Twist | TwistStamped:
+    """A base twist ``(vx, vy, ω)`` (m/s, m/s, rad/s, base_link) as ``target_speed_chassis`` carries it."""
+    msg = Twist()
+    msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in twist)
+    if type_name != "TwistStamped":
+        return msg
+    stamped = TwistStamped(twist=msg)
+    stamped.header.stamp, stamped.header.frame_id = seconds_to_stamp(stamp), "base_link"
+    return stamped
 
 
 def encode_stroke(stroke_mm: float) -> Float32:

@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import gc
 import math
+import os
+import socket
 import sys
 import time
 from collections import deque
@@ -42,44 +44,33 @@ from concurrent.futures import TimeoutError as FutureTimeout
 import numpy as np
 import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from hdas_msg.msg import ControllerSignalStamped, FeedbackStatus, MotorControl
 from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus
 from rcl_interfaces.msg import SetParametersResult
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
 
-from r1_wbc.control.commands import (
-    BaseAccelerationLimits,
-    BaseBrake,
-    BaseTwist,
-    Command,
-    CommandError,
-    EmergencyStop,
-    FreeDrive,
-    PayloadChange,
-    RemoteMode,
-    SafetyReset,
-    StrokeTarget,
-    check_age,
-    joint_target,
-    pose_request,
-)
+from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
+                                     FreeDrive, PayloadChange, RemoteMode, SafetyReset, StrokeTarget, TorsoTwist,
+                                     check_age, joint_target, pose_request)
 from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
 from r1_wbc.control.state import RobotState
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
-from r1_wbc.ros.status import controller_status, diagnostics
+from r1_wbc.ros.status import NodeReport, controller_status, diagnostics
 from r1_wbc.safety.supervisor import CHASSIS
 from r1_wbc.safety.tick import Outcome, SupervisedTick
 
@@ -97,6 +88,7 @@ SERVICE_TIMEOUT = 2.0     # s a service waits for the tick that applies its requ
 RECENT = 5                # rejected commands, guard reports and chassis warnings kept for the status
 WAIT_LOG_PERIOD = 2.0     # s between "waiting for feedback" lines
 FOREIGN_CHECKS = 2        # consecutive graph checks that confirm another publisher of a motor topic
+DRIVER_OFFSET_WINDOW = 200  # feedback messages over which the driver's clock offset is estimated
 GC_THRESHOLD = 20_000     # allocations between collections of the youngest generation (Python's default: 700)
 SWITCH_INTERVAL = 5e-4    # s (Python's default: 5e-3)
 
@@ -141,6 +133,8 @@ class ControllerNode(Node):
         self._commanding: set[str] = set(MOTOR_TOPICS)  # written by the loop: groups it has commands for
         self._seen_foreign: dict[str, int] = {group: 0 for group in MOTOR_TOPICS}  # consecutive checks
         self._graph_checked = False
+        self._acknowledge = False  # set by a reset: the graph timer takes over from the publishers there then
+        self._acknowledged: dict[str, set[tuple[str, str]]] = {group: set() for group in MOTOR_TOPICS}
         self._clock_offset = time.time() - time.monotonic()  # s, wall clock minus monotonic clock
         # The loop's own bookkeeping.
         self._rejected: deque[str] = deque(maxlen=RECENT)
@@ -148,46 +142,67 @@ class ControllerNode(Node):
         self._guard_reports: deque[str] = deque(maxlen=RECENT)
         self._chassis_warnings: deque[str] = deque(maxlen=RECENT)
         self._last_wait_log = 0.0
+        self._missing: list[str] = []
+        self._last_stamps: dict[str, float] = {}  # (executor thread) the latest stamp of each user target topic
+        self._client_offset = 0.0                 # s, arrival (wall) minus stamp of the latest stamped target
+        self._driver_offsets: deque[float] = deque(maxlen=DRIVER_OFFSET_WINDOW)  # (loop thread) arrival − stamp
+        self.controller_id = f"{socket.gethostname()}:{os.getpid()}"
         publish = config.publish
         period = 1.0 / config.control_rate_hz
         self._every = {"gripper": Every(publish.gripper_rate_hz), "hands": Every(publish.hand_pose_rate_hz, period),
                        "odometry": Every(publish.odometry_rate_hz, 2 * period),
                        "status": Every(publish.status_rate_hz, 3 * period)}
 
+        qos = config.qos
+        listen = QoSProfile(depth=qos.depth, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE,
+                            reliability=ReliabilityPolicy.BEST_EFFORT if qos.subscriptions == "best_effort"
+                            else ReliabilityPolicy.RELIABLE)
+        self._command_qos = QoSProfile(depth=qos.depth, history=HistoryPolicy.KEEP_LAST,
+                                       reliability=ReliabilityPolicy.RELIABLE if qos.commands == "reliable"
+                                       else ReliabilityPolicy.BEST_EFFORT)
         for key in (*JOINT_FEEDBACK, *GRIPPER_FEEDBACK):
-            self.create_subscription(JointState, topics.name(key), self._store(key), 10, raw=True)
+            self.create_subscription(JointState, topics.name(key), self._store(key), listen, raw=True)
         for key in STATUS_GROUPS:
             self.create_subscription(FeedbackStatus, topics.name(f"feedback_status_{key}"),
-                                     self._store(f"feedback_status_{key}"), 10, raw=True)
-        self.create_subscription(JointState, topics.name("feedback_chassis"), self._store_chassis, 10, raw=True)
+                                     self._store(f"feedback_status_{key}"), listen, raw=True)
+        self.create_subscription(JointState, topics.name("feedback_chassis"), self._store_chassis, listen, raw=True)
 
-        self.stroke_pubs = {g: self.create_publisher(Float32, topics.name(k), 10) for g, k in GRIPPER_COMMANDS.items()}
+        self.stroke_pubs = {g: self.create_publisher(Float32, topics.name(k), self._command_qos)
+                            for g, k in GRIPPER_COMMANDS.items()}
         self.pose_pubs = {arm: self.create_publisher(PoseStamped, topics.name(f"pose_ee_arm_{side}"), 10)
                           for side, arm in SIDES.items()}
+        self.floating_base_pub = self.create_publisher(PoseStamped, topics.name("pose_floating_base"), 10)
         self.odom_pub = self.create_publisher(Odometry, topics.name("odom"), 10)
+        self.chassis_speed_pub = self.create_publisher(TwistStamped, topics.name("chassis_speed"), 10)
         self.status_pub = self.create_publisher(ControllerStatus, topics.name("status"), 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.name("diagnostics"), 10)
 
         for side, arm in SIDES.items():
+            gripper = f"{side}_gripper"
             self.create_subscription(PoseStamped, topics.name(f"target_pose_arm_{side}"),
-                                     lambda msg, a=arm: self._on_pose_target(a, msg), 10)
+                                     lambda msg, a=arm: self._on_pose_target(a, msg), listen)
             self.create_subscription(JointState, topics.name(f"target_joint_state_arm_{side}"),
-                                     lambda msg, a=arm: self._on_joint_target(a, msg), 10)
+                                     lambda msg, a=arm: self._on_joint_target(a, msg), listen)
             self.create_subscription(Float32, topics.name(f"target_gripper_{side}"),
-                                     lambda msg, g=f"{side}_gripper": self._on_stroke_target(g, msg), 10)
+                                     lambda msg, g=gripper: self._on_stroke_target(g, msg), listen)
+            self.create_subscription(JointState, topics.name(f"target_position_gripper_{side}"),
+                                     lambda msg, g=gripper: self._on_gripper_joint_state(g, msg), listen)
             self.create_service(SetBool, f"/r1_wbc/free_drive_{side}",
                                 lambda request, response, a=arm: self._srv_free_drive(a, request, response))
             payload = config.payloads[arm]
             self.declare_parameter(f"payload_{side}_mass", float(payload.mass))
             self.declare_parameter(f"payload_{side}_com", [float(c) for c in payload.com])
         self.create_subscription(JointState, topics.name("target_joint_state_torso"),
-                                 lambda msg: self._on_joint_target("torso", msg), 10)
-        for key in ("target_speed_chassis", "cmd_vel"):
-            self.create_subscription(Twist, topics.name(key), lambda msg, k=key: self._on_twist(k, msg), 10)
-        self.create_subscription(Twist, topics.name("chassis_acc_limit"), self._on_acceleration_limit, 10)
-        self.create_subscription(Bool, topics.name("brake_mode"), lambda msg: self._queue(BaseBrake(msg.data)), 10)
-        self.create_subscription(ControllerSignalStamped, topics.name("controller"), self._on_controller, 10)
-        self.create_subscription(Bool, topics.name("estop"), self._on_estop, 10)
+                                 lambda msg: self._on_joint_target("torso", msg), listen)
+        self.create_subscription(TwistStamped, topics.name("target_speed_torso"), self._on_torso_twist, listen)
+        chassis_type = TwistStamped if topics.chassis_target_type == "TwistStamped" else Twist
+        self.create_subscription(chassis_type, topics.name("target_speed_chassis"),
+                                 lambda msg: self._on_twist("target_speed_chassis", msg), listen)
+        self.create_subscription(Twist, topics.name("cmd_vel"), lambda msg: self._on_twist("cmd_vel", msg), listen)
+        self.create_subscription(Twist, topics.name("chassis_acc_limit"), self._on_acceleration_limit, listen)
+        self.create_subscription(Bool, topics.name("brake_mode"), lambda msg: self._queue(BaseBrake(msg.data)), listen)
+        self.create_subscription(ControllerSignalStamped, topics.name("controller"), self._on_controller, listen)
+        self.create_subscription(Bool, topics.name("estop"), self._on_estop, listen)
         self.create_service(Trigger, "/r1_wbc/estop", self._srv_estop)
         self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
         self.add_on_set_parameters_callback(self._on_parameters)
@@ -235,10 +250,24 @@ class ControllerNode(Node):
         """A command refused before it reached the queue (malformed, stale): logged, and in the status."""
         self._queue(_Rejected(reason))
 
+    def _check_stamp(self, key: str, stamp: Time, what: str) -> None:
+        """A user target's stamp (zero: none). It orders the targets of one topic (an older one than the last is
+        refused); only with ``clocks.clients_synchronised`` does its age count (``cartesian.max_target_age``)."""
+        seconds = codec.stamp_to_seconds(stamp)
+        if seconds == 0.0:
+            return
+        self._client_offset = time.time() - seconds
+        if self.config.clocks.clients_synchronised:
+            check_age(seconds, self._ros_now(), self.config.cartesian.max_target_age, what)
+        last = self._last_stamps.get(key)
+        if last is not None and seconds < last:
+            raise CommandError(f"{what}: stamped {last - seconds:.3f} s before the previous one on this topic "
+                               "(out of order)")
+        self._last_stamps[key] = seconds
+
     def _on_pose_target(self, arm: str, msg: PoseStamped) -> None:
         try:
-            check_age(codec.stamp_to_seconds(msg.header.stamp), self._ros_now(),
-                      self.config.cartesian.max_target_age, f"{arm} pose target")
+            self._check_stamp(f"pose {arm}", msg.header.stamp, f"{arm} pose target")
             p, o = msg.pose.position, msg.pose.orientation
             self._queue(pose_request(self.robot, arm, msg.header.frame_id, np.array([p.x, p.y, p.z]),
                                      np.array([o.x, o.y, o.z, o.w])))
@@ -247,9 +276,18 @@ class ControllerNode(Node):
 
     def _on_joint_target(self, group: str, msg: JointState) -> None:
         try:
-            check_age(codec.stamp_to_seconds(msg.header.stamp), self._ros_now(),
-                      self.config.cartesian.max_target_age, f"{group} joint target")
+            self._check_stamp(f"joints {group}", msg.header.stamp, f"{group} joint target")
             self._queue(joint_target(self.config, group, list(msg.name), list(msg.position), list(msg.velocity)))
+        except CommandError as exc:
+            self._reject(str(exc))
+
+    def _on_torso_twist(self, msg: TwistStamped) -> None:
+        """``target_speed_torso``: the torso moves its top in x, z, pitch and yaw (linear.y and angular.x, which it
+        cannot, are ignored)."""
+        try:
+            self._check_stamp("torso twist", msg.header.stamp, "torso twist")
+            twist = msg.twist
+            self._queue(TorsoTwist(twist.linear.x, twist.linear.z, twist.angular.y, twist.angular.z))
         except CommandError as exc:
             self._reject(str(exc))
 
@@ -259,7 +297,25 @@ class ControllerNode(Node):
         except codec.CodecError as exc:
             self._reject(str(exc))
 
-    def _on_twist(self, key: str, msg: Twist) -> None:
+    def _on_gripper_joint_state(self, gripper: str, msg: JointState) -> None:
+        """The vendor's ROS 2 gripper target: ``position[0]`` = stroke (mm, 0 closed … 100 open)."""
+        what = f"{gripper} stroke target"
+        try:
+            self._check_stamp(f"gripper {gripper}", msg.header.stamp, what)
+            if len(msg.position) < 1:
+                raise CommandError(f"{what}: position is empty, expected [stroke_mm]")
+            self._queue(StrokeTarget(gripper, codec.decode_stroke(Float32(data=float(msg.position[0])), what)))
+        except (CommandError, codec.CodecError) as exc:
+            self._reject(str(exc))
+
+    def _on_twist(self, key: str, msg: Twist | TwistStamped) -> None:
+        if isinstance(msg, TwistStamped):
+            try:
+                self._check_stamp(key, msg.header.stamp, f"{self.topics.name(key)} twist")
+            except CommandError as exc:
+                self._reject(str(exc))
+                return
+            msg = msg.twist
         self._queue(BaseTwist(msg.linear.x, msg.linear.y, msg.angular.z, self.topics.name(key)))
 
     def _on_acceleration_limit(self, msg: Twist) -> None:
@@ -295,6 +351,7 @@ class ControllerNode(Node):
         return response
 
     def _srv_reset(self, _request: Trigger.Request, response: Trigger.Response):
+        self._acknowledge = True
         outcome = self._call(SafetyReset())
         response.success, response.message = outcome.accepted, outcome.message
         return response
@@ -326,17 +383,22 @@ class ControllerNode(Node):
         twice for a moment); a publisher is not created while any other one is listed."""
         me = (self.get_name(), self.get_namespace())
         foreign = {}
+        acknowledge, self._acknowledge = self._acknowledge, False
         for group, key in MOTOR_TOPICS.items():
             topic = self.topics.name(key)
             publishers = [(info.node_name, info.node_namespace) for info in self.get_publishers_info_by_topic(topic)]
             if group in self.motor_pubs and me in publishers:
                 publishers.remove(me)
+            if acknowledge:  # /r1_wbc/reset: take over from the publishers there now
+                self._acknowledged[group] = set(publishers)
+            self._acknowledged[group] &= set(publishers)  # one that left and comes back counts again
+            publishers = [p for p in publishers if p not in self._acknowledged[group]]
             self._seen_foreign[group] = self._seen_foreign[group] + 1 if publishers else 0
             confirmed = self._seen_foreign[group] >= FOREIGN_CHECKS
             foreign[group] = tuple(sorted(f"{ns.rstrip('/')}/{name}" for name, ns in publishers)) if confirmed else ()
             wanted = group in self._commanding
             if wanted and not publishers and group not in self.motor_pubs:
-                self.motor_pubs[group] = self.create_publisher(MotorControl, topic, 10)
+                self.motor_pubs[group] = self.create_publisher(MotorControl, topic, self._command_qos)
             elif not wanted and group in self.motor_pubs:
                 self.destroy_publisher(self.motor_pubs.pop(group))
         self._foreign = foreign
@@ -361,6 +423,15 @@ class ControllerNode(Node):
     def _on_tick_error(self, exc: BaseException) -> None:
         self.get_logger().error(f"control tick failed: {type(exc).__name__}: {exc}", throttle_duration_sec=1.0)
 
+    def _latency(self, wall: float, stamp: float) -> float:
+        """How late a feedback message arrived (s): arrival (wall clock) minus the driver's stamp where the driver's
+        clock is ours (``clocks.driver_synchronised``), else 0 (then only arrival times count). Either way the
+        difference feeds the estimate of the driver's clock offset for the status."""
+        if stamp <= 0.0:
+            return 0.0
+        self._driver_offsets.append(wall - stamp)
+        return wall - stamp if self.config.clocks.driver_synchronised else 0.0
+
     def _take_feedback(self) -> None:
         """Decode what arrived since the last tick into the state (stale copies are skipped by stamp)."""
         state, topics = self.state, self.topics
@@ -375,11 +446,11 @@ class ControllerNode(Node):
                     fields = codec.parse_joint_state(data)
                     feedback = (codec.decode_torso_feedback(fields, topics.name(key)) if group == "torso"
                                 else codec.decode_arm_feedback(fields, topics.name(key))[0])
-                    state.update_joints(group, feedback, received, _latency(wall, feedback.stamp))
+                    state.update_joints(group, feedback, received, self._latency(wall, feedback.stamp))
                 elif key in GRIPPER_FEEDBACK:
                     fields = codec.parse_joint_state(data)
                     stroke = codec.decode_gripper_feedback(fields, topics.name(key))
-                    state.update_stroke(GRIPPER_FEEDBACK[key], stroke, received, _latency(wall, fields.stamp))
+                    state.update_stroke(GRIPPER_FEEDBACK[key], stroke, received, self._latency(wall, fields.stamp))
                 else:
                     group = STATUS_GROUPS[key.removeprefix("feedback_status_")]
                     state.update_driver_status(group, codec.decode_status(deserialize_message(data, FeedbackStatus),
@@ -392,7 +463,7 @@ class ControllerNode(Node):
             data, received, wall = entry
             try:
                 feedback = codec.decode_chassis_feedback(codec.parse_joint_state(data), topics.name("feedback_chassis"))
-                if state.update_chassis(feedback, received, _latency(wall, feedback.stamp)):
+                if state.update_chassis(feedback, received, self._latency(wall, feedback.stamp)):
                     self.core.chassis.update_odometry(feedback)
             except codec.CodecError as exc:
                 self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
@@ -421,18 +492,24 @@ class ControllerNode(Node):
         self._take_feedback()
         commands, replies = self._take_commands()
         core = self.core
+        missing = self.state.missing()
         if not core.started:
-            missing = self.state.missing()
-            if missing or not self._graph_checked:
-                self._answer(commands, replies, core.refuse_before_start(commands))
+            if not core.ready(self.state) or not self._graph_checked:
+                self._answer(commands, replies, core.before_start(commands, self.state, now))
                 if now - self._last_wait_log > WAIT_LOG_PERIOD:
                     self._last_wait_log = now
                     self.get_logger().info(f"waiting for feedback from: {', '.join(missing)}")
                 self._publish_status(now, stamp)
                 return
             core.start(self.state, now)
-            self.get_logger().info(f"feedback from every group: holding the measured pose (loop thread: "
-                                   f"{self.loop.scheduling})")
+            self.get_logger().info("feedback from torso and arms: holding the measured pose" +
+                                   (f"; still no feedback from {', '.join(missing)}" if missing else "") +
+                                   f" (loop thread: {self.loop.scheduling})")
+        elif missing != self._missing:
+            arrived = [group for group in self._missing if group not in missing]
+            if arrived:
+                self.get_logger().info(f"feedback from {', '.join(arrived)}: commanding it")
+        self._missing = missing
         output = core.step(self.state, now, period, commands, self._foreign)
         commanding = {group for group, command in output.commands.items() if command is not None}
         if output.chassis is not None or output.directives.get(CHASSIS, RUN).action != Action.YIELD:
@@ -485,9 +562,10 @@ class ControllerNode(Node):
         """Build the status (the loop's own state, read here) at the status rate; the executor thread publishes
         it, and the diagnostics made from it, so that their serialization costs the loop nothing."""
         if self._every["status"].due(now):
-            self._status = controller_status(self.core, self.state, now, stamp, self.loop.timing.report(),
-                                             list(self._rejected), self._rejected_count,
-                                             list(self._chassis_warnings), list(self._guard_reports))
+            report = NodeReport(self.controller_id, list(self._rejected), self._rejected_count,
+                                list(self._chassis_warnings), list(self._guard_reports),
+                                min(self._driver_offsets, default=0.0), self._client_offset)
+            self._status = controller_status(self.core, self.state, now, stamp, self.loop.timing.report(), report)
 
     def _send_status(self) -> None:
         status = self._status
@@ -500,9 +578,14 @@ class ControllerNode(Node):
             self.diagnostics_pub.publish(diagnostics(self._status))
 
     def _publish_hand_poses(self, stamp: float) -> None:
-        poses = self.robot.frame_poses(self.state.q, [GRIPPER_FRAMES[arm] for arm in ARMS], TORSO_FRAME)
-        for side, arm in SIDES.items():
-            self.pose_pubs[arm].publish(_pose_stamped(poses[GRIPPER_FRAMES[arm]].homogeneous, TORSO_FRAME, stamp))
+        """The measured gripper links in torso_link4 and, as the vendor's ``pose_floating_base``, torso_link4 (the
+        arms' floating base) in base_link."""
+        poses = self.robot.frame_poses(self.state.q, [TORSO_FRAME, *GRIPPER_FRAMES.values()], BASE_FRAME)
+        torso = poses[TORSO_FRAME]
+        for arm in ARMS:
+            self.pose_pubs[arm].publish(_pose_stamped((torso.actInv(poses[GRIPPER_FRAMES[arm]])).homogeneous,
+                                                      TORSO_FRAME, stamp))
+        self.floating_base_pub.publish(_pose_stamped(torso.homogeneous, BASE_FRAME, stamp))
 
     def _publish_odometry(self) -> None:
         odometry = self.core.chassis.odometry
@@ -518,6 +601,10 @@ class ControllerNode(Node):
         msg.twist.twist.linear.x, msg.twist.twist.linear.y = odometry.twist.vx, odometry.twist.vy
         msg.twist.twist.angular.z = odometry.twist.omega
         self.odom_pub.publish(msg)
+        speed = TwistStamped()  # the vendor's measured base speed
+        speed.header.stamp, speed.header.frame_id = msg.header.stamp, "base_link"
+        speed.twist = msg.twist.twist
+        self.chassis_speed_pub.publish(speed)
 
 
 class _Rejected:
@@ -527,9 +614,6 @@ class _Rejected:
         self.reason = reason
 
 
-def _latency(wall: float, stamp: float) -> float:
-    """Arrival (wall clock, s) minus the driver's stamp (s); 0 for a message without a stamp."""
-    return wall - stamp if stamp > 0.0 else 0.0
 
 
 def _pose_stamped(pose: np.ndarray, frame: str, stamp: float) -> PoseStamped:

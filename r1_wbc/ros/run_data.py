@@ -1,9 +1,9 @@
 """The series of a run (:class:`r1_wbc.tasks.report.RunSeries`) decoded from its MCAP recording.
 
-Hand errors are computed here as the controller sees them: a pose target in any frame is fixed in ``base_link`` at
-the configuration measured when it arrived (:func:`r1_wbc.control.commands.pose_target`), and the error is
-the distance of the gripper link (forward kinematics of the fed-back joints) to it while the controller reports
-the target active.
+Hand errors are computed here as the controller sees them: a pose target is tracked in ``base_link`` or
+``torso_link4``, a target in another frame fixed in ``base_link`` at the configuration measured when it arrived
+(:func:`r1_wbc.control.commands.pose_target`), and the error is the distance of the gripper link (forward
+kinematics of the fed-back joints) to it while the controller reports the target active.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from hdas_msg.msg import MotorControl
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
@@ -19,9 +19,10 @@ from r1_wbc_msgs.msg import ControllerStatus
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from r1_wbc.control.commands import CommandError, pose_target
+from r1_wbc.control.commands import CommandError, in_base, pose_target
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
+from r1_wbc.ros import codec
 from r1_wbc.tasks.report import LOOP_FIELDS, RunSeries, Series
 
 DECIMATION = 4  # keep every 4th sample of the 200 Hz streams (50 Hz is plenty for a figure)
@@ -35,7 +36,9 @@ def read_run(path: Path, robot: RobotModel, config: R1Config, t0_ns: int) -> Run
     commands = {name("control_torso"): "torso", name("control_arm_left"): "left_arm",
                 name("control_arm_right"): "right_arm"}
     targets = {name("target_pose_arm_left"): "left_arm", name("target_pose_arm_right"): "right_arm"}
-    twist_topics = {name("target_speed_chassis"), name("cmd_vel")}
+    twist_types = {name("target_speed_chassis"): codec.chassis_twist_type(config.topics.chassis_target_type),
+                   name("cmd_vel"): Twist}
+    twist_topics = set(twist_types)
     odom, status = name("odom"), name("status")
     limits = {group: np.asarray(config.group(group).torque) for group in MOTOR_GROUPS}
     t0 = t0_ns * 1e-9
@@ -68,7 +71,7 @@ def read_run(path: Path, robot: RobotModel, config: R1Config, t0_ns: int) -> Run
                         error = np.nan  # no active target: a gap in the plot
                         if active[arm] and target[arm] is not None:
                             error = np.linalg.norm(robot.frame_pose(q, GRIPPER_FRAMES[arm]).translation
-                                                   - target[arm][:3, 3])
+                                                   - in_base(robot, q, target[arm])[:3, 3])
                         hand_error[arm].append((t, [error]))
             elif topic in commands:
                 if keep(topic):
@@ -83,11 +86,12 @@ def read_run(path: Path, robot: RobotModel, config: R1Config, t0_ns: int) -> Run
                     try:
                         target[targets[topic]] = pose_target(robot, robot.configuration(positions), targets[topic],
                                                              msg.header.frame_id, np.array([p.x, p.y, p.z]),
-                                                             np.array([o.x, o.y, o.z, o.w])).pose
+                                                             np.array([o.x, o.y, o.z, o.w]))
                     except CommandError:
                         pass  # the controller rejected it too: the previous target stays
             elif topic in twist_topics:
-                msg = deserialize_message(message.data, Twist)
+                msg = deserialize_message(message.data, twist_types[topic])
+                msg = msg.twist if isinstance(msg, TwistStamped) else msg
                 twist_command.append((t, [msg.linear.x, msg.linear.y, msg.angular.z]))
             elif topic == odom:
                 if keep(topic):

@@ -6,6 +6,7 @@ generic tools such as rqt_robot_monitor), written from the same status message.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -13,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, Twist
 from r1_wbc_msgs.msg import ChassisStatus, ControllerStatus, GroupStatus, LoopStatus
 
+from r1_wbc.control.commands import in_base
 from r1_wbc.control.controller import GRIPPERS
 from r1_wbc.control.loop import LoopReport
 from r1_wbc.control.state import RobotState
@@ -47,15 +49,29 @@ def loop_status(report: LoopReport) -> LoopStatus:
                       late_ticks=report.late_ticks, missed_deadlines=report.missed_deadlines)
 
 
+@dataclass(frozen=True)
+class NodeReport:
+    """What the node itself keeps for the status: who it is, the latest rejections (newest last) and their count,
+    the latest clamped twists and guard corrections, the clock offsets it saw (s)."""
+
+    controller_id: str
+    rejected: Sequence[str]
+    rejected_count: int
+    chassis_warnings: Sequence[str]
+    guard_reports: Sequence[str]
+    driver_clock_offset: float
+    client_clock_offset: float
+
+
 def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp: float, loop: LoopReport,
-                      rejected: Sequence[str], rejected_count: int, chassis_warnings: Sequence[str],
-                      guard_reports: Sequence[str]) -> ControllerStatus:
+                      node: NodeReport) -> ControllerStatus:
     """The status at ``now`` (s, monotonic), stamped ``stamp`` (s, ROS time). Call it at status rate, not every
     tick (it may compute every collision pair's distance)."""
-    msg = ControllerStatus(commanding=tick.started, missing=state.missing(), loop=loop_status(loop),
-                           estop=tick.supervisor.estop, guard_checked=tick.guard.checked,
-                           guard_corrected=tick.guard.corrected, guard_reports=list(guard_reports),
-                           rejected_count=rejected_count, rejected=list(rejected))
+    msg = ControllerStatus(controller_id=node.controller_id, commanding=tick.started, missing=state.missing(),
+                           driver_clock_offset=node.driver_clock_offset, client_clock_offset=node.client_clock_offset,
+                           loop=loop_status(loop), estop=tick.supervisor.estop, guard_checked=tick.guard.checked,
+                           guard_corrected=tick.guard.corrected, guard_reports=list(node.guard_reports),
+                           rejected_count=node.rejected_count, rejected=list(node.rejected))
     msg.header.stamp = seconds_to_stamp(stamp)
     controller, supervisor = tick.controller, tick.supervisor
     ik = controller.ik_status(now) if tick.started else None
@@ -69,6 +85,7 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
         if group in MOTOR_GROUPS:
             status.mode = controller.modes[group].value
             status.gain_scale = controller.gain_scale[group]
+            status.command_note = controller.notes[group]
             status.torque_limited = [j for j in GROUP_JOINTS[group] if j in controller.clamped_joints]
             if tick.started:
                 status.tracking_error = float(np.abs(state.position(group) - controller.q_c[group]).max())
@@ -76,7 +93,8 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
             target = controller.hand_targets[group]
             status.has_target = target is not None
             if target is not None:
-                status.target = _pose(target.pose)
+                status.target_frame = target.frame
+                status.target = _pose(in_base(tick.robot, controller.commanded_configuration(), target))
                 hand = ik.hands.get(group) if ik is not None else None
                 if hand is not None:
                     status.target_position_error = hand.position_error
@@ -93,7 +111,7 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
                                 commanded=_twist(chassis.commanded_twist),
                                 measured=_twist(odometry.twist.as_array()), slip_residual=odometry.slip,
                                 odom_x=odometry.x, odom_y=odometry.y, odom_yaw=odometry.yaw,
-                                warnings=list(chassis_warnings))
+                                warnings=list(node.chassis_warnings))
     return msg
 
 

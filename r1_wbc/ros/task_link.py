@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseStamped, Twist, Vector3
+from geometry_msgs.msg import PoseStamped, Vector3
 from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from r1_wbc_msgs.srv import ApplyWrench
@@ -62,7 +62,9 @@ class RosRobotLink:
                            for group, key in JOINT_TARGET_KEYS.items()}
         self.stroke_pubs = {gripper: self.node.create_publisher(Float32, name(f"target_gripper_{side}"), 10)
                             for side, gripper in (("left", "left_gripper"), ("right", "right_gripper"))}
-        self.twist_pub = self.node.create_publisher(Twist, name("target_speed_chassis"), 10)
+        self.twist_type = config.topics.chassis_target_type
+        self.twist_pub = self.node.create_publisher(codec.chassis_twist_type(self.twist_type),
+                                                    name("target_speed_chassis"), 10)
         self.free_drive = {arm: self.node.create_client(SetBool, f"/r1_wbc/free_drive_{arm.split('_')[0]}")
                            for arm in ("left_arm", "right_arm")}
         self.apply_wrench = self.node.create_client(ApplyWrench, "/sim/apply_wrench")
@@ -202,9 +204,8 @@ class RosRobotLink:
         self.stroke_pubs[gripper].publish(Float32(data=float(stroke_mm)))
 
     def send_twist(self, twist: np.ndarray) -> None:
-        msg = Twist()
-        msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in twist)
-        self.twist_pub.publish(msg)
+        self.twist_pub.publish(codec.encode_chassis_twist(twist, self.node.get_clock().now().nanoseconds * 1e-9,
+                                                          self.twist_type))
 
     def _call(self, client, request, what: str):
         if not client.wait_for_service(timeout_sec=SERVICE_TIMEOUT):

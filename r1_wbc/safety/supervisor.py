@@ -12,9 +12,13 @@ per group what the controller and the chassis may do this tick (:mod:`r1_wbc.con
 - ``yielded`` → ``YIELD``: another node publishes on this group's motor topic (seen on the ROS graph): we publish
   nothing for it (no fighting) until that node has been gone for ``foreign_command_quiet``, then hold from the
   measured pose, as a restarted node does.
+- ``disabled`` → ``FOLLOW``: the driver's status lists the group's motors as disabled (codes 0 and 1, as before the
+  driver enables them): reported, never latched; ``p_des`` follows the measured pose, targets are refused.
 
 Transient reasons (feedback) pause the group's motion, which resumes when they go; a target sent meanwhile is kept
-and starts then. Latched reasons and yielding end the motion and refuse new targets with the reason.
+and starts then. Latched reasons and yielding end the motion and refuse new targets with the reason. A driver fault
+that the driver no longer reports is released by :meth:`Supervisor.reset`, or (``safety.fault_release: quiet``)
+once the driver has reported no fault for ``fault_quiet_time``.
 
 The chassis in hold or damped hold ramps to zero at its maximum deceleration and refuses twists; a gripper in a
 safe state keeps its stroke (and refuses targets when the reason is latched). A target stream (:data:`STREAM_TARGETS`
@@ -23,7 +27,9 @@ or more targets of one kind for one group, each less than ``stream_timeout`` aft
 approached to the end (the base has its own twist timeout).
 
 Feedback age of a group: ``now − t_fresh``, where ``t_fresh`` is the arrival time (s, the controller's monotonic
-clock) of its latest message whose latency (arrival − driver stamp) was within ``feedback_max_latency``. A threshold
+clock) of its latest message whose latency (arrival − driver stamp) was within ``feedback_max_latency`` (the latency
+counts only where ``clocks.driver_synchronised``; the state then carries it, else 0). Only groups that have
+reported at least once are watched: a group the driver does not publish is missing, not lost. A threshold
 counts as passed only once the loop has also run :data:`STALL_TICKS` ticks since that arrival, so a stall of this
 process (which delays the loop and the processing of the feedback alike) is not mistaken for the driver's silence.
 """
@@ -38,7 +44,8 @@ from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.state import RobotState
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.driver_errors import DRIVER_ERRORS
+from r1_wbc.robot.driver_errors import DRIVER_ERRORS, faults
+from r1_wbc.robot.driver_errors import disabled as disabled_joints
 from r1_wbc.robot.model import MOTOR_GROUPS
 
 CHASSIS = "chassis"
@@ -51,12 +58,13 @@ STREAM_TARGETS = 3  # consecutive targets of one kind, each within stream_timeou
 
 class SafeState(str, Enum):
     OK = "ok"
+    DISABLED = "disabled"
     HOLD = "hold"
     DAMPED = "damped_hold"
     YIELDED = "yielded"
 
 
-SEVERITY = {SafeState.OK: 0, SafeState.HOLD: 1, SafeState.DAMPED: 2, SafeState.YIELDED: 3}
+SEVERITY = {SafeState.OK: 0, SafeState.DISABLED: 1, SafeState.HOLD: 2, SafeState.DAMPED: 3, SafeState.YIELDED: 4}
 
 
 def describe_errors(errors: Mapping[str, int]) -> str:
@@ -82,7 +90,9 @@ class GroupSafety:
     state: SafeState = SafeState.OK
     reasons: dict[str, SafeState] = field(default_factory=dict)
     fault: str = ""          # latched driver error (cleared by reset)
-    errors: dict[str, int] = field(default_factory=dict)  # what the driver reports now
+    errors: dict[str, int] = field(default_factory=dict)  # the faults the driver reports now (not "disabled")
+    disabled: dict[str, int] = field(default_factory=dict)  # the joints the driver reports disabled now
+    fault_free_since: float | None = None  # since when the driver reports no fault of a latched one
     foreign_at: float | None = None
     foreign: tuple[str, ...] = ()
     stream_at: float | None = None
@@ -146,11 +156,6 @@ class Supervisor:
         safety.stream_count = safety.stream_count + 1 if continues else 1
         safety.stream_kind, safety.stream_at = kind, now
 
-    def start(self, now: float) -> None:
-        """Start watching: every watched group's feedback counts as fresh at ``now``."""
-        for group in WATCHED:
-            self.watch.setdefault(group, FeedbackWatch(now))
-
     # --- the decision -----------------------------------------------------------------------------------
 
     def age(self, group: str, now: float) -> float:
@@ -160,10 +165,13 @@ class Supervisor:
 
     def _observe_feedback(self, state: RobotState) -> None:
         for group in WATCHED:
-            watch = self.watch.setdefault(group, FeedbackWatch(state.received.get(group, 0.0)))
-            watch.ticks += 1
             received = state.received.get(group)
-            if received is None or received == watch.seen:
+            if received is None:  # never reported: missing, not watched
+                self.watch.pop(group, None)
+                continue
+            watch = self.watch.setdefault(group, FeedbackWatch(received))
+            watch.ticks += 1
+            if received == watch.seen:
                 continue
             watch.seen, watch.latency = received, state.latency.get(group, 0.0)
             if watch.latency <= self.config.feedback_max_latency:
@@ -171,8 +179,7 @@ class Supervisor:
 
     def _feedback_reasons(self, now: float) -> dict[str, tuple[str, SafeState]]:
         found = {}
-        for group in WATCHED:
-            watch = self.watch[group]
+        for group, watch in self.watch.items():
             age = now - watch.fresh_at
             if watch.latency > self.config.feedback_max_latency:
                 why = f"{group} feedback {watch.latency:.3f} s late"
@@ -195,10 +202,18 @@ class Supervisor:
         lost = [why for why, safe in stale.values() if safe == SafeState.DAMPED]
         directives: dict[str, Directive] = {}
         for group, safety in self.groups.items():
-            safety.errors = dict(state.driver_errors.get(group, {}))
+            reported = state.driver_errors.get(group, {})
+            safety.errors, disabled = faults(reported), disabled_joints(reported)
+            if disabled != safety.disabled:
+                events.append(Event(Level.INFO, group, f"the driver reports {describe_errors(disabled)}" if disabled
+                                    else "the driver reports it enabled"))
+                safety.disabled = disabled
             if safety.errors and not safety.fault:
                 safety.fault = "driver error " + describe_errors(safety.errors)
-                events.append(Event(Level.ERROR, group, f"{safety.fault}: damped hold until /r1_wbc/reset"))
+                release = ("/r1_wbc/reset" if self.config.fault_release == "reset"
+                           else f"{self.config.fault_quiet_time:g} s without it, or /r1_wbc/reset")
+                events.append(Event(Level.ERROR, group, f"{safety.fault}: damped hold until {release}"))
+            events += self._release_when_quiet(group, safety, now)
             others = tuple((foreign or {}).get(group, ()))
             if others:
                 if others != safety.foreign:
@@ -217,6 +232,8 @@ class Supervisor:
                 reasons[stale[group][0]] = stale[group][1]
             if safety.foreign_at is not None and now - safety.foreign_at < self.config.foreign_command_quiet:
                 reasons["another node publishes commands for this group"] = SafeState.YIELDED
+            if safety.disabled:
+                reasons[f"the driver reports {describe_errors(safety.disabled)}"] = SafeState.DISABLED
             brake = False
             if safety.stream_count >= STREAM_TARGETS and now - safety.stream_at > self.config.stream_timeout:
                 safety.stream_count = 0
@@ -231,6 +248,20 @@ class Supervisor:
             directives[group] = self._directive(safety, bool(latched), brake)
         return Decision(directives, tuple(events))
 
+    def _release_when_quiet(self, group: str, safety: GroupSafety, now: float) -> list[Event]:
+        """With ``fault_release: quiet``, a latched fault goes once the driver has reported none for
+        ``fault_quiet_time``."""
+        if not safety.fault or safety.errors:
+            safety.fault_free_since = None
+            return []
+        if safety.fault_free_since is None:
+            safety.fault_free_since = now
+        if self.config.fault_release != "quiet" or now - safety.fault_free_since < self.config.fault_quiet_time:
+            return []
+        released, safety.fault, safety.fault_free_since = safety.fault, "", None
+        return [Event(Level.INFO, group, f"released {released}: the driver has reported no fault for "
+                                         f"{self.config.fault_quiet_time:g} s")]
+
     @staticmethod
     def _directive(safety: GroupSafety, latched: bool, brake: bool) -> Directive:
         state = safety.state
@@ -239,6 +270,8 @@ class Supervisor:
         reason = safety.reason
         if state == SafeState.YIELDED:
             return Directive(Action.YIELD, damped=latched, refuse=reason, reason=reason)
+        if state == SafeState.DISABLED:
+            return Directive(Action.FOLLOW, refuse=reason, reason=reason)
         if latched:
             return Directive(Action.STOP, damped=True, refuse=reason, reason=reason)
         return Directive(Action.PAUSE, damped=state == SafeState.DAMPED, reason=reason)

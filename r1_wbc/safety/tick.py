@@ -18,18 +18,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from r1_wbc.base.chassis import ChassisController
-from r1_wbc.control.commands import (
-    BaseAccelerationLimits,
-    BaseBrake,
-    BaseTwist,
-    Command,
-    CommandError,
-    EmergencyStop,
-    JointTarget,
-    PoseRequest,
-    RemoteMode,
-    SafetyReset,
-)
+from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
+                                     JointTarget, PoseRequest, RemoteMode, SafetyReset, TorsoTwist)
 from r1_wbc.control.controller import MAX_PERIOD, WholeBodyController
 from r1_wbc.control.directives import RUN, Directive
 from r1_wbc.control.events import Event, Level
@@ -83,19 +73,26 @@ class SupervisedTick:
     def started(self) -> bool:
         return self.controller.started
 
+    def ready(self, state: RobotState) -> bool:
+        """Whether the feedback of torso and both arms has arrived (their loads depend on one another: they start
+        together; grippers and the chassis start on their own feedback)."""
+        return all(group in state.joints for group in MOTOR_GROUPS)
+
     def start(self, state: RobotState, now: float) -> None:
-        """Start commanding (``state`` assembled, feedback of every group present): hold the measured pose."""
+        """Start commanding (``state`` assembled and :meth:`ready`): hold the measured pose."""
         self.controller.start(state)
         for group in MOTOR_GROUPS:
             self.guard.restart(group, self.controller.q_c[group])
-        self.supervisor.start(now)
 
-    def refuse_before_start(self, commands: Sequence[Command]) -> tuple[Outcome, ...]:
-        """Outcomes for commands that arrive before :meth:`start` (the e-stop still latches)."""
+    def before_start(self, commands: Sequence[Command], state: RobotState, now: float) -> tuple[Outcome, ...]:
+        """Outcomes for commands that arrive before :meth:`start`: the e-stop latches, the chassis settings (brake,
+        remote mode, acceleration limits) are kept, targets are refused."""
         outcomes = []
         for command in commands:
             if isinstance(command, EmergencyStop):
                 outcomes.append(Outcome(True, str(self.supervisor.engage_estop(command.source))))
+            elif isinstance(command, (BaseBrake, RemoteMode, BaseAccelerationLimits)):
+                outcomes.append(self._apply(command, state, now, {}))
             else:
                 outcomes.append(Outcome(False, "not commanding yet: waiting for driver feedback"))
         return tuple(outcomes)
@@ -154,11 +151,13 @@ class SupervisedTick:
                 if isinstance(command, BaseTwist):
                     return Outcome(True, message, warning=bool(message))
             else:
-                message = self.controller.apply(command, state, directives)
+                message = self.controller.apply(command, state, directives, now)
                 if isinstance(command, PoseRequest):
                     self.supervisor.note_target(command.arm, "pose", now)
                 elif isinstance(command, JointTarget):
                     self.supervisor.note_target(command.group, "joints", now)
+                elif isinstance(command, TorsoTwist):
+                    self.supervisor.note_target("torso", "twist", now)
         except CommandError as exc:
             return Outcome(False, str(exc))
         return Outcome(True, message)

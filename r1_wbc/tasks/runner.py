@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.control.commands import CommandError, pose_target
+from r1_wbc.control.commands import CommandError, in_base, pose_target
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, RobotModel
 from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Step, Task, Wait
@@ -214,7 +214,7 @@ class TaskRunner:
             else:
                 quaternion = pin.Quaternion(in_frame.rotation).coeffs()  # coeffs(): x, y, z, w
             try:
-                targets[arm] = pose_target(self.robot, q, arm, step.frame, position, quaternion).pose
+                targets[arm] = pose_target(self.robot, q, arm, step.frame, position, quaternion)
             except CommandError as exc:
                 raise StepFailed(str(exc)) from None
             self.link.send_hand_target(arm, step.frame, position, quaternion)
@@ -222,7 +222,8 @@ class TaskRunner:
         def measure() -> Measurement:
             q_now = self.link.configuration()
             position_error, orientation_error = 0.0, 0.0
-            for arm, target in targets.items():
+            for arm, tracked in targets.items():  # in the frame the controller tracks it in, as it is now
+                target = in_base(self.robot, q_now, tracked)
                 pose = self._hand_pose(q_now, arm)
                 position_error = max(position_error, float(np.linalg.norm(pose.translation - target[:3, 3])))
                 if not goals[arm].position_only:

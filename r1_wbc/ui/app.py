@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 import viser
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from rclpy.context import Context
@@ -36,16 +36,8 @@ from std_srvs.srv import SetBool, Trigger
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
-from r1_wbc.ui.scene import (
-    CAMERA_FOV_RAD,
-    CAMERA_LOOK_AT,
-    CAMERA_POSITION,
-    ROBOT_NODE,
-    RobotScene,
-    read_visuals,
-    se3_to_wxyz_position,
-    yaw_to_wxyz,
-)
+from r1_wbc.ui.scene import (CAMERA_FOV_RAD, CAMERA_LOOK_AT, CAMERA_POSITION, ROBOT_NODE, RobotScene, read_visuals,
+                             se3_to_wxyz_position, yaw_to_wxyz)
 from r1_wbc.ui.teleop import PadLimits, format_status, pad_twist, yaw_of
 
 SIDES = {"left": "left_arm", "right": "right_arm"}
@@ -160,7 +152,9 @@ class OperatorNode(Node):
                             for side in SIDES}
         self.gripper_pubs = {side: self.create_publisher(Float32, topics.name(f"target_gripper_{side}"), 10)
                              for side in SIDES}
-        self.twist_pub = self.create_publisher(Twist, topics.name("target_speed_chassis"), 10)
+        self.twist_type = topics.chassis_target_type
+        self.twist_pub = self.create_publisher(codec.chassis_twist_type(self.twist_type),
+                                               topics.name("target_speed_chassis"), 10)
         self.free_drive_clients = {side: self.create_client(SetBool, FREE_DRIVE_SERVICE.format(side=side))
                                    for side in SIDES}
         self.estop_client = self.create_client(Trigger, ESTOP_SERVICE)
@@ -367,9 +361,8 @@ class OperatorNode(Node):
         self._publish_twist((0.0, 0.0, 0.0))
 
     def _publish_twist(self, twist: tuple[float, float, float]) -> None:
-        msg = Twist()
-        msg.linear.x, msg.linear.y, msg.angular.z = twist
-        self.twist_pub.publish(msg)
+        self.twist_pub.publish(codec.encode_chassis_twist(twist, self.get_clock().now().nanoseconds * 1e-9,
+                                                          self.twist_type))
 
     def _on_client_disconnect(self, client: viser.ClientHandle) -> None:
         with self.lock:

@@ -1,6 +1,9 @@
 # The state of the r1_wbc controller, published on /r1_wbc/status at 10 Hz.
 std_msgs/Header header
-bool commanding                   # feedback of every group arrived: commands are being sent
+string controller_id              # this controller (host and process), to tell two apart on one graph
+bool commanding                   # feedback of torso and arms arrived: commands are being sent
+float64 driver_clock_offset       # s, the smallest (arrival - stamp) of recent feedback: the driver's clock behind ours
+float64 client_clock_offset       # s, (arrival - stamp) of the latest stamped user target
 string[] missing                  # feedback groups not heard from yet
 GroupStatus[] groups              # torso, left_arm, right_arm, left_gripper, right_gripper, chassis
 ChassisStatus chassis
