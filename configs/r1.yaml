@@ -119,6 +119,8 @@ publish:                      # rates (Hz) of what the controller publishes besi
   status_rate_hz: 10.0        # /r1_wbc/status (r1_wbc_msgs/ControllerStatus)
   diagnostics_rate_hz: 1.0    # /diagnostics (DiagnosticArray, for people and generic tools)
   graph_check_period: 0.5     # s between looks at the ROS graph for other publishers of our motor topics
+  graph_settle_time: 2.0      # s after start before the motor publishers are created (discovery shows another
+                              # controller first; until then the driver keeps its last command)
 
 payloads:                     # load held in each hand: mass (kg, 0..5), centre of mass in the gripper link frame (m)
   left_arm: {mass: 0.0, com: [0.0, 0.0, 0.0]}

@@ -40,6 +40,7 @@ from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 STALL_TOLERANT = {"safety": {"feedback_timeout": 1.0, "feedback_lost_timeout": 3.0}}
 FEEDBACK = {"torso": "/hdas/feedback_torso", "left_arm": "/hdas/feedback_arm_left",
             "right_arm": "/hdas/feedback_arm_right"}
+STATUS_ALIVE = 1.0  # s: a controller whose status is older is gone
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
             "right_arm": "/motion_control/control_arm_right"}
 
@@ -65,6 +66,9 @@ class Stack:
         # (receipt time, driver stamp, velocities) per feedback message
         self.velocity: dict[str, list[tuple[float, float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.controller_status: ControllerStatus | None = None
+        self.statuses: dict[str, ControllerStatus] = {}  # the latest of each controller, by controller_id
+        self._heard: dict[str, int] = {}  # controller_id → the order it was first heard in
+        self._heard_at: dict[str, float] = {}  # controller_id → when its latest status arrived (monotonic s)
         self.context = Context()
 
     def _write(self, default: Path, overrides: dict | None, name: str) -> Path:
@@ -150,7 +154,12 @@ class Stack:
 
     def _on_status(self, msg: ControllerStatus) -> None:
         with self.lock:
-            self.controller_status = msg
+            self.statuses[msg.controller_id] = msg
+            self._heard.setdefault(msg.controller_id, len(self._heard))
+            self._heard_at[msg.controller_id] = time.monotonic()
+            # The first controller still heard from (a test may start a second one, or restart the first).
+            alive = [i for i, at in self._heard_at.items() if time.monotonic() - at < STATUS_ALIVE]
+            self.controller_status = self.statuses[min(alive, key=self._heard.__getitem__)]
 
     def publish(self, msg_type, topic: str, msg) -> None:
         """Publish ``msg`` on ``topic`` from the observer node (publishers are kept per topic)."""

@@ -33,7 +33,8 @@ class Rig:
     plant's joint velocities at each tick (rad/s, per group), :attr:`events` every event, :attr:`violations` every
     invariant a command broke."""
 
-    def __init__(self, config: R1Config = CONFIG, period: float | None = None, latency: float = 0.0) -> None:
+    def __init__(self, config: R1Config = CONFIG, period: float | None = None, latency: float = 0.0,
+                 silent: set[str] | None = None) -> None:
         self.config = config
         self.period = period if period is not None else 1.0 / config.control_rate_hz
         self.plant = R1Plant(ROBOT, load_sim_config())
@@ -43,7 +44,8 @@ class Rig:
         self.bounds = {g: GroupBounds.from_config(config, g) for g in MOTOR_GROUPS}
         self.chassis_bounds = ChassisBounds.from_config(config)
         self.now = 100.0
-        self.silent: set[str] = set()
+        self.silent: set[str] = set(silent or ())  # groups whose feedback is not delivered
+        self.disabled: set[str] = set()  # groups whose motors the driver has off (the plant gets no torque)
         self.driver_errors: dict[str, dict[str, int]] = {}
         self.latency = latency  # s between a feedback message's stamp and its arrival
         self.sent: dict[str, list[MotorCommand]] = {g: [] for g in MOTOR_GROUPS}
@@ -66,7 +68,8 @@ class Rig:
                 self.state.update_joints(group, self.plant.joint_feedback(group, self.now - self.latency), self.now,
                                          self.latency)
         for gripper in GRIPPERS:
-            self.state.update_stroke(gripper, self.plant.stroke_mm[gripper], self.now)
+            if gripper not in self.silent:
+                self.state.update_stroke(gripper, self.plant.stroke_mm[gripper], self.now)
         if CHASSIS not in self.silent:
             feedback = self.plant.chassis_feedback(self.now - self.latency)
             if self.state.update_chassis(feedback, self.now, self.latency):
@@ -108,6 +111,9 @@ class Rig:
                 self.violations += motor_violations(self.bounds[group], command, previous, period)
                 self.sent[group].append(command)
                 self.stamps[group].append(self.now)
+                if group in self.disabled:  # the driver's motors are off: no torque, whatever we send
+                    zeros = np.zeros(len(command.p_des))
+                    command = MotorCommand(command.p_des, zeros, zeros, zeros, zeros)
                 self.plant.set_motor_command(group, command)
             if output.chassis is not None:
                 self.violations += chassis_violations(self.chassis_bounds, output.chassis, self._steering, period)

@@ -365,3 +365,54 @@ def test_every_output_satisfies_the_invariants_under_random_and_adversarial_comm
     assert not rig.violations, rig.violations[:5]
     if not any(step[0] in INJECTED for step in steps):  # only commands, however bad: the controller keeps inside
         assert rig.core.guard.corrected == 0, [e for e in rig.event_texts() if "corrected" in e][:5]
+
+
+# --- what the driver says of its motors, and groups it does not publish -----------------------------------
+
+def test_disabled_motors_are_followed_not_latched_and_nothing_jumps_when_enabled():
+    rig = ready()
+    rig.driver_errors["left_arm"] = {f"left_arm_joint{i}": 1 for i in range(1, 7)}  # "disabled"
+    rig.disabled = {"left_arm"}  # the motors are off: the arm sinks under its own weight
+    rig.tick()
+    assert rig.safe("left_arm") == SafeState.DISABLED and rig.core.directives["left_arm"].action == Action.FOLLOW
+    outcome = rig.command(joints("left_arm", CONFIG.ready_pose["left_arm"]))
+    assert not outcome.accepted and "disabled" in outcome.message
+    start = rig.plant.joint_feedback("left_arm", rig.now).position
+    rig.tick(40)
+    measured = rig.plant.joint_feedback("left_arm", rig.now).position
+    assert np.abs(measured - start).max() > 0.05, "the unpowered arm did not move: the test shows nothing"
+    np.testing.assert_allclose(rig.sent["left_arm"][-1].p_des, measured, atol=2e-2)
+    rig.driver_errors["left_arm"], rig.disabled = {}, set()  # enabled: no reset needed, p_des where the arm is
+    rig.tick()
+    assert rig.safe("left_arm") == SafeState.OK and not rig.supervisor.groups["left_arm"].fault
+    step = np.abs(rig.sent["left_arm"][-1].p_des - rig.sent["left_arm"][-2].p_des).max()
+    assert step < 1e-2, f"p_des jumped {step:.3f} rad when the driver enabled the arm"
+    assert rig.command(joints("left_arm", CONFIG.ready_pose["left_arm"])).accepted
+    assert not rig.violations, rig.violations[:5]
+
+
+def test_with_quiet_release_a_cleared_fault_goes_after_the_quiet_time():
+    config = load_config(model=ROBOT, overrides={"safety": {"fault_release": "quiet", "fault_quiet_time": 0.5}})
+    rig = ready(config)
+    rig.driver_errors["right_arm"] = {"right_arm_joint2": 5}
+    rig.tick()
+    assert rig.safe("right_arm") == SafeState.DAMPED
+    rig.driver_errors["right_arm"] = {}
+    rig.tick(math.ceil(0.5 / DT) - 5)
+    assert rig.safe("right_arm") == SafeState.DAMPED, "released before the quiet time"
+    rig.tick(10)
+    assert rig.safe("right_arm") == SafeState.OK
+    assert any("released driver error" in text for text in rig.event_texts())
+
+
+def test_a_group_the_driver_does_not_publish_is_missing_not_lost():
+    """No chassis and no left gripper feedback from the start: torso and arms are commanded and keep running
+    (the missing groups do not put the stack in a damped hold), the missing gripper refuses strokes."""
+    rig = Rig(silent={"chassis", "left_gripper"})
+    rig.tick(math.ceil(2 * CONFIG.safety.feedback_lost_timeout / DT))
+    assert all(rig.safe(g) == SafeState.OK for g in MOTOR_GROUPS), [rig.safe(g) for g in MOTOR_GROUPS]
+    assert set(rig.state.missing()) == {"chassis", "left_gripper"}
+    assert rig.command(joints("left_arm", np.add(CONFIG.ready_pose["left_arm"], 0.1))).accepted
+    outcome = rig.command(StrokeTarget("left_gripper", 50.0))
+    assert not outcome.accepted and "no feedback" in outcome.message
+    assert rig.command(StrokeTarget("right_gripper", 50.0)).accepted

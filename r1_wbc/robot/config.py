@@ -286,6 +286,7 @@ class PublishConfig(StrictModel):
     status_rate_hz: bounded(gt=0.0, le=100.0) = 10.0          # /r1_wbc/status (r1_wbc_msgs/ControllerStatus)
     diagnostics_rate_hz: bounded(gt=0.0, le=10.0) = 1.0       # /diagnostics (diagnostic_msgs/DiagnosticArray)
     graph_check_period: bounded(gt=0.0, le=10.0) = 0.5        # s between looks for other publishers of our motor topics
+    graph_settle_time: bounded(ge=0.0, le=30.0) = 2.0         # s after start before our motor publishers are created
 
 
 class R1Config(StrictModel):

@@ -88,6 +88,7 @@ SERVICE_TIMEOUT = 2.0     # s a service waits for the tick that applies its requ
 RECENT = 5                # rejected commands, guard reports and chassis warnings kept for the status
 WAIT_LOG_PERIOD = 2.0     # s between "waiting for feedback" lines
 FOREIGN_CHECKS = 2        # consecutive graph checks that confirm another publisher of a motor topic
+STATUS_ALIVE = 2.0        # s: another controller whose status is older than this is gone
 DRIVER_OFFSET_WINDOW = 200  # feedback messages over which the driver's clock offset is estimated
 GC_THRESHOLD = 20_000     # allocations between collections of the youngest generation (Python's default: 700)
 SWITCH_INTERVAL = 5e-4    # s (Python's default: 5e-3)
@@ -133,6 +134,9 @@ class ControllerNode(Node):
         self._commanding: set[str] = set(MOTOR_TOPICS)  # written by the loop: groups it has commands for
         self._seen_foreign: dict[str, int] = {group: 0 for group in MOTOR_TOPICS}  # consecutive checks
         self._graph_checked = False
+        self._created = time.monotonic()
+        self.started_at = time.time()  # s, wall clock: which of two r1_wbc controllers came first
+        self._others: dict[str, tuple[float, float]] = {}  # other controllers: id → (started_at, last status seen)
         self._acknowledge = False  # set by a reset: the graph timer takes over from the publishers there then
         self._acknowledged: dict[str, set[tuple[str, str]]] = {group: set() for group in MOTOR_TOPICS}
         self._clock_offset = time.time() - time.monotonic()  # s, wall clock minus monotonic clock
@@ -175,6 +179,7 @@ class ControllerNode(Node):
         self.odom_pub = self.create_publisher(Odometry, topics.name("odom"), 10)
         self.chassis_speed_pub = self.create_publisher(TwistStamped, topics.name("chassis_speed"), 10)
         self.status_pub = self.create_publisher(ControllerStatus, topics.name("status"), 10)
+        self.create_subscription(ControllerStatus, topics.name("status"), self._on_status, 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.name("diagnostics"), 10)
 
         for side, arm in SIDES.items():
@@ -378,10 +383,16 @@ class ControllerNode(Node):
         """Find other publishers of our motor topics on the ROS graph, and keep a publisher of our own exactly for
         the groups the loop commands (created only where nobody else publishes).
 
-        Our own publisher is the one entry of this node's name and namespace. Another publisher counts once it has
-        been seen on :data:`FOREIGN_CHECKS` consecutive checks (a stalled process's discovery can list an entry
-        twice for a moment); a publisher is not created while any other one is listed."""
+        Our own publisher is one entry of this node's name and namespace. Another r1_wbc controller has the same
+        name: its entries count only if it started before this one (its status says when); a younger one yields to
+        us on its own. Any other publisher counts once it has been seen on :data:`FOREIGN_CHECKS` consecutive checks
+        (a stalled process's discovery can list an entry twice for a moment). No publisher is created while any
+        other one is listed, nor in the first ``publish.graph_settle_time`` (discovery shows an older controller)."""
         me = (self.get_name(), self.get_namespace())
+        now = time.monotonic()
+        older = any(started < self.started_at and now - seen < STATUS_ALIVE
+                    for started, seen in list(self._others.values()))
+        settled = now - self._created >= self.config.publish.graph_settle_time
         foreign = {}
         acknowledge, self._acknowledge = self._acknowledge, False
         for group, key in MOTOR_TOPICS.items():
@@ -389,20 +400,27 @@ class ControllerNode(Node):
             publishers = [(info.node_name, info.node_namespace) for info in self.get_publishers_info_by_topic(topic)]
             if group in self.motor_pubs and me in publishers:
                 publishers.remove(me)
+            if not older:  # the other r1_wbc controllers are younger: they yield to this one
+                publishers = [p for p in publishers if p != me]
             if acknowledge:  # /r1_wbc/reset: take over from the publishers there now
                 self._acknowledged[group] = set(publishers)
             self._acknowledged[group] &= set(publishers)  # one that left and comes back counts again
             publishers = [p for p in publishers if p not in self._acknowledged[group]]
             self._seen_foreign[group] = self._seen_foreign[group] + 1 if publishers else 0
-            confirmed = self._seen_foreign[group] >= FOREIGN_CHECKS
+            confirmed = self._seen_foreign[group] >= FOREIGN_CHECKS or (older and me in publishers)
             foreign[group] = tuple(sorted(f"{ns.rstrip('/')}/{name}" for name, ns in publishers)) if confirmed else ()
             wanted = group in self._commanding
-            if wanted and not publishers and group not in self.motor_pubs:
+            if wanted and settled and not publishers and group not in self.motor_pubs:
                 self.motor_pubs[group] = self.create_publisher(MotorControl, topic, self._command_qos)
             elif not wanted and group in self.motor_pubs:
                 self.destroy_publisher(self.motor_pubs.pop(group))
         self._foreign = foreign
-        self._graph_checked = True
+        self._graph_checked = settled
+
+    def _on_status(self, msg: ControllerStatus) -> None:
+        """Another r1_wbc controller's status (ours comes back too): who it is and when it started."""
+        if msg.controller_id != self.controller_id:
+            self._others[msg.controller_id] = (msg.started_at, time.monotonic())
 
     # --- the loop -------------------------------------------------------------------------------------
 
@@ -562,7 +580,7 @@ class ControllerNode(Node):
         """Build the status (the loop's own state, read here) at the status rate; the executor thread publishes
         it, and the diagnostics made from it, so that their serialization costs the loop nothing."""
         if self._every["status"].due(now):
-            report = NodeReport(self.controller_id, list(self._rejected), self._rejected_count,
+            report = NodeReport(self.controller_id, self.started_at, list(self._rejected), self._rejected_count,
                                 list(self._chassis_warnings), list(self._guard_reports),
                                 min(self._driver_offsets, default=0.0), self._client_offset)
             self._status = controller_status(self.core, self.state, now, stamp, self.loop.timing.report(), report)

@@ -51,10 +51,12 @@ def loop_status(report: LoopReport) -> LoopStatus:
 
 @dataclass(frozen=True)
 class NodeReport:
-    """What the node itself keeps for the status: who it is, the latest rejections (newest last) and their count,
+    """What the node itself keeps for the status: who it is and when it started (s, wall clock), the latest
+    rejections (newest last) and their count,
     the latest clamped twists and guard corrections, the clock offsets it saw (s)."""
 
     controller_id: str
+    started_at: float
     rejected: Sequence[str]
     rejected_count: int
     chassis_warnings: Sequence[str]
@@ -67,7 +69,8 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
                       node: NodeReport) -> ControllerStatus:
     """The status at ``now`` (s, monotonic), stamped ``stamp`` (s, ROS time). Call it at status rate, not every
     tick (it may compute every collision pair's distance)."""
-    msg = ControllerStatus(controller_id=node.controller_id, commanding=tick.started, missing=state.missing(),
+    msg = ControllerStatus(controller_id=node.controller_id, started_at=node.started_at, commanding=tick.started,
+                           missing=state.missing(),
                            driver_clock_offset=node.driver_clock_offset, client_clock_offset=node.client_clock_offset,
                            loop=loop_status(loop), estop=tick.supervisor.estop, guard_checked=tick.guard.checked,
                            guard_corrected=tick.guard.corrected, guard_reports=list(node.guard_reports),

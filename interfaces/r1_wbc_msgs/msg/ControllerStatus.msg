@@ -1,6 +1,7 @@
 # The state of the r1_wbc controller, published on /r1_wbc/status at 10 Hz.
 std_msgs/Header header
 string controller_id              # this controller (host and process), to tell two apart on one graph
+float64 started_at                # s, wall clock: when it started (of two r1_wbc controllers, the older commands)
 bool commanding                   # feedback of torso and arms arrived: commands are being sent
 float64 driver_clock_offset       # s, the smallest (arrival - stamp) of recent feedback: the driver's clock behind ours
 float64 client_clock_offset       # s, (arrival - stamp) of the latest stamped user target
