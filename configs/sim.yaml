@@ -25,12 +25,18 @@ chassis:
   wheel_time_constant: 0.05   # s
   wheel_radius: 0.07          # m
 
-publish:
-  joint_rate_hz: 200          # arm, torso, gripper, chassis feedback
+publish:                      # the simulated driver's feedback (topic keys as in configs/r1.yaml topics)
+  joint_rate_hz: 500          # arm, torso, gripper, chassis feedback (a public client puts the driver above 400 Hz)
   imu_rate_hz: 200
   status_rate_hz: 10          # /hdas/feedback_status_*
   bms_rate_hz: 1
   controller_rate_hz: 50      # /controller
+  topic_rates: {}             # one topic's own rate, e.g. {feedback_gripper_left: 100}
+  base_pose_rate_hz: 200      # /sim/base_pose (test API)
+  reliability: reliable       # QoS of every driver topic: reliable or best_effort
+  clock_offset: 0.0           # s added to every driver stamp (3.0: the driver's clock 3 s ahead of ours)
+  missing: []                 # topic keys the driver does not publish at all, e.g. [feedback_gripper_left]
+  disabled_until_commanded: false  # status lists a group's joints as code 1 "disabled" until its first command
   delay: 0.0                  # s added to every feedback message
   position_noise: 0.0         # rad, standard deviation
   velocity_noise: 0.0         # rad/s

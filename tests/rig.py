@@ -4,6 +4,8 @@ time, on a simulated clock (no ROS, no threads, no scheduling noise).
 Each :meth:`Rig.tick` delivers the plant's feedback (except from the groups in :attr:`Rig.silent`, a driver that
 stopped publishing), runs :meth:`SupervisedTick.step` with the commands queued by :meth:`Rig.queue`, checks every
 command that comes out against the invariants, sends it to the plant and advances the physics by one period.
+The controller's values and the simulator's own (:mod:`r1_wbc.sim.driver_values`) meet only in the conversions
+here, where the ROS stack would put the two codecs and the wire.
 """
 
 from __future__ import annotations
@@ -12,18 +14,35 @@ import numpy as np
 
 from r1_wbc.control.commands import Command
 from r1_wbc.control.events import Event
-from r1_wbc.control.state import ChassisCommand, MotorCommand, RobotState
+from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, RobotState
 from r1_wbc.robot.config import R1Config, load_config
 from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
 from r1_wbc.safety.guard import ChassisBounds, GroupBounds, chassis_violations, motor_violations
 from r1_wbc.safety.supervisor import CHASSIS, SafeState
 from r1_wbc.safety.tick import Outcome, SupervisedTick
 from r1_wbc.sim.config import load_sim_config
+from r1_wbc.sim.driver_values import JointReadings, ModuleReadings, ModuleTargets, MotorTarget
 from r1_wbc.sim.plant import R1Plant
 
 ROBOT = RobotModel()
 CONFIG = load_config(model=ROBOT)
 GRIPPERS = ("left_gripper", "right_gripper")
+
+
+def motor_target(command: MotorCommand) -> MotorTarget:
+    return MotorTarget(command.p_des, command.v_des, command.kp, command.kd, command.t_ff, command.mode)
+
+
+def module_targets(command: ChassisCommand) -> ModuleTargets:
+    return ModuleTargets(command.steering, command.wheel_speed)
+
+
+def joint_feedback(readings: JointReadings) -> JointFeedback:
+    return JointFeedback(readings.position, readings.velocity, readings.effort, readings.stamp)
+
+
+def chassis_feedback(readings: ModuleReadings) -> ChassisFeedback:
+    return ChassisFeedback(readings.steering, readings.wheel_speed, readings.stamp)
 
 
 class Rig:
@@ -63,12 +82,12 @@ class Rig:
         """Deliver the plant's feedback, stamped and received now (the groups in :attr:`silent` send nothing)."""
         for group in MOTOR_GROUPS:
             if group not in self.silent:
-                self.state.update_joints(group, self.plant.joint_feedback(group, self.now - self.latency), self.now,
-                                         self.latency)
+                readings = self.plant.joint_feedback(group, self.now - self.latency)
+                self.state.update_joints(group, joint_feedback(readings), self.now, self.latency)
         for gripper in GRIPPERS:
             self.state.update_stroke(gripper, self.plant.stroke_mm[gripper], self.now)
         if CHASSIS not in self.silent:
-            feedback = self.plant.chassis_feedback(self.now - self.latency)
+            feedback = chassis_feedback(self.plant.chassis_feedback(self.now - self.latency))
             if self.state.update_chassis(feedback, self.now, self.latency):
                 self.chassis.update_odometry(feedback)
         for group in (*MOTOR_GROUPS, CHASSIS, *GRIPPERS):
@@ -108,10 +127,10 @@ class Rig:
                 self.violations += motor_violations(self.bounds[group], command, previous, period)
                 self.sent[group].append(command)
                 self.stamps[group].append(self.now)
-                self.plant.set_motor_command(group, command)
+                self.plant.set_motor_command(group, motor_target(command))
             if output.chassis is not None:
                 self.violations += chassis_violations(self.chassis_bounds, output.chassis, self._steering, period)
-                self.plant.set_chassis_command(output.chassis)
+                self.plant.set_chassis_command(module_targets(output.chassis))
                 self.chassis_sent.append(output.chassis)
             self._steering = None if output.chassis is None else output.chassis.steering
             for gripper, stroke in output.strokes_mm.items():

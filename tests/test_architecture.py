@@ -26,10 +26,7 @@ PACKAGE = "r1_wbc"
 SCANNED = ("r1_wbc", "tests", "bench")
 
 # Contracts that are broken today, by contract id, with the reason; their tests are strict xfails.
-EXPECTED_BROKEN = {
-    "sim-independent": "issue 13: the simulator still shares the controller's state types, swerve kinematics "
-                       "and codec",
-}
+EXPECTED_BROKEN: dict[str, str] = {}
 
 
 def contract_ids() -> list[str]:

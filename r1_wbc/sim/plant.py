@@ -9,23 +9,24 @@ with τ_max the URDF effort, on top of passive joint damping, Coulomb friction a
 start pose); after that only commands drive it, so zero torque lets an arm fall.
 
 The grippers follow their stroke set point (0–100 mm, both fingers each at half the stroke) at a limited speed.
-The chassis modules steer toward ``p_des`` at the steering rate within ±90° and their wheel speeds follow
-``v_des`` with a first-order lag; the base moves kinematically by the least-squares rigid twist of the module
-velocities (the arm dynamics see a fixed base). Contacts are off: the plant has no floor or self-collision.
+The chassis is :class:`r1_wbc.sim.base.SwerveBase`: the modules steer toward ``p_des`` at the steering rate within
+±90° and their wheel speeds follow ``v_des`` with a first-order lag; the base moves kinematically by the
+least-squares rigid twist of the module velocities (the arm dynamics see a fixed base). Contacts are off: the plant
+has no floor or self-collision. Commands and readings are the simulator's own values
+(:mod:`r1_wbc.sim.driver_values`).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from r1_wbc.base.swerve import SwerveKinematics
-from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.sim.base import BasePose, SwerveBase, module_positions
 from r1_wbc.sim.config import SimConfig
+from r1_wbc.sim.driver_values import JointReadings, ModuleReadings, ModuleTargets, MotorTarget
 
 GRIPPERS = ("left_gripper", "right_gripper")
 
@@ -38,17 +39,6 @@ class ExternalWrench:
     force: np.ndarray
     torque: np.ndarray
     until: float
-
-
-@dataclass
-class BasePose:
-    """The true pose of ``base_link`` on the floor: x, y (m) and yaw (rad) in the world (odom) frame,
-    and its twist in the base frame (m/s, rad/s)."""
-
-    x: float = 0.0
-    y: float = 0.0
-    yaw: float = 0.0
-    twist: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class R1Plant:
@@ -96,17 +86,12 @@ class R1Plant:
                           for group in MOTOR_GROUPS}
         self.effort_limit = {group: robot.limits(group).effort for group in MOTOR_GROUPS}
 
-        self.commands: dict[str, MotorCommand | None] = {group: None for group in MOTOR_GROUPS}
+        self.commands: dict[str, MotorTarget | None] = {group: None for group in MOTOR_GROUPS}
         self.applied_torque = {group: np.zeros(len(GROUP_JOINTS[group])) for group in MOTOR_GROUPS}
         self.stroke_mm = {g: config.initial_stroke_mm for g in GRIPPERS}
         self.stroke_target_mm = dict(self.stroke_mm)
-        self.steering = np.zeros(3)
-        self.steering_target = np.zeros(3)
-        self.wheel_speed = np.zeros(3)
-        self.wheel_speed_target = np.zeros(3)
-        self.wheel_angle = np.zeros(3)
-        self.base = BasePose()
-        self.swerve = SwerveKinematics()
+        self.chassis = SwerveBase(module_positions(robot), config.chassis)
+        self.base: BasePose = self.chassis.pose
         self.wrenches: list[ExternalWrench] = []
         self.energy_used_wh = 0.0
         self.power_w = config.battery.idle_power_w
@@ -128,7 +113,7 @@ class R1Plant:
 
     # --- inputs -----------------------------------------------------------------------------------------
 
-    def set_motor_command(self, group: str, command: MotorCommand) -> None:
+    def set_motor_command(self, group: str, command: MotorTarget) -> None:
         """Latest hybrid command of a motor group (driver order); the first one lifts the group off its stand."""
         if len(command.p_des) != len(GROUP_JOINTS[group]):
             raise ValueError(f"{group}: command for {len(command.p_des)} joints, group has {len(GROUP_JOINTS[group])}")
@@ -142,11 +127,9 @@ class R1Plant:
         """Gripper set point (mm), clipped to 0–100 mm; the fingers move there at the configured speed."""
         self.stroke_target_mm[gripper] = float(np.clip(stroke_mm, 0.0, 100.0))
 
-    def set_chassis_command(self, command: ChassisCommand) -> None:
+    def set_chassis_command(self, targets: ModuleTargets) -> None:
         """Module set points: steering angles (rad, clipped to the limit) and wheel speeds (m/s)."""
-        limit = self.config.chassis.steering_limit
-        self.steering_target = np.clip(np.asarray(command.steering, float), -limit, limit)
-        self.wheel_speed_target = np.asarray(command.wheel_speed, float).copy()
+        self.chassis.set_targets(targets)
 
     def apply_wrench(self, link: str, force: np.ndarray, torque: np.ndarray, duration: float) -> None:
         """Push ``link`` with ``force`` (N) and ``torque`` (Nm), world frame, at its centre of mass, for
@@ -203,38 +186,29 @@ class R1Plant:
         for gripper in GRIPPERS:
             error = self.stroke_target_mm[gripper] - self.stroke_mm[gripper]
             self.stroke_mm[gripper] += float(np.clip(error, -step_mm, step_mm))
-        chassis = self.config.chassis
-        max_step = chassis.steering_rate * dt
-        self.steering += np.clip(self.steering_target - self.steering, -max_step, max_step)
-        self.wheel_speed += (self.wheel_speed_target - self.wheel_speed) * min(1.0, dt / chassis.wheel_time_constant)
-        self.wheel_angle += self.wheel_speed / chassis.wheel_radius * dt
-        twist, _residual = self.swerve.to_chassis_speeds(self.steering, self.wheel_speed)
-        base = self.base
-        cos_yaw, sin_yaw = math.cos(base.yaw), math.sin(base.yaw)
-        base.x += (twist.vx * cos_yaw - twist.vy * sin_yaw) * dt
-        base.y += (twist.vx * sin_yaw + twist.vy * cos_yaw) * dt
-        base.yaw = math.remainder(base.yaw + twist.omega * dt, math.tau)
-        base.twist = twist.as_array()
+        self.chassis.step(dt)
 
     def _write_kinematic_joints(self) -> None:
         """Steering and wheel joints (on the fixed base, coupled to nothing else) are set kinematically; the
         fingers' servo constraints move to the current stroke."""
-        self.data.qpos[self.qpos_adr["steering"]] = self.steering
-        self.data.qpos[self.qpos_adr["wheels"]] = self.wheel_angle
-        self.data.qvel[self.dof["wheels"]] = self.wheel_speed / self.config.chassis.wheel_radius
+        chassis = self.chassis
+        self.data.qpos[self.qpos_adr["steering"]] = chassis.steering
+        self.data.qpos[self.qpos_adr["wheels"]] = chassis.wheel_angle
+        self.data.qvel[self.dof["wheels"]] = chassis.wheel_speed / self.config.chassis.wheel_radius
         self.data.qvel[self.dof["steering"]] = 0.0
         for gripper in GRIPPERS:
             self.model.eq_data[self.finger_servo_ids[gripper], 0] = self.stroke_mm[gripper] / 2000.0
 
     # --- outputs ----------------------------------------------------------------------------------------
 
-    def joint_feedback(self, group: str, stamp: float) -> JointFeedback:
-        """Measured positions (rad), velocities (rad/s) and applied torques (Nm) of a motor group."""
-        return JointFeedback(self.data.qpos[self.qpos_adr[group]].copy(), self.data.qvel[self.dof[group]].copy(),
+    def joint_feedback(self, group: str, stamp: float) -> JointReadings:
+        """Measured positions (rad), velocities (rad/s) and applied torques (Nm) of a motor group, at ``stamp``."""
+        return JointReadings(self.data.qpos[self.qpos_adr[group]].copy(), self.data.qvel[self.dof[group]].copy(),
                              self.applied_torque[group].copy(), stamp)
 
-    def chassis_feedback(self, stamp: float) -> ChassisFeedback:
-        return ChassisFeedback(self.steering.copy(), self.wheel_speed.copy(), stamp)
+    def chassis_feedback(self, stamp: float) -> ModuleReadings:
+        """Measured steering angles (rad) and wheel speeds (m/s) of the modules, at ``stamp``."""
+        return self.chassis.readings(stamp)
 
     def body_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
         """Position (m) and rotation matrix of ``link`` in ``base_link`` (the MuJoCo world is the base)."""
