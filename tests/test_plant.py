@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from r1_wbc.robot.model import RobotModel
-from r1_wbc.sim.base import BasePose, SwerveBase, best_rigid_twist, module_positions
+from r1_wbc.sim.base import BasePose, RigidFit, SwerveBase, module_positions
 from r1_wbc.sim.config import ChassisPhysics, load_sim_config
 from r1_wbc.sim.driver_values import ModuleTargets, MotorTarget
 from r1_wbc.sim.plant import R1Plant
@@ -157,7 +157,7 @@ def test_the_twist_is_the_least_squares_fit_of_disagreeing_modules(robot):
         rows = np.vstack([np.column_stack([np.ones(3), np.zeros(3), -positions[:, 1]]),
                           np.column_stack([np.zeros(3), np.ones(3), positions[:, 0]])])
         expected, *_ = np.linalg.lstsq(rows, np.concatenate([velocities[:, 0], velocities[:, 1]]), rcond=None)
-        np.testing.assert_allclose(best_rigid_twist(positions, velocities), expected, atol=1e-12)
+        np.testing.assert_allclose(RigidFit(positions).twist(velocities), expected, atol=1e-12)
 
 
 def test_steering_is_held_in_its_range_and_rate(robot):

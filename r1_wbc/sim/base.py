@@ -37,15 +37,24 @@ def module_positions(robot: RobotModel) -> np.ndarray:
     return np.array([robot.frame_pose(q, joint).translation[:2] for joint in GROUP_JOINTS["steering"]])
 
 
-def best_rigid_twist(positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-    """The rigid planar twist ``(v_x, v_y, ω)`` (m/s at the origin, rad/s) closest, in least squares, to the point
-    ``velocities`` (n × 2, m/s) at ``positions`` (n × 2, m); the modules must not all sit on one point."""
-    centroid = positions.mean(axis=0)
-    mean_velocity = velocities.mean(axis=0)
-    rho = positions - centroid
-    du = velocities - mean_velocity
-    omega = float(np.sum(rho[:, 0] * du[:, 1] - rho[:, 1] * du[:, 0]) / np.sum(rho * rho))
-    return np.array([mean_velocity[0] + omega * centroid[1], mean_velocity[1] - omega * centroid[0], omega])
+class RigidFit:
+    """The rigid planar twist ``(v_x, v_y, ω)`` (m/s at the origin, rad/s) closest, in least squares, to the
+    velocities of points at ``positions`` (n × 2, m; not all on one point). Since ``Σ ρ_i = 0``, the numerator
+    of ω is ``Σ ρ_i × u_i``."""
+
+    def __init__(self, positions: np.ndarray) -> None:
+        positions = np.asarray(positions, dtype=float)
+        self.centroid = positions.mean(axis=0)
+        self.rho = positions - self.centroid
+        self.spread = float(np.sum(self.rho * self.rho))
+        if self.spread == 0.0:
+            raise ValueError("the modules sit on one point: no rotation can be fitted")
+
+    def twist(self, velocities: np.ndarray) -> np.ndarray:
+        """The twist for module ``velocities`` (n × 2, m/s, base frame)."""
+        mean = velocities.mean(axis=0)
+        omega = float(self.rho[:, 0] @ velocities[:, 1] - self.rho[:, 1] @ velocities[:, 0]) / self.spread
+        return np.array([mean[0] + omega * self.centroid[1], mean[1] - omega * self.centroid[0], omega])
 
 
 @dataclass
@@ -62,7 +71,7 @@ class BasePose:
         """Move for ``dt`` (s) under the constant base-frame ``twist``: along the arc
         ``Δ_base = (v_x·sin φ − v_y·(1 − cos φ), v_x·(1 − cos φ) + v_y·sin φ) / ω`` with ``φ = ω·dt``
         (``v·dt`` when φ ≈ 0), rotated into the world by the yaw at the start."""
-        vx, vy, omega = (float(a) for a in twist)
+        vx, vy, omega = np.asarray(twist, dtype=float).tolist()
         turn = omega * dt
         if abs(turn) < STRAIGHT:
             dx, dy = vx * dt, vy * dt
@@ -86,6 +95,7 @@ class SwerveBase:
             raise ValueError(f"module positions must be {len(GROUP_JOINTS['steering'])} (x, y) pairs, "
                              f"got shape {self.positions.shape}")
         self.physics = physics
+        self.fit = RigidFit(self.positions)
         self.steering = np.zeros(3)          # rad
         self.wheel_speed = np.zeros(3)       # m/s
         self.wheel_angle = np.zeros(3)       # rad, wheel rotation
@@ -106,11 +116,11 @@ class SwerveBase:
         """Advance ``dt`` seconds: steer, spin the wheels, move the base."""
         physics = self.physics
         most = physics.steering_rate * dt
-        self.steering += np.clip(self.targets.steering - self.steering, -most, most)
+        self.steering += np.minimum(np.maximum(self.targets.steering - self.steering, -most), most)
         lag = -math.expm1(-dt / physics.wheel_time_constant)  # 1 − e^(−dt/τ)
         self.wheel_speed += (self.targets.wheel_speed - self.wheel_speed) * lag
         self.wheel_angle += self.wheel_speed / physics.wheel_radius * dt
-        self.pose.advance(best_rigid_twist(self.positions, self.module_velocities()), dt)
+        self.pose.advance(self.fit.twist(self.module_velocities()), dt)
 
     def readings(self, stamp: float) -> ModuleReadings:
         return ModuleReadings(self.steering.copy(), self.wheel_speed.copy(), stamp)
