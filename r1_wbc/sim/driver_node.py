@@ -50,6 +50,7 @@ from r1_wbc.sim.plant import R1Plant
 
 DISABLED = 1  # FeedbackStatusDetail.error_code: "disabled"
 QUEUE_DEPTH = 10
+BASE_POSE = "base_pose"  # /sim/base_pose, scheduled beside the feedback keys
 RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 MESSAGE_TYPES = {"imu_chassis": Imu, "imu_torso": Imu, "bms": Bms, "controller": ControllerSignalStamped}
 # Command topics → the driver group they command.
@@ -258,8 +259,6 @@ class SimNode(Node):
             return [plant_group]
         return list(GROUP_JOINTS[plant_group])
 
-    # --- the real-time loop -----------------------------------------------------------------------------
-
     def _status_errors(self, group: str) -> dict[str, int]:
         """Error code per joint that driver ``group``'s status lists now: "disabled" for every joint while it
         awaits its first command, then the injected errors (which take precedence)."""
@@ -272,13 +271,13 @@ class SimNode(Node):
     def _run(self) -> None:
         dt = self.plant.model.opt.timestep
         rates = {key: self.options.rate(key) for key in self.pubs}
-        period = 1.0 / max([*rates.values(), self.options.base_pose_rate_hz])
+        rates[BASE_POSE] = self.options.base_pose_rate_hz
+        period = 1.0 / max(rates.values())
         start = time.monotonic()
         # Stamps say when the state was true: the ROS time of the physics step, not of the publishing.
         ros_offset = self.get_clock().now().nanoseconds * 1e-9 - start
         steps = 0
-        next_publish = {key: 0.0 for key in (*rates, "base_pose")}
-        rates["base_pose"] = self.options.base_pose_rate_hz
+        next_publish = dict.fromkeys(rates, 0.0)
         while self._running and rclpy.ok(context=self.context):
             due = int((time.monotonic() - start) / dt)
             behind = due - steps
@@ -295,7 +294,7 @@ class SimNode(Node):
                 for key, rate in rates.items():
                     if sim_time + 1e-9 >= next_publish[key]:
                         next_publish[key] = max(next_publish[key] + 1.0 / rate, sim_time)
-                        if key == "base_pose":
+                        if key == BASE_POSE:
                             base = self.plant.base
                             self._queue(self.base_pose_pub, messages.base_pose(base.x, base.y, base.yaw, now))
                         elif key not in self.stopped:
