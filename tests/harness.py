@@ -25,6 +25,7 @@ from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from r1_wbc_msgs.srv import ApplyWrench, InjectError, SetFeedback
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -41,6 +42,9 @@ STALL_TOLERANT = {"safety": {"feedback_timeout": 1.0, "feedback_lost_timeout": 3
 FEEDBACK = {"torso": "/hdas/feedback_torso", "left_arm": "/hdas/feedback_arm_left",
             "right_arm": "/hdas/feedback_arm_right"}
 STATUS_ALIVE = 1.0  # s: a controller whose status is older is gone
+# The driver's feedback as clients subscribe to it: best-effort (it connects to a reliable or a best-effort driver),
+# with a deep queue so that a test thread busy with geometry does not make the observer drop samples.
+FEEDBACK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
             "right_arm": "/motion_control/control_arm_right"}
 
@@ -109,13 +113,13 @@ class Stack:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("e2e_observer", context=self.context)
         for group, topic in FEEDBACK.items():
-            self.node.create_subscription(JointState, topic, lambda m, g=group: self._on_feedback(g, m), 1000)
+            self.node.create_subscription(JointState, topic, lambda m, g=group: self._on_feedback(g, m), FEEDBACK_QOS)
         for group, topic in COMMANDS.items():
             # Deep queues: a test thread busy with geometry must not make the observer drop commands.
             self.node.create_subscription(MotorControl, topic, lambda m, g=group: self._on_command(g, m), 1000)
         for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
             self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
-                                          lambda m, g=group: self.status.__setitem__(g, m), 10)
+                                          lambda m, g=group: self.status.__setitem__(g, m), FEEDBACK_QOS)
         self.node.create_subscription(ControllerStatus, "/r1_wbc/status", self._on_status, 10)
         self.publishers: dict[str, object] = {}
         self.executor = SingleThreadedExecutor(context=self.context)

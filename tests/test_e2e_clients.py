@@ -84,7 +84,9 @@ def stream_until(stack: Stack, client: Client, make, rate_hz: float, reached, ti
         assert elapsed < timeout, f"timed out after {timeout} s waiting for {what}"
         client.send(make(elapsed))
         time.sleep(1.0 / rate_hz)
-    stack.wait_until(lambda: holding(stack), CONFIG.safety.stream_timeout + 10.0, "the stream's end")
+    # A target sent within stream_timeout of the stream's last would continue the stream (and be braked with it).
+    time.sleep(CONFIG.safety.stream_timeout + 0.2)
+    stack.wait_until(lambda: holding(stack), 10.0, "the stream's end")
 
 
 def test_a_best_effort_joint_stream_at_30_hz_moves_the_arm(stack):
@@ -234,3 +236,4 @@ def test_two_controllers_on_one_robot_do_not_alternate(stack):
         assert stamps.size > 25 * CONFIG.control_rate_hz, f"{group}: {stamps.size} commands in 30 s"
         assert gaps.max() < 0.25, f"{group}: the commands stopped for {gaps.max():.3f} s"
         assert np.all(gaps > 0.0), f"{group}: commands from two controllers interleaved"
+

@@ -19,6 +19,7 @@ from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from r1_wbc_msgs.srv import ApplyWrench
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool
@@ -53,7 +54,8 @@ class RosRobotLink:
         self.node = rclpy.create_node("r1_wbc_task")
         name = self.topics.name
         for group, key in FEEDBACK_KEYS.items():
-            self.node.create_subscription(JointState, name(key), lambda m, g=group: self._on_feedback(g, m), 10)
+            self.node.create_subscription(JointState, name(key), lambda m, g=group: self._on_feedback(g, m),
+                                          qos_profile_sensor_data)  # best-effort: connects to any driver
         self.node.create_subscription(Odometry, name("odom"), self._on_odometry, 10)
         self.node.create_subscription(ControllerStatus, name("status"), self._on_status, 10)
         self.pose_pubs = {arm: self.node.create_publisher(PoseStamped, name(f"target_pose_arm_{side}"), 10)

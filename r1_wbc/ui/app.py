@@ -28,6 +28,7 @@ from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
@@ -142,7 +143,7 @@ class OperatorNode(Node):
 
         for group, (key, _decoder) in FEEDBACK.items():
             self.create_subscription(JointState, topics.name(key), lambda raw, g=group: self._on_feedback(g, raw),
-                                     1, raw=True)
+                                     qos_profile_sensor_data, raw=True)  # best-effort: connects to any driver
         for side in SIDES:
             self.create_subscription(PoseStamped, topics.name(f"pose_ee_arm_{side}"),
                                      lambda msg, s=side: self._on_hand(s, msg), 10)
