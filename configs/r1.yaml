@@ -26,14 +26,16 @@ clocks:                       # staleness is judged on arrival on our own clock;
   clients_synchronised: false # for a target's age only if the clients' clocks are (workstations often are not)
 
 # A1 arms. Positions: the A1's documented ranges (J1 +-165, J2 0..180, J3 -190..0, J4 +-165, J5 +-95, J6 +-105 deg),
-# tighter than the URDF for J2 and J6. Velocity: vendor caps; acceleration and jerk: the vendor's 1.5 x speed rule.
+# tighter than the URDF for J2 and J6. Velocity: vendor caps; acceleration: the vendor's 1.5 x speed rule. Jerk: 10 x
+# the acceleration (the vendor's rule gives jerk = acceleration, with which a stop from 1 rad/s takes 0.9 s and
+# 0.5 rad, and a hand motion under the Cartesian limits below needs more at the wrist).
 # Torque: A1 rated torques (the URDF's efforts are peaks). Gains: the driver document's recommended A1 gains.
 left_arm: &arm
   position_lower: [-2.8798, 0.0, -3.3161, -2.8798, -1.6581, -1.8326]
   position_upper: [2.8798, 3.1416, 0.0, 2.8798, 1.6581, 1.8326]
   velocity: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0]
   acceleration: [4.5, 4.5, 4.5, 7.5, 7.5, 7.5]
-  jerk: [4.5, 4.5, 4.5, 7.5, 7.5, 7.5]
+  jerk: [45.0, 45.0, 45.0, 75.0, 75.0, 75.0]
   torque: [20.0, 20.0, 9.0, 3.0, 3.0, 3.0]
   kp: [140.0, 200.0, 120.0, 20.0, 20.0, 20.0]
   kd: [10.0, 50.0, 5.0, 1.0, 1.0, 0.4]
@@ -51,7 +53,7 @@ torso:
   position_upper: [1.8326, 2.5307, 1.5708, 3.0543]
   velocity: [1.5, 1.5, 1.5, 1.5]
   acceleration: [2.25, 2.25, 2.25, 2.25]
-  jerk: [2.25, 2.25, 2.25, 2.25]
+  jerk: [22.5, 22.5, 22.5, 22.5]   # 10 x the acceleration, as for the arms
   torque: [100.0, 100.0, 100.0, 100.0]
   kp: [800.0, 800.0, 600.0, 300.0]
   kd: [80.0, 80.0, 60.0, 20.0]

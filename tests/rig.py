@@ -79,6 +79,7 @@ class Rig:
         self.feed()
         self.state.assemble()
         self.core.start(self.state, self.now)
+        self._start_pose = {g: self.state.position(g).copy() for g in MOTOR_GROUPS}
 
     def feed(self) -> None:
         """Deliver the plant's feedback, stamped and received now (the groups in :attr:`silent` send nothing)."""
@@ -126,7 +127,8 @@ class Rig:
             for group, command in output.commands.items():
                 if command is None:
                     continue
-                previous = self.sent[group][-1].p_des if self.sent[group] else None
+                # The first command's step counts from the pose measured at start, as the guard's does.
+                previous = self.sent[group][-1].p_des if self.sent[group] else self._start_pose[group]
                 self.violations += motor_violations(self.bounds[group], command, previous, period)
                 self.sent[group].append(command)
                 self.stamps[group].append(self.now)

@@ -119,6 +119,7 @@ def test_stale_feedback_holds_then_damps_and_resumes_without_a_jump():
     rig.tick(2)
     assert rig.safe("left_arm") == SafeState.HOLD and "left_arm" in rig.controller.frozen
     assert rig.core.directives["left_arm"].action == Action.PAUSE
+    rig.tick(math.ceil(0.4 / DT))  # the jerk-limited stop from the joint move
     held = rig.sent["left_arm"][-1].p_des
     rig.tick(2)
     np.testing.assert_array_equal(rig.sent["left_arm"][-1].p_des, held)

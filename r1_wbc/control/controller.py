@@ -5,23 +5,29 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
 - **hold**: ``q_c`` fixed (the pose measured on entering hold, or where the last motion ended);
 - **free-drive** (arms): ``q_c`` = the measured pose, ``kp`` = 0, light damping, so the arm floats under a hand;
 - **joint move**: ``q_c`` follows a synchronised, jerk-limited Ruckig trajectory to a joint target;
-- **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target. A hand
-  target brings every group that is not in free-drive or a joint move under the IK, so the torso joins in and the
-  other hand keeps its pose; once every hand has settled, those groups return to hold where they are.
+- **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target, through
+  a :class:`~r1_wbc.control.tracking.JointTracker` (the IK's own steps can turn sharply: at a constraint, a refused
+  step); the IK's joint limits for each step are narrowed to the braking distance, so that the tracker can stop
+  before them. A hand target brings every group that is not in free-drive or a joint move under the IK, so the
+  torso joins in and the other hand keeps its pose; once every hand has settled, those groups return to hold where
+  they are.
 - **velocity** (torso): ``q_c`` integrates the joint velocities that realise a twist of ``torso_link4``,
   ``q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·t`` with ``J`` the rows (vx, vz, ωy, ωz) of its Jacobian, each joint's speed bounded by
-  its limit and by ``√(2·a_max·d)`` at a distance ``d`` from its position limit, through a jerk-limited ramp; a
+  its limit and by the braking speed at a distance ``d`` from its position limit, through a jerk-limited ramp; a
   twist stream silent for ``safety.stream_timeout`` ramps to rest, and the torso holds.
 
 Motor commands: ``p_des = q_c``, ``v_des = v_c``, configured gains (free-drive: ``kp`` = 0) times the group's gain
 scale, and ``t_ff = M(q)·a_c + C(q, v_c)·v_c + g(q)`` at the measured ``q`` (just g(q) at rest), clamped to the
 torque limits with every clamp reported. Transitions start from the current commanded state, so ``p_des``,
 ``v_des`` and ``t_ff`` stay continuous; hold entered from free-drive captures the measured pose, which free-drive
-was sending.
+was sending. Every way a motion ends other than at its goal (a pause, a stop, an infeasible or failed IK step) is
+the time-optimal jerk-limited stop from the commanded state (:class:`~r1_wbc.control.tracking.JointStop`): the
+velocity changes by at most ``a_max·period`` per tick and the acceleration by at most ``j_max·period``.
 
 One direction of control: user commands arrive through :meth:`apply`, the safety supervisor's verdict through the
-``directives`` of :meth:`step` (:mod:`r1_wbc.control.directives`), which the controller obeys: a paused group stands
-still at its commanded ``p_des`` and resumes re-planned from rest; a stopped one ends its motion, and moves ``p_des``
+``directives`` of :meth:`step` (:mod:`r1_wbc.control.directives`), which the controller obeys: a paused group comes
+to rest along its stop and resumes re-planned from where it is; a stopped one ends its motion the same way, and moves
+``p_des``
 to the measured pose when released; a yielded one sends nothing and holds the measured pose when it comes back; a
 damped one ramps its kp down; a brake ends the motion along its jerk-limited stop. Results are values:
 :class:`ControlOutput` carries the commands and the events of the tick.
@@ -38,7 +44,6 @@ from enum import Enum
 
 import numpy as np
 import pinocchio as pin
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
 
 from r1_wbc.control.commands import (CommandError, FreeDrive, JointTarget, PayloadChange, PoseRequest, PoseTarget,
                                      StrokeTarget, TorsoTwist, resolve)
@@ -47,6 +52,7 @@ from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
 from r1_wbc.control.state import MotorCommand, RobotState
+from r1_wbc.control.tracking import JointStop, JointTracker, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
@@ -64,30 +70,6 @@ TORSO_DAMPING = 0.05      # λ of the torso's damped least squares (m or rad)
 AT_REST = 1e-6            # rad/s
 IDLE_STATUS_PERIOD = 1.0  # s between IK status updates while no hand has a target
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
-
-
-def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
-                   max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
-    """Where the time-optimal jerk-limited stop from ``(position, velocity, acceleration)`` comes to rest, per DoF.
-
-    The stop is Ruckig's velocity interface to a target velocity of 0 under ``max_acceleration`` and ``max_jerk``
-    (units of the DoF: m or rad, per s, s², s³); the returned position is the end of that trajectory."""
-    dofs = len(position)
-    inp = InputParameter(dofs)
-    inp.control_interface = ControlInterface.Velocity
-    inp.current_position = np.asarray(position, dtype=float).tolist()
-    inp.current_velocity = np.asarray(velocity, dtype=float).tolist()
-    inp.current_acceleration = np.asarray(acceleration, dtype=float).tolist()
-    inp.target_velocity = [0.0] * dofs
-    inp.target_acceleration = [0.0] * dofs
-    inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
-    inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
-    inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
-    trajectory = Trajectory(dofs)
-    if Ruckig(dofs).calculate(inp, trajectory) not in (Result.Working, Result.Finished):
-        return np.asarray(position, dtype=float).copy()  # no valid stop: stay where it is
-    end, _velocity, _acceleration = trajectory.at_time(trajectory.duration)
-    return np.array(end, dtype=float)
 
 
 class Mode(str, Enum):
@@ -143,6 +125,12 @@ class WholeBodyController:
         self.q_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.v_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.a_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
+        self.trackers = {g: JointTracker(robot.group_size(g), config.group(g).array("velocity"),
+                                         config.group(g).array("acceleration"), config.group(g).array("jerk"))
+                         for g in MOTOR_GROUPS}
+        self.stops = {g: JointStop(robot.group_size(g), config.group(g).array("acceleration"),
+                                   config.group(g).array("jerk"), config.group(g).array("position_lower"),
+                                   config.group(g).array("position_upper")) for g in MOTOR_GROUPS}
         self.kp = {g: config.group(g).array("kp") for g in MOTOR_GROUPS}
         self.kd = {g: config.group(g).array("kd") for g in MOTOR_GROUPS}
         self.accel_limit = {g: config.group(g).array("acceleration") for g in MOTOR_GROUPS}
@@ -173,6 +161,7 @@ class WholeBodyController:
         self._reported_modes: dict[str, Mode] = dict(self.modes)
         self.clamped_joints: set[str] = set()
         self._ik_status: tuple[float, IKStatus] | None = None  # (when, what)
+        self._events: list[Event] = []  # raised outside step (apply, the directives), reported by the next step
 
     # --- start and user commands ------------------------------------------------------------------------
 
@@ -232,8 +221,9 @@ class WholeBodyController:
         self.frozen.discard(arm)
         if command.enabled:
             self.modes[arm] = Mode.FREE_DRIVE
+            self.stops[arm].active = False
         else:
-            self._hold(arm, state.position(arm))
+            self.hold_measured(arm, state)
         return f"{arm}: {previous.value} -> {self.modes[arm].value}"
 
     def _set_stroke_target(self, command: StrokeTarget, directives: Mapping[str, Directive]) -> str:
@@ -243,6 +233,8 @@ class WholeBodyController:
         if gripper not in self.stroke_target_mm:
             raise CommandError(f"{gripper} stroke refused: no feedback from the gripper yet")
         self._check_accepted(gripper, f"{gripper} stroke", directives)
+        if not np.isfinite(command.stroke_mm):
+            raise CommandError(f"{gripper} stroke {command.stroke_mm} mm is not finite")
         limits = self.config.gripper
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
         return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
@@ -262,6 +254,7 @@ class WholeBodyController:
             self._safe_hold(group)
             raise CommandError(f"{group} joint target: {exc}; holding") from None
         self.modes[group] = Mode.JOINT_MOVE
+        self.stops[group].active = False
         self.notes[group] = target.note
         return f"{group}: joint move of {duration:.2f} s" + (f" ({target.note})" if target.note else "")
 
@@ -271,6 +264,7 @@ class WholeBodyController:
         if self.modes["torso"] != Mode.VELOCITY:
             self.torso_ramp.start(self.v_c["torso"], self.a_c["torso"])
             self.modes["torso"] = Mode.VELOCITY
+            self.stops["torso"].active = False
         self.torso_twist = np.array([twist.vx, twist.vz, twist.wy, twist.wz])
         self.torso_twist_at = now
         return f"torso: twist {self.torso_twist.tolist()}"
@@ -282,8 +276,9 @@ class WholeBodyController:
         jacobian = self.robot.frame_jacobian(self.commanded_configuration(), TORSO_FRAME)[TORSO_TWIST_ROWS, :][:, index]
         wanted = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + TORSO_DAMPING**2 * np.eye(4), twist)
         q = self.q_c["torso"]
-        braking = np.sqrt(2.0 * self.accel_limit["torso"] * np.maximum(0.0, np.where(
-            wanted > 0.0, limits.array("position_upper") - q, q - limits.array("position_lower"))))
+        braking = braking_speed(np.where(wanted > 0.0, limits.array("position_upper") - q,
+                                         q - limits.array("position_lower")),
+                                self.accel_limit["torso"], limits.array("jerk"))
         wanted = np.sign(wanted) * np.minimum(np.abs(wanted), np.minimum(braking, self.velocity_limit["torso"]))
         self.torso_ramp.set_target(wanted)
         velocity, acceleration = self.torso_ramp.step(period)
@@ -324,34 +319,67 @@ class WholeBodyController:
     # --- the supervisor's directives --------------------------------------------------------------------
 
     def _hold(self, group: str, pose: np.ndarray) -> None:
+        """Hold ``group`` at ``pose`` (rad), at rest from this tick (callers: where a motion ended at rest)."""
+        self.stops[group].active = False
         self.q_c[group] = pose.copy()
         self.v_c[group][:] = 0.0
         self.a_c[group][:] = 0.0
         self.modes[group] = Mode.HOLD
 
-    def hold_measured(self, group: str, state: RobotState) -> None:
-        """Hold ``group`` at its measured pose (clipped into the joint limits), as at start."""
+    def hold_measured(self, group: str, state: RobotState, clip: bool = False) -> None:
+        """Hold ``group`` at its measured pose, as at start. A joint outside its operational range returns inside
+        along a jerk-limited move (``p_des`` starts where the joint is: no jump), unless ``clip`` (the set point
+        of disabled motors, which follows the measured pose clipped into the range)."""
         limits = self.config.group(group)
-        self._hold(group, np.clip(state.position(group), limits.position_lower, limits.position_upper))
+        measured = state.position(group)
+        inside = np.clip(measured, limits.position_lower, limits.position_upper)
+        self._hold(group, inside if clip else measured)
+        if not clip and not np.array_equal(inside, measured):
+            self._replan(group, inside)
 
     def _safe_hold(self, group: str) -> None:
-        """Stop ``group`` where it is commanded: its motion, hand target or free-drive ends, ``p_des`` stays."""
+        """End ``group``'s motion, hand target or free-drive where it is commanded: it comes to rest along its
+        jerk-limited stop and holds where that ends."""
         self.frozen.discard(group)
         if group in ARMS:
             self.hand_targets[group] = None
-        self._hold(group, self.q_c[group])
+        self.modes[group] = Mode.HOLD
+        self._come_to_rest(group)
+
+    def _come_to_rest(self, group: str) -> None:
+        """Start ``group``'s time-optimal jerk-limited stop from its commanded state; :meth:`step` samples it
+        (nothing to do at rest). Its mode is the caller's business."""
+        stop = self.stops[group]
+        stop.active = False
+        if max(np.abs(self.v_c[group]).max(), np.abs(self.a_c[group]).max()) < AT_REST:
+            self.v_c[group][:] = 0.0
+            self.a_c[group][:] = 0.0
+            return
+        try:
+            stop.start(self.q_c[group], self.v_c[group], self.a_c[group])
+        except TrajectoryError as exc:  # no jerk-limited stop: stand still (the one-tick stop)
+            self._events.append(Event(Level.ERROR, group, f"{exc}; standing still"))
+            self.v_c[group][:] = 0.0
+            self.a_c[group][:] = 0.0
+            return
+        if stop.clipped:
+            self._events.append(Event(Level.WARNING, group, "stopping at a joint limit: the stop's path was clipped"))
 
     def _freeze(self, group: str) -> None:
-        """Pause ``group`` at its commanded ``p_des``, ``v_des`` = 0; its mode and target stay for :meth:`_unfreeze`."""
+        """Pause ``group``: it comes to rest along its jerk-limited stop; its mode and target stay for
+        :meth:`_unfreeze`."""
         self.frozen.add(group)
-        self.v_c[group][:] = 0.0
-        self.a_c[group][:] = 0.0
+        self._come_to_rest(group)
 
     def _unfreeze(self, group: str) -> None:
-        """Resume a paused ``group``: a joint move is re-planned from rest at ``p_des`` to its target, a hand's
-        smoothed target restarts from rest at the hand's commanded pose (``p_des`` and ``v_des`` continuous)."""
+        """Resume a paused ``group`` from its commanded state (at rest, or still stopping): a joint move is
+        re-planned to its target, a hand's smoothed target restarts from rest at the hand's commanded pose, the torso's
+        velocity ramp continues (``p_des``, ``v_des`` and the acceleration continuous)."""
         self.frozen.discard(group)
-        if self.modes[group] == Mode.JOINT_MOVE:
+        self.stops[group].active = False
+        if self.modes[group] == Mode.VELOCITY:
+            self.torso_ramp.start(self.v_c[group], self.a_c[group])
+        elif self.modes[group] == Mode.JOINT_MOVE:
             self._replan(group, np.array(self.motions[group].inp.target_position))
         elif self.modes[group] == Mode.IK:
             self._enter_ik(group)  # from rest where it stood
@@ -365,6 +393,7 @@ class WholeBodyController:
         try:
             self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], target)
             self.modes[group] = Mode.JOINT_MOVE
+            self.stops[group].active = False
         except TrajectoryError:
             self._safe_hold(group)
 
@@ -377,7 +406,8 @@ class WholeBodyController:
 
     def _rehold(self, group: str, state: RobotState) -> None:
         """Move the held ``p_des`` to the measured pose along a jerk-limited move (after a stop, where the group
-        may have sagged): nothing pulls the arm back, and ``p_des`` stays continuous."""
+        may have sagged): nothing pulls the arm back, and ``p_des`` stays continuous (the move starts from the
+        commanded state, also where the stop is still under way)."""
         limits = self.config.group(group)
         target = np.clip(state.position(group), limits.position_lower, limits.position_upper)
         self._safe_hold(group)
@@ -415,7 +445,7 @@ class WholeBodyController:
             return
         if action == Action.FOLLOW:  # disabled motors: p_des on the measured pose, nothing to jump at the enable
             self._safe_hold(group)
-            self.hold_measured(group, state)
+            self.hold_measured(group, state, clip=True)
             self.stopped.discard(group)
             return
         if previous == Action.YIELD:  # back from another node's commands: start over from the measured pose
@@ -456,7 +486,7 @@ class WholeBodyController:
         if not self.started:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
         period = min(max(period, 0.0), MAX_PERIOD)
-        events: list[Event] = []
+        events, self._events = self._events, []
         self._start_grippers(state)
         for group in (*MOTOR_GROUPS, *GRIPPERS):
             directive = directives.get(group, RUN)
@@ -473,7 +503,12 @@ class WholeBodyController:
                 self._ramp_gains(group, directive, period)
         for group in MOTOR_GROUPS:
             mode = self.modes[group]
-            if group in self.frozen or self.actions[group] == Action.YIELD:
+            if self.actions[group] == Action.YIELD:
+                continue
+            if self.stops[group].active:  # coming to rest (held, or paused)
+                self._step_stop(group, period)
+                continue
+            if group in self.frozen:
                 continue
             if mode == Mode.FREE_DRIVE:
                 self.q_c[group] = state.position(group).copy()
@@ -488,7 +523,9 @@ class WholeBodyController:
                 if sample.finished:
                     self._hold(group, sample.position)
         if any(mode == Mode.IK for mode in self.modes.values()):
-            events += self._step_ik(period)
+            self._step_ik(period)
+        events += self._events
+        self._events = []
         step_mm = self.config.gripper.stroke_rate_mm_s * period
         for gripper, target in self.stroke_target_mm.items():
             self.stroke_mm[gripper] += min(max(target - self.stroke_mm[gripper], -step_mm), step_mm)
@@ -503,14 +540,27 @@ class WholeBodyController:
         self.clamped_joints = set(clamped)
         return ControlOutput(commands, dict(self.stroke_mm), clamped, tuple(events))
 
-    def _step_ik(self, period: float) -> list[Event]:
+    def _step_stop(self, group: str, period: float) -> None:
+        """``period`` s further along ``group``'s stop; at its end the group stands still there."""
+        sample = self.stops[group].step(period)
+        self.q_c[group], self.v_c[group], self.a_c[group] = sample.position, sample.velocity, sample.acceleration
+
+    def _stop_ik_group(self, group: str, period: float) -> None:
+        """``group`` leaves the IK this tick along its jerk-limited stop (from the commanded state of the tick before,
+        ``period`` s ago), and holds where the stop ends."""
+        self._safe_hold(group)
+        if self.stops[group].active:
+            self._step_stop(group, period)
+
+    def _step_ik(self, period: float) -> None:
         """The IK groups over ``period``. The IK is a discrete integrator whose per-step costs depend on the step,
-        so it always steps by the nominal period: as many steps as the time owed holds (a late tick takes several,
-        at most :data:`MAX_IK_STEPS`; an early one may take none), and the command is the parabola through the IK's
-        last three states evaluated the time still owed after the last: with ``v`` the last step's mean velocity and
-        ``a`` the change of it (within the acceleration limits), ``q_c = q_ik + (v + a·(dt + t)/2)·t`` and
-        ``v_c = v + a·(dt/2 + t)`` (within the velocity limits). The motion is then the same whatever the tick
-        timing."""
+        so it always steps by the nominal period ``dt``: as many steps as the time owed holds (a late tick takes
+        several, at most :data:`MAX_IK_STEPS`; an early one may take none). After each step, each group's
+        :class:`JointTracker` plans from its state at that grid point toward the IK's new state, with the velocity
+        ``v + a·dt/2`` (``v`` the step's mean velocity, ``a`` its change within the acceleration limits); the
+        command is that plan read the time still owed after the last grid point. So the commanded motion is
+        jerk-limited and the same whatever the tick timing. An infeasible QP or a reference the tracker cannot
+        follow ends the motion along the jerk-limited stop."""
         dt = self.nominal_period
         self._ik_owed += period
         steps = int(self._ik_owed / dt + 1e-6)
@@ -529,44 +579,44 @@ class WholeBodyController:
                 self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only, target.frame)
             try:
                 solved = self._solve_ik()
-            except RuntimeError as exc:  # an infeasible QP: stop where the commanded state is
+            except RuntimeError as exc:  # an infeasible QP: stop from the commanded state
                 for group in MOTOR_GROUPS:
-                    if self.modes[group] == Mode.IK:
-                        self._hold(group, self.q_c[group])
-                for arm in ARMS:
-                    self.hand_targets[arm] = None
-                return [Event(Level.ERROR, "ik", f"IK failed, holding: {exc}")]
+                    if self.modes[group] == Mode.IK and group not in self.frozen:
+                        self._stop_ik_group(group, period)
+                self._events.append(Event(Level.ERROR, "ik", f"IK failed, stopping: {exc}"))
+                return
             for group in MOTOR_GROUPS:
                 if self.modes[group] != Mode.IK or group in self.frozen:
                     continue
                 velocity = (solved[group] - self._q_ik[group]) / dt  # over the step: at its middle
                 self._a_ik[group] = (velocity - self._v_ik[group]) / dt
                 self._q_ik[group], self._v_ik[group] = solved[group], velocity
-        hands_done = True
-        owed = self._ik_owed
+                acceleration = np.clip(self._a_ik[group], -self.accel_limit[group], self.accel_limit[group])
+                try:
+                    self.trackers[group].advance(solved[group], velocity + 0.5 * dt * acceleration, dt)
+                except TrajectoryError as exc:
+                    self._events.append(Event(Level.ERROR, group, f"{exc}; stopping"))
+                    self._stop_ik_group(group, period)
+        settled = True
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK or group in self.frozen:
                 continue
-            # The parabola through the IK's last three states, evaluated the time owed after the last one (its
-            # acceleration within the joint limits: where a constraint turns the IK sharply, no overshoot).
-            acceleration = np.clip(self._a_ik[group], -self.accel_limit[group], self.accel_limit[group])
-            velocity = np.clip(self._v_ik[group] + acceleration * (0.5 * dt + owed), -self.velocity_limit[group],
-                               self.velocity_limit[group])
+            sample = self.trackers[group].sample(self._ik_owed)
             limits = self.config.group(group)
-            self.q_c[group] = np.clip(self._q_ik[group] + (self._v_ik[group] + 0.5 * acceleration * (dt + owed)) * owed,
-                                      limits.position_lower, limits.position_upper)
-            self.v_c[group], self.a_c[group] = velocity, acceleration
+            self.q_c[group] = np.clip(sample.position, np.minimum(limits.position_lower, self.q_c[group]),
+                                      np.maximum(limits.position_upper, self.q_c[group]))
+            self.v_c[group], self.a_c[group] = sample.velocity, sample.acceleration
             if group in ARMS:
                 position_error, orientation_error = self.ik.hand_error(group)
                 smoothed = self.hand_targets[group] is None or self.smoothers[group].motion.finished
-                hands_done &= (smoothed and position_error < SETTLED_POSITION
-                               and orientation_error < SETTLED_ORIENTATION)
-        self._settled_time = self._settled_time + period if hands_done else 0.0
-        if self._settled_time >= SETTLED_TIME:
+                settled &= (smoothed and position_error < SETTLED_POSITION
+                            and orientation_error < SETTLED_ORIENTATION)
+        self._settled_time = self._settled_time + period if settled else 0.0
+        if self._settled_time >= SETTLED_TIME:  # the null-space drift that remains comes to rest
             for group in MOTOR_GROUPS:
                 if self.modes[group] == Mode.IK:
-                    self._hold(group, self.q_c[group])
-        return []
+                    self.modes[group] = Mode.HOLD
+                    self._come_to_rest(group)
 
     def _reset_smoother(self, arm: str, frame: str) -> None:
         """``arm``'s smoothing at rest at the hand's current IK pose in ``frame``."""
@@ -576,9 +626,12 @@ class WholeBodyController:
     def _enter_ik(self, group: str) -> None:
         """``group`` joins the IK from its commanded state (the IK's own state starts there)."""
         self.modes[group] = Mode.IK
+        self.stops[group].active = False
         self._q_ik[group] = self.q_c[group].copy()
         self._v_ik[group] = self.v_c[group].copy()
         self._a_ik[group] = self.a_c[group].copy()
+        self.trackers[group].start(self.q_c[group], self.v_c[group], self.a_c[group], self.q_c[group],
+                                   self.v_c[group], offset=self._ik_owed)
 
     def _solve_ik(self) -> dict[str, np.ndarray]:
         """One IK step under the static torque guard: a step that overloads a joint is tried again with the torso
@@ -586,7 +639,7 @@ class WholeBodyController:
         solved = self.ik.step()
         overloaded = self._overloaded(solved)
         if overloaded and self.modes["torso"] == Mode.IK:
-            self.ik.set_external("torso", self.q_c["torso"])
+            self.ik.set_external("torso", self._q_ik["torso"])
             solved = self.ik.step()
             self.ik.set_external("torso", None)
             overloaded = self._overloaded(solved)

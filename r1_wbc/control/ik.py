@@ -7,7 +7,9 @@ Each tick solves for the joint step Δq that minimises, in the least-squares sen
     + w_m·|Δq_torso|²                                                            (torso motion cost)
     + w_r·|Δq|²                                                                  (regularisation)
 
-subject to the operational joint position limits, |Δq| ≤ v_max·dt, and, for every listed pair of collision
+subject to the operational joint position limits, narrowed for each step to what a jerk-limited stop can still
+keep (``Δq ≤ v_brake(upper − q)·dt``, :func:`~r1_wbc.control.tracking.braking_speed`), |Δq| ≤ v_max·dt, and, for
+every listed pair of collision
 primitives, ``d(q) + J_d·Δq ≥ margin`` (hard constraints), then integrates ``q ← q + Δq``. Frames are
 ``base_link``'s: the floating base of placo's model is masked, and so are the steering, wheel and finger joints.
 
@@ -30,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
+from r1_wbc.control.tracking import braking_speed
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME,
                                 RobotModel)
@@ -121,6 +124,9 @@ class WholeBodyIK:
         self.last_solve_time = 0.0
         self._velocity_scale = {group: 1.0 for group in MOTOR_GROUPS}
         self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
+        self._limits = {g: (config.group(g).array("position_lower"), config.group(g).array("position_upper"),
+                            config.group(g).array("acceleration"), config.group(g).array("jerk"))
+                        for g in MOTOR_GROUPS}
         self._pairs: dict[tuple[int, int], tuple[str, tuple[str, ...]]] = {}
 
     def _set_posture_reference(self, config: R1Config) -> None:
@@ -207,6 +213,7 @@ class WholeBodyIK:
         self.torso_motion.set_joints({joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]})
         if self.config.ik.self_collisions:
             self._slow_near_collisions()
+        self._narrow_joint_limits()
         self.solver.solve(True)
         self.robot.update_kinematics()
         self.last_solve_time = time.perf_counter() - start
@@ -214,6 +221,22 @@ class WholeBodyIK:
             for i, joint in enumerate(GROUP_JOINTS[group]):
                 values[i] = self.robot.get_joint(joint)
         return {group: values.copy() for group, values in self._positions.items()}
+
+    def _narrow_joint_limits(self) -> None:
+        """This step's position limits of every joint the IK moves: ``q − v_brake(q − lower)·dt`` to
+        ``q + v_brake(upper − q)·dt`` within the operational limits, so that the IK slows down before a limit
+        instead of stopping at it from full speed. A joint outside its range may only move back (its limit on that
+        side is where it is)."""
+        dt = self.solver.dt
+        for group in MOTOR_GROUPS:
+            if group in self.external:
+                continue
+            lower, upper, acceleration, jerk = self._limits[group]
+            q = np.array([self.robot.get_joint(joint) for joint in GROUP_JOINTS[group]])
+            up = np.where(q < upper, np.minimum(upper, q + braking_speed(upper - q, acceleration, jerk) * dt), q)
+            down = np.where(q > lower, np.maximum(lower, q - braking_speed(q - lower, acceleration, jerk) * dt), q)
+            for joint, low, high in zip(GROUP_JOINTS[group], down, up):
+                self.robot.set_joint_limits(joint, float(low), float(high))
 
     def _slow_near_collisions(self) -> None:
         """Velocity damper: each group's velocity limits shrink with its distance to a collision, from full at the

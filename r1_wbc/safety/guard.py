@@ -3,7 +3,10 @@
 For every command, with ``period`` the time since the previous command of the same group (s):
 
 - every value finite;
-- ``lower ≤ p_des ≤ upper`` (operational joint limits, rad) and ``|p_des(k) − p_des(k−1)| ≤ v_max·period``;
+- ``lower ≤ p_des ≤ upper`` (operational joint limits, rad), or no further outside them than the previous ``p_des``
+  (a joint held outside its range, where the measured pose started it, returns inside), wherever ``kp`` > 0 (with
+  ``kp`` = 0, free-drive, ``p_des`` exerts no torque and follows the arm wherever a hand takes it), and
+  ``|p_des(k) − p_des(k−1)| ≤ v_max·period``;
 - ``|v_des| ≤ v_max`` (rad/s), ``0 ≤ kp ≤ kp_cfg`` (Nm/rad), ``0 ≤ kd ≤ kd_cfg`` (Nm·s/rad), ``|t_ff| ≤ τ_max`` (Nm);
 - chassis: ``|steering| ≤ steering_limit`` (±90°), ``|Δsteering| ≤ steering_rate·period``,
   ``|wheel| ≤ max_wheel_speed`` (m/s); gripper strokes inside the configured range (mm) and
@@ -65,6 +68,17 @@ class ChassisBounds:
         return cls(chassis.steering_limit, chassis.steering_rate, chassis.max_wheel_speed)
 
 
+def position_range(bounds: GroupBounds, previous_p_des: np.ndarray | None,
+                   kp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The range a ``p_des`` may take (rad, per joint): the operational limits, widened to the previous ``p_des``
+    where that was outside them (None: first command), and unbounded where ``kp`` is 0."""
+    lower, upper = bounds.lower, bounds.upper
+    if previous_p_des is not None:
+        lower, upper = np.minimum(lower, previous_p_des), np.maximum(upper, previous_p_des)
+    free = kp == 0.0
+    return np.where(free, -np.inf, lower), np.where(free, np.inf, upper)
+
+
 def motor_violations(bounds: GroupBounds, command: MotorCommand, previous_p_des: np.ndarray | None,
                      period: float, tolerance: float = EPSILON) -> list[str]:
     """The invariants ``command`` breaks (empty: none), given the ``p_des`` sent ``period`` s before (None: first)."""
@@ -75,8 +89,9 @@ def motor_violations(bounds: GroupBounds, command: MotorCommand, previous_p_des:
             problems.append(f"{key} not finite: {values.tolist()}")
     if problems:
         return problems
-    checks = (("p_des below lower limit", bounds.lower - command.p_des),
-              ("p_des above upper limit", command.p_des - bounds.upper),
+    lower, upper = position_range(bounds, previous_p_des, np.asarray(command.kp, dtype=float))
+    checks = (("p_des below lower limit", lower - command.p_des),
+              ("p_des above upper limit", command.p_des - upper),
               ("|v_des| above v_max", np.abs(command.v_des) - bounds.velocity),
               ("kp negative", -command.kp), ("kp above configured", command.kp - bounds.kp),
               ("kd negative", -command.kd), ("kd above configured", command.kd - bounds.kd),
@@ -151,7 +166,7 @@ class OutputGuard:
     def restart(self, group: str, p_des: np.ndarray) -> None:
         bounds = self.bounds[group]
         zeros = np.zeros(len(bounds.joints))
-        self.sent[group] = Sent(np.clip(p_des, bounds.lower, bounds.upper), zeros, zeros.copy(), zeros.copy())
+        self.sent[group] = Sent(np.asarray(p_des, dtype=float).copy(), zeros, zeros.copy(), zeros.copy())
 
     def end_tick(self) -> tuple[str, ...]:
         """End the tick: returns the reports of the violation episodes that began in it."""
@@ -199,21 +214,23 @@ class OutputGuard:
         # Fast path (the usual tick): every field inside its bounds at once (a NaN fails every comparison).
         values = np.array([command.p_des, command.v_des, command.kp, command.kd, command.t_ff], dtype=float)
         low, high = self._low[group], self._high[group]
-        np.maximum(bounds.lower, sent.p_des - max_step, out=low[0])
-        np.minimum(bounds.upper, sent.p_des + max_step, out=high[0])
+        lower, upper = position_range(bounds, sent.p_des, values[2])
+        np.maximum(lower, sent.p_des - max_step, out=low[0])
+        np.minimum(upper, sent.p_des + max_step, out=high[0])
         if ((values >= low - EPSILON) & (values <= high + EPSILON)).all():
             self.sent[group] = Sent(values[0], values[2], values[3], values[4])
             self._count()
             return MotorCommand(values[0], values[1], values[2], values[3], values[4], mode=command.mode)
         zeros = np.zeros(len(joints))
+        kp = self._finite(joints, "kp", np.asarray(command.kp, float), sent.kp)
+        kp = self._clamp(joints, "kp", kp, zeros, bounds.kp, "configured kp (Nm/rad)")
+        lower, upper = position_range(bounds, sent.p_des, kp)
         p_des = self._finite(joints, "p_des", np.asarray(command.p_des, float), sent.p_des)
-        p_des = self._clamp(joints, "p_des", p_des, bounds.lower, bounds.upper, "joint limits (rad)")
+        p_des = self._clamp(joints, "p_des", p_des, lower, upper, "joint limits (rad)")
         p_des = self._clamp(joints, "p_des step", p_des, sent.p_des - max_step, sent.p_des + max_step,
                             "last p_des ± v_max·period (rad)")
         v_des = self._finite(joints, "v_des", np.asarray(command.v_des, float), zeros)
         v_des = self._clamp(joints, "v_des", v_des, -bounds.velocity, bounds.velocity, "velocity limits (rad/s)")
-        kp = self._finite(joints, "kp", np.asarray(command.kp, float), sent.kp)
-        kp = self._clamp(joints, "kp", kp, zeros, bounds.kp, "configured kp (Nm/rad)")
         kd = self._finite(joints, "kd", np.asarray(command.kd, float), sent.kd)
         kd = self._clamp(joints, "kd", kd, zeros, bounds.kd, "configured kd (Nm·s/rad)")
         t_ff = self._finite(joints, "t_ff", np.asarray(command.t_ff, float), sent.t_ff)

@@ -1,0 +1,203 @@
+"""Jerk-limited joint commands that follow a moving reference, and jerk-limited stops (Ruckig).
+
+The whole-body IK produces a joint reference that can turn sharply (a constraint becoming active, a refused step);
+motor commands must not: every command's velocity changes by at most ``a_max·period`` and its acceleration by at
+most ``j_max·period`` from one tick to the next. :class:`JointTracker` makes the commanded state
+``(q, v, a)`` follow the reference, and :class:`JointStop` brings it to rest, both under the group's velocity,
+acceleration and jerk limits (rad/s, rad/s², rad/s³). :func:`braking_speed` is the speed from which such a stop
+needs no more than a given distance, which keeps a reference approaching a joint limit stoppable before it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
+
+from r1_wbc.control.trajectory import MotionSample, TrajectoryError
+
+AT_REFERENCE = 1e-7     # rad, rad/s: a tracker this close to a reference at rest has arrived
+STOP_JERK_BOOST = (1.0, 4.0, 16.0)  # jerk limit multiples tried, in order, for a stop that would leave the limits
+
+
+def braking_speed(distance: float | np.ndarray, max_acceleration: float | np.ndarray,
+                  max_jerk: float | np.ndarray) -> np.ndarray:
+    """The largest speed (rad/s) from which a jerk-limited stop, starting at zero acceleration, stays within
+    ``distance`` (rad, ≥ 0) under ``max_acceleration`` a and ``max_jerk`` j.
+
+    A stop from speed v along a trapezoidal acceleration profile covers ``d = v²/(2a) + v·a/(2j)`` (an upper bound
+    for the triangular profile of small v), so ``v = −a²/(2j) + √(a⁴/(4j²) + 2·a·d)``."""
+    d = np.maximum(np.asarray(distance, dtype=float), 0.0)
+    a, j = np.asarray(max_acceleration, dtype=float), np.asarray(max_jerk, dtype=float)
+    half = a * a / (2.0 * j)
+    return -half + np.sqrt(half * half + 2.0 * a * d)
+
+
+def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
+                   max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
+    """Where the time-optimal jerk-limited stop from ``(position, velocity, acceleration)`` comes to rest, per DoF.
+
+    The stop is Ruckig's velocity interface to a target velocity of 0 under ``max_acceleration`` and ``max_jerk``
+    (units of the DoF: m or rad, per s, s², s³); the returned position is the end of that trajectory."""
+    dofs = len(position)
+    inp = InputParameter(dofs)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position = np.asarray(position, dtype=float).tolist()
+    inp.current_velocity = np.asarray(velocity, dtype=float).tolist()
+    inp.current_acceleration = np.asarray(acceleration, dtype=float).tolist()
+    inp.target_velocity = [0.0] * dofs
+    inp.target_acceleration = [0.0] * dofs
+    inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
+    inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+    inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+    trajectory = Trajectory(dofs)
+    if Ruckig(dofs).calculate(inp, trajectory) not in (Result.Working, Result.Finished):
+        return np.asarray(position, dtype=float).copy()  # no valid stop: stay where it is
+    end, _velocity, _acceleration = trajectory.at_time(trajectory.duration)
+    return np.array(end, dtype=float)
+
+
+class JointTracker:
+    """A joint group's commanded state following a reference that moves on a fixed time grid (rad, rad/s).
+
+    At each grid point (every ``dt``, the IK's step) :meth:`advance` plans, by Ruckig's online trajectory
+    generation, the time-optimal motion from the commanded state ``(q, v, a)`` there to the reference
+    ``(q_ref, v_ref, 0)`` under the velocity, acceleration and jerk limits, every joint on its own (the reference is
+    the path; the tracker only removes what the limits forbid). :meth:`sample` reads that plan at any time after
+    its grid point, and the next grid point starts from the plan's state ``dt`` after the last. So the commands
+    are one continuous jerk-limited motion, whatever times the control ticks sample it at. A reference moving
+    within the limits is followed a few steps behind; one that turns sharply or stops dead is caught up with
+    smoothly (overshooting a stop by the braking distance, which callers keep inside the joint limits)."""
+
+    def __init__(self, dofs: int, max_velocity: np.ndarray, max_acceleration: np.ndarray,
+                 max_jerk: np.ndarray) -> None:
+        self.dofs = dofs
+        self.otg = Ruckig(dofs)
+        self.inp = InputParameter(dofs)
+        self.inp.synchronization = Synchronization.No
+        self.trajectory = Trajectory(dofs)
+        self.max_velocity = np.asarray(max_velocity, dtype=float)
+        self.inp.max_velocity = self.max_velocity.tolist()
+        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+        self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+        self._rest: np.ndarray | None = None  # the position where the plan is at rest (no Ruckig plan), else None
+        self._start = 0.0  # s after its grid point at which the plan begins
+        self._end = (np.zeros(dofs), np.zeros(dofs))  # the plan's final position and velocity
+
+    def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, reference: np.ndarray,
+              reference_velocity: np.ndarray, offset: float = 0.0) -> None:
+        """Plan from the commanded state ``(position, velocity, acceleration)``, ``offset`` s after the current grid
+        point, toward the reference. Raises :class:`TrajectoryError` when Ruckig finds no motion."""
+        self._plan(np.asarray(position, dtype=float), np.asarray(velocity, dtype=float),
+                   np.asarray(acceleration, dtype=float), reference, reference_velocity)
+        self._start = offset
+
+    def advance(self, reference: np.ndarray, reference_velocity: np.ndarray, dt: float) -> None:
+        """Move on to the next grid point, ``dt`` s after the current one, and plan from there toward the reference
+        (there at that point). Raises :class:`TrajectoryError` when Ruckig finds no motion."""
+        sample = self.sample(dt)
+        self._plan(sample.position, sample.velocity, sample.acceleration, reference, reference_velocity)
+        self._start = 0.0
+
+    def sample(self, elapsed: float) -> MotionSample:
+        """The commanded state ``elapsed`` s after the current grid point; ``finished`` once at the reference, at
+        rest."""
+        if self._rest is not None:
+            return MotionSample(self._rest.copy(), np.zeros(self.dofs), np.zeros(self.dofs), True)
+        t = elapsed - self._start
+        if t >= self.trajectory.duration:  # past the plan: on at the reference's velocity
+            position, velocity = self._end
+            return MotionSample(position + velocity * (t - self.trajectory.duration), velocity.copy(),
+                                np.zeros(self.dofs), False)
+        position, velocity, acceleration = self.trajectory.at_time(max(t, 0.0))
+        return MotionSample(np.array(position), np.array(velocity), np.array(acceleration), False)
+
+    def _plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, reference: np.ndarray,
+              reference_velocity: np.ndarray) -> None:
+        reference = np.asarray(reference, dtype=float)
+        target_velocity = np.clip(reference_velocity, -self.max_velocity, self.max_velocity)
+        if max(np.abs(reference - position).max(), np.abs(velocity).max(), np.abs(target_velocity).max(),
+               np.abs(acceleration).max()) < AT_REFERENCE:
+            self._rest = reference.copy()
+            return
+        self.inp.current_position = position.tolist()
+        self.inp.current_velocity = velocity.tolist()
+        self.inp.current_acceleration = acceleration.tolist()
+        self.inp.target_position = reference.tolist()
+        self.inp.target_velocity = target_velocity.tolist()
+        self.inp.target_acceleration = [0.0] * self.dofs
+        try:
+            result = self.otg.calculate(self.inp, self.trajectory)
+        except RuckigError as exc:
+            raise TrajectoryError(f"Ruckig failed to track the reference: {exc}") from None
+        if result not in (Result.Working, Result.Finished):
+            raise TrajectoryError(f"Ruckig failed to track the reference: {result.name}")
+        self._rest = None
+        self._end = (reference.copy(), target_velocity.copy())
+
+
+class JointStop:
+    """The time-optimal jerk-limited stop of a joint group from its commanded state to rest (rad, rad/s, rad/s²).
+
+    Ruckig's velocity interface to zero velocity and acceleration, all joints synchronised to come to rest
+    together (so the group keeps to its path), sampled at the stop's own time. A stop whose path would leave
+    ``[lower, upper]`` is planned again with a higher jerk limit (:data:`STOP_JERK_BOOST`; the acceleration limit
+    holds): stopping sooner is safer than running into the limit. Positions are clipped into the limits as a last
+    resort (:attr:`clipped` says so)."""
+
+    def __init__(self, dofs: int, max_acceleration: np.ndarray, max_jerk: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray) -> None:
+        self.dofs = dofs
+        self.otg = Ruckig(dofs)
+        self.inp = InputParameter(dofs)
+        self.inp.control_interface = ControlInterface.Velocity
+        self.inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
+        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
+        self.max_jerk = np.asarray(max_jerk, dtype=float)
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.trajectory = Trajectory(dofs)
+        self.time = self.duration = 0.0
+        self.active = False
+        self.clipped = False
+        self.end = np.zeros(dofs)
+        self._bounds = (self.lower, self.upper)
+
+    def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> float:
+        """Plan the stop from ``(position, velocity, acceleration)``; returns its duration (s). Raises
+        :class:`TrajectoryError` when Ruckig finds none."""
+        position = np.asarray(position, dtype=float)
+        self.inp.current_position = position.tolist()
+        self.inp.current_velocity = np.asarray(velocity, dtype=float).tolist()
+        self.inp.current_acceleration = np.asarray(acceleration, dtype=float).tolist()
+        self.inp.target_velocity = [0.0] * self.dofs
+        self.inp.target_acceleration = [0.0] * self.dofs
+        lower, upper = np.minimum(self.lower, position), np.maximum(self.upper, position)  # no further out
+        self._bounds = (lower, upper)
+        for boost in STOP_JERK_BOOST:
+            self.inp.max_jerk = (boost * self.max_jerk).tolist()
+            try:
+                result = self.otg.calculate(self.inp, self.trajectory)
+            except RuckigError as exc:
+                raise TrajectoryError(f"Ruckig failed to plan the stop: {exc}") from None
+            if result not in (Result.Working, Result.Finished):
+                raise TrajectoryError(f"Ruckig failed to plan the stop: {result.name}")
+            extrema = self.trajectory.position_extrema
+            self.clipped = any(e.min < lo - 1e-9 or e.max > hi + 1e-9 for e, lo, hi in zip(extrema, lower, upper))
+            if not self.clipped:
+                break
+        self.time, self.duration = 0.0, float(self.trajectory.duration)
+        self.end = np.clip(np.array(self.trajectory.at_time(self.duration)[0]), lower, upper)
+        self.active = not math.isclose(self.duration, 0.0, abs_tol=1e-12)
+        return self.duration
+
+    def step(self, period: float) -> MotionSample:
+        """The stop ``period`` s later; at its end at rest (``finished``, and :attr:`active` False)."""
+        self.time += period
+        if self.time >= self.duration:
+            self.active = False
+            return MotionSample(self.end.copy(), np.zeros(self.dofs), np.zeros(self.dofs), True)
+        position, velocity, acceleration = self.trajectory.at_time(self.time)
+        position = np.clip(np.array(position), *self._bounds)
+        return MotionSample(position, np.array(velocity), np.array(acceleration), False)

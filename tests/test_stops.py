@@ -1,0 +1,171 @@
+"""How motion ends, in the deterministic in-process rig: every way a fast motion ends other than at its goal (stale
+feedback, a driver fault, the e-stop, a refused IK step, a joint limit under the IK) is a jerk-limited stop, and the
+IK's own output is acceleration- and jerk-limited like every other motion.
+
+The measure is the commands as sent: per tick, the change of ``v_des`` against ``a_max·period`` and the change of the
+implied acceleration ``Δv_des/period`` against ``j_max·period``, for every joint of torso and arms (the configured
+limits; a 5 % allowance for the sampling)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rig import CONFIG, ROBOT, Rig, ready
+
+from r1_wbc.control.commands import EmergencyStop, FreeDrive, joint_target, pose_request
+from r1_wbc.control.controller import Mode
+from r1_wbc.robot.config import R1Config, load_config
+from r1_wbc.robot.model import MOTOR_GROUPS
+
+DT = 1.0 / CONFIG.control_rate_hz
+ALLOWANCE = 1.05
+FAST = 0.3  # rad/s: the motion a transition interrupts is at least this fast
+
+
+def step_ratios(rig: Rig, group: str, start: int) -> tuple[float, float]:
+    """The largest ``|Δv_des| / (a_max·period)`` and ``|Δa| / (j_max·period)`` of ``group``'s commands from index
+    ``start`` on (``a = Δv_des/period``); both at most 1 within the limits."""
+    section = rig.config.group(group)
+    velocity = np.array([command.v_des for command in rig.sent[group][start:]])
+    periods = np.diff(np.array(rig.stamps[group][start:]))[:, None]
+    change = np.diff(velocity, axis=0)
+    acceleration = change / periods
+    jerk_steps = np.abs(np.diff(acceleration, axis=0)) / (section.array("jerk") * periods[1:])
+    return float((np.abs(change) / (section.array("acceleration") * periods)).max()), float(jerk_steps.max())
+
+
+def assert_smooth(rig: Rig, start: dict[str, int], what: str) -> None:
+    for group in MOTOR_GROUPS:
+        acceleration, jerk = step_ratios(rig, group, start[group])
+        assert acceleration <= ALLOWANCE, f"{what}: {group} v_des stepped {acceleration:.2f} × a_max·period"
+        assert jerk <= ALLOWANCE, f"{what}: {group} acceleration stepped {jerk:.2f} × j_max·period"
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0, "the controller, not the guard, keeps the commands inside the limits"
+
+
+def marks(rig: Rig) -> dict[str, int]:
+    return {group: len(rig.sent[group]) for group in MOTOR_GROUPS}
+
+
+def speed(rig: Rig, group: str) -> float:
+    return float(np.abs(rig.sent[group][-1].v_des).max())
+
+
+def at_rest(rig: Rig, group: str) -> bool:
+    return not np.any(rig.sent[group][-1].v_des)
+
+
+def joint_move(rig: Rig) -> None:
+    """A large left-arm joint move, left 0.3 s in (at speed)."""
+    target = np.add(CONFIG.ready_pose["left_arm"], [-1.2, -0.8, 0.9, 0.0, 0.0, 0.0])
+    assert rig.command(joint_target(CONFIG, "left_arm", [], list(target), [])).accepted
+    rig.tick(round(0.3 / DT))
+
+
+def hand_reach(rig: Rig, distance: float, seconds: float) -> None:
+    """A left-hand target ``distance`` m forward, left ``seconds`` in."""
+    target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [distance, 0.0, 0.0]
+    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
+    rig.tick(round(seconds / DT))
+
+
+def stale_feedback(rig: Rig) -> None:
+    rig.silent = {"left_arm"}
+
+
+def driver_fault(rig: Rig) -> None:
+    rig.driver_errors["left_arm"] = {"left_arm_joint2": 5}  # excessive torque
+
+
+def emergency_stop(rig: Rig) -> None:
+    rig.queue(EmergencyStop("test"))
+
+
+@pytest.mark.parametrize("interrupt", [stale_feedback, driver_fault, emergency_stop])
+def test_a_fast_joint_move_that_is_interrupted_stops_jerk_limited(interrupt):
+    rig = ready()
+    joint_move(rig)
+    assert speed(rig, "left_arm") > FAST, "the move must be under way at speed"
+    start = marks(rig)
+    interrupt(rig)
+    rig.tick(round(1.0 / DT))
+    assert at_rest(rig, "left_arm"), "the arm must have come to rest"
+    assert_smooth(rig, start, interrupt.__name__)
+
+
+@pytest.mark.parametrize("interrupt", [stale_feedback, driver_fault, emergency_stop])
+def test_a_fast_hand_motion_that_is_interrupted_stops_jerk_limited(interrupt):
+    rig = ready()
+    hand_reach(rig, 0.4, 0.8)
+    assert speed(rig, "left_arm") > FAST, "the hand must be under way at speed"
+    start = marks(rig)
+    interrupt(rig)
+    rig.tick(round(1.0 / DT))
+    assert at_rest(rig, "left_arm"), "the arm must have come to rest"
+    assert_smooth(rig, start, interrupt.__name__)
+
+
+def _reach_config(overrides: dict) -> R1Config:
+    return load_config(model=ROBOT, overrides=overrides)
+
+
+LOW_TORQUE_SHARE = {"ik": {"arm_static_torque_share": 0.35}}  # J3 crosses 35 % of 9 Nm in the reach
+J1_STOP = {"left_arm": {"position_lower": [1.2, *CONFIG.left_arm.position_lower[1:]]}}  # reached at about 0.6 rad/s
+
+
+@pytest.mark.parametrize("overrides, cause", [(LOW_TORQUE_SHARE, "torque limit"), (J1_STOP, "joint limit")],
+                         ids=["refused-ik-step", "joint-limit"])
+def test_the_ik_stopped_by_a_limit_slows_down_jerk_limited(overrides, cause):
+    rig = Rig(_reach_config(overrides))
+    rig.tick(20)
+    start = marks(rig)
+    hand_reach(rig, 0.8, 2.5)
+    assert rig.controller.modes["left_arm"] == Mode.IK
+    reason = rig.controller.ik_status(rig.now).hands["left_arm"].reason
+    assert reason.startswith(cause), f"the reach should end at the {cause}, not at: {reason!r}"
+    assert max(np.abs(c.v_des).max() for c in rig.sent["left_arm"][start["left_arm"]:]) > FAST
+    assert_smooth(rig, start, cause)
+    lower = rig.config.left_arm.position_lower
+    assert min(c.p_des[0] for c in rig.sent["left_arm"][start["left_arm"]:]) >= lower[0] - 1e-9
+
+
+def test_a_hand_motion_under_the_ik_is_acceleration_and_jerk_limited():
+    """A reach and a turn, with the hand streaming from rest to 0.5 m/s and the torso joining in: the IK's steps
+    turn sharply where the wrist nears its singularity; the commands do not."""
+    rig = ready()
+    start = marks(rig)
+    pose = ROBOT.frame_pose(rig.state.q, "left_gripper_link")
+    target = pose.translation + [0.3, 0.1, -0.35]
+    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
+    rig.tick(round(3.0 / DT))
+    assert max(np.abs(c.v_des).max() for c in rig.sent["left_arm"][start["left_arm"]:]) > FAST
+    assert max(np.abs(c.v_des).max() for c in rig.sent["torso"][start["torso"]:]) > 0.01, "the torso joins in"
+    assert_smooth(rig, start, "hand motion")
+
+
+NARROW_J1 = {"left_arm": {"position_upper": [1.4, *CONFIG.left_arm.position_upper[1:]]},
+             "ready_pose": {"left_arm": [1.3, *CONFIG.ready_pose["left_arm"][1:]]}}  # the arm stands at 1.56 rad
+
+
+def _returns_inside(rig: Rig, start: dict[str, int], what: str) -> None:
+    first = rig.sent["left_arm"][start["left_arm"]].p_des[0]
+    assert first > 1.5, f"{what}: p_des must start where the joint is ({first:.3f} rad), not at the limit"
+    assert rig.sent["left_arm"][-1].p_des[0] == pytest.approx(1.4), f"{what}: back inside the range"
+    assert_smooth(rig, start, what)
+
+
+def test_a_joint_outside_its_range_at_start_returns_inside_along_a_jerk_limited_move():
+    rig = Rig(_reach_config(NARROW_J1))
+    rig.tick(round(1.5 / DT))
+    _returns_inside(rig, {group: 0 for group in MOTOR_GROUPS}, "start")
+
+
+def test_leaving_free_drive_outside_the_range_returns_inside_along_a_jerk_limited_move():
+    rig = Rig(_reach_config(NARROW_J1))
+    assert rig.command(FreeDrive("left_arm", True)).accepted  # before the return from outside has gone far
+    rig.tick(round(0.5 / DT))
+    assert rig.state.position("left_arm")[0] > 1.5, "the arm should float where it stands, outside the range"
+    start = marks(rig)
+    assert rig.command(FreeDrive("left_arm", False)).accepted
+    rig.tick(round(1.5 / DT))
+    _returns_inside(rig, start, "leaving free-drive")
