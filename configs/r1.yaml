@@ -45,7 +45,7 @@ torso:
   rotor_inertia: [0.3, 0.3, 0.2, 0.1]   # kg*m^2 (estimated, as the simulated R1's)
 
 chassis:
-  max_linear_speed: 1.5       # m/s (documented)
+  max_linear_speed: 1.5       # m/s (documented), norm of the linear velocity
   max_angular_speed: 3.0      # rad/s (documented)
   acceleration_x: 2.5         # m/s^2 (vendor default of /motion_target/chassis_acc_limit)
   acceleration_y: 1.0
@@ -55,6 +55,11 @@ chassis:
   max_wheel_speed: 2.0        # m/s, linear speed at the wheel rim (inferred, not documented)
   steering_limit: 1.5708      # rad, +-90 deg
   steering_rate: 3.1416       # rad/s
+  steering_edge_tolerance: 0.35  # rad (20 deg): a module at +-90 deg keeps that edge while it is wanted up to this
+                              # far beyond it (driving with the cosine of the error) rather than turning by 180 deg
+  wheel_radius: 0.07          # m (inferred from the mesh, not documented): the contact points of the wheel triangle
+  tip_over_safety_factor: 1.5 # the centre of mass's acceleration stays below g*d/h / this (d: its distance to the
+                              # nearest side of the wheel triangle, h: its height; from the measured pose), 1..5
   command_timeout: 0.5        # s without a twist before the base ramps to zero
 
 ik:                           # whole-body QP IK (placo), weights are dimensionless

@@ -1,4 +1,5 @@
-"""The swerve base over real ROS 2 against the simulated R1: steps, a square, odometry, timeout, brake, mode 2.
+"""The swerve base over real ROS 2 against the simulated R1: steps, a square, odometry, timeout, brake, mode 2, turning
+on the spot with corrections, and a stop that keeps the wheel angles.
 
 The truth is the simulator's own base pose (``/sim/base_pose``); the stack sees only the driver's chassis feedback.
 """
@@ -62,6 +63,22 @@ class BaseWatch:
         return np.array([math.cos(mid) * vx_world + math.sin(mid) * vy_world,
                          -math.sin(mid) * vx_world + math.cos(mid) * vy_world, omega])
 
+    def yaw_rates(self, since: float, window: float = 0.2, gap: float = 0.05) -> np.ndarray:
+        """True yaw rates (rad/s) over consecutive ``window``-second spans of base poses stamped after ``since`` (s,
+        ROS time); spans across a gap of more than ``gap`` s between poses (the simulator skipping ahead after a
+        stall of the machine) are left out."""
+        with self.lock:
+            samples = np.array([p for p in self.truth if p[0] >= since])
+        t, heading = samples[:, 0], np.unwrap(samples[:, 3])
+        rates, start = [], 0
+        for end in range(1, len(t)):
+            if t[end] - t[end - 1] > gap:
+                start = end
+            elif t[end] - t[start] >= window:
+                rates.append((heading[end] - heading[start]) / (t[end] - t[start]))
+                start = end
+        return np.array(rates)
+
     def last(self, which: str) -> np.ndarray:
         with self.lock:
             return np.array(getattr(self, which)[-1][1:])
@@ -102,6 +119,44 @@ def test_steps_are_tracked_at_steady_state(base, twist):
     # Within 2 % of the commanded magnitude, per component.
     assert np.all(np.abs(measured - expected) <= 0.02 * np.abs(expected).max()), (measured, expected)
     stop(stack, watch)
+
+
+def test_turning_on_the_spot_with_small_corrections_keeps_its_yaw_rate(base):
+    """0.4 rad/s with x and y corrections of ±0.02 m/s in every message: after the ramp, the true yaw rate never
+    falls below 80 % (a rear module flipping between the ±90° edges made it pulse between 0 and 0.35 rad/s)."""
+    stack, watch = base
+    stop(stack, watch)
+    rng = np.random.default_rng(5)
+    msg = Twist()
+    msg.angular.z = 0.4
+    start, after_ramp = time.monotonic(), None
+    while time.monotonic() < start + 6.0:
+        msg.linear.x, msg.linear.y = (float(v) for v in rng.choice([-0.02, 0.02], size=2))
+        stack.publish(Twist, "/cmd_vel", msg)
+        if after_ramp is None and time.monotonic() > start + 1.5:  # the ramp (0.4 rad/s at 1 rad/s²) is over
+            with watch.lock:
+                after_ramp = watch.truth[-1][0]
+        time.sleep(0.05)
+    rates = watch.yaw_rates(after_ramp)
+    assert len(rates) > 10
+    assert rates.min() >= 0.8 * 0.4, f"yaw rate down to {rates.min():.3f} rad/s: {np.round(rates, 3).tolist()}"
+    stop(stack, watch)
+
+
+def test_a_stop_from_a_curved_twist_keeps_the_wheel_angles(base):
+    """Stopping from (0.2, −0.15, 0.3): the ramp keeps the twist's direction, so the wheels keep their angles (per-axis
+    ramps swung them by up to 0.26 rad on the way down)."""
+    stack, watch = base
+    stop(stack, watch)
+    drive(stack, (0.2, -0.15, 0.3), 2.5)
+    with watch.lock:
+        before, count = np.array(watch.commands[-1][1].p_des), len(watch.commands)
+    drive(stack, (0.0, 0.0, 0.0), 1.5)
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.3)).max() < 1e-3, 10.0, "the base to stop")
+    with watch.lock:
+        during = np.array([np.array(m.p_des) for _t, m in watch.commands[count:]])
+    deviation = np.abs(during - before).max()
+    assert deviation <= 0.02, f"the wheels turned by {deviation:.3f} rad while stopping"
 
 
 def test_a_square_and_back_odometry_agrees_with_the_true_pose(base):

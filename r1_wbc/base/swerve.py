@@ -10,13 +10,24 @@ wheel speed ``s_i = |v_i|`` (m/s at the rim). Forward kinematics inverts the sta
 least-squares sense; the residual ``|A·t − v|`` measures how far the modules disagree with one rigid motion
 (wheel slip, or modules still steering).
 
-The R1's steering turns only ±90°, so :meth:`SwerveKinematics.module_commands` folds every angle into that range
-by reversing the wheel (θ ± π, −s), picks between the two foldings the one nearest the current steering angle
-with hysteresis (a module driving sideways, at ±90°, never sweeps through 180° on noise), keeps the current angle
-when the base barely moves, limits the steering rate, scales each wheel by the cosine of its steering error (a
-wheel does not push while turning) and by one common factor for every wheel (so that while the modules turn the
-wheel speeds keep the proportions of one rigid twist), and desaturates: when a wheel would exceed the maximum
-speed, all wheels slow by the same ratio.
+The R1's steering turns only ±90°, so :meth:`SwerveKinematics.module_commands` works in small steps a reader can
+check one at a time:
+
+- :func:`fold` picks each module's steering target: of the two realisations of a wheel velocity, (θ, s) and
+  (θ ± π, −s), the one inside the range; but a module at an edge of its range keeps that edge while the wanted
+  direction is at most ``edge_tolerance`` beyond it (a small, bounded angle error) instead of turning through 180°
+  to the other edge. Pure rotation puts the rear module exactly at −90° (ω > 0): small translation corrections move
+  its direction back and forth across that edge, and without the tolerance each crossing is a 180° re-steer.
+- the steering rate is limited (``rate`` rad/s);
+- :func:`wheel_speeds`: each wheel drives the component of its wanted velocity along the direction it *measurably*
+  points, ``s_i = v_i · (cos θ_i, sin θ_i)``: a wheel at its target drives at full speed, one still turning pushes
+  only as much as its heading allows (``|v_i|·cos`` of its error, negative past 90°), so a module that flips slows,
+  turns and speeds up under its own cosine while the others keep driving; the set point is continuous in the twist
+  and the measured angle;
+- :func:`desaturate`: when a wheel would exceed the maximum speed, all wheels slow by the same ratio.
+
+The twist the modules deliver is the forward kinematics of their set points (equal to the requested twist once they
+point where they should; less while one of them turns).
 """
 
 from __future__ import annotations
@@ -51,14 +62,25 @@ class SwerveModuleState:
 
 
 @dataclass(frozen=True)
+class ModuleCommands:
+    """Set points of every module for one tick: steering ``angles`` (rad, rate-limited), wheel ``speeds`` (m/s),
+    and the steering ``targets`` (rad) the angles turn towards (the next tick's ``targets``)."""
+
+    angles: np.ndarray
+    speeds: np.ndarray
+    targets: np.ndarray
+
+
+@dataclass(frozen=True)
 class SteeringLimits:
     """Steering range ±``angle`` (rad), ``rate`` (rad/s), maximum wheel speed (m/s), and the switching rules:
-    ``hysteresis`` (rad) of the fold choice, ``stopped_speed`` (m/s) below which a module keeps its angle."""
+    ``edge_tolerance`` (rad), how far beyond an edge a module at that edge may be wanted before it turns to the
+    other realisation; ``stopped_speed`` (m/s) below which a module keeps its angle."""
 
     angle: float = math.pi / 2
     rate: float = math.pi
     max_wheel_speed: float = 2.0
-    hysteresis: float = math.radians(10.0)
+    edge_tolerance: float = math.radians(20.0)
     stopped_speed: float = 1e-3
 
 
@@ -104,61 +126,78 @@ class SwerveKinematics:
         return ChassisSpeeds(float(twist[0]), float(twist[1]), float(twist[2])), residual
 
     def module_commands(self, speeds: ChassisSpeeds, current: np.ndarray, measured: np.ndarray,
-                        limits: SteeringLimits, dt: float) -> list[SwerveModuleState]:
+                        limits: SteeringLimits, dt: float, targets: np.ndarray | None = None) -> ModuleCommands:
         """Module set points for ``speeds`` within the R1's steering limits, for one control period ``dt`` (s).
 
         ``current``: the steering angles commanded last tick (rad), from which the rate limit counts;
-        ``measured``: the measured steering angles (rad), against which each wheel's cosine scaling counts.
+        ``measured``: the measured steering angles (rad), along which each wheel drives (:func:`wheel_speeds`);
+        ``targets``: the steering targets of last tick (rad; None: ``current``), near which :func:`fold` chooses,
+        so that a module on its way to one edge is not sent back to the other when its wanted direction wobbles
+        across the edge.
         """
-        states = self.to_module_states(speeds)
+        current = np.asarray(current, dtype=float)
+        targets = current if targets is None else np.asarray(targets, dtype=float)
+        velocities = self.module_velocities(speeds)
+        magnitudes = np.hypot(velocities[:, 0], velocities[:, 1])
         # The base stops or moves as a whole: while any module moves, every module steers to its own direction
         # (one that kept its angle because its own speed is small would break the rigid twist).
-        moving_base = max(abs(state.speed) for state in states) >= limits.stopped_speed
-        targets = [fold(state, float(angle), limits, DIRECTION_UNDEFINED if moving_base else limits.stopped_speed)
-                   for state, angle in zip(states, current)]
+        moving_base = bool(magnitudes.max() >= limits.stopped_speed)
+        stopped_speed = DIRECTION_UNDEFINED if moving_base else limits.stopped_speed
+        chosen = np.array([fold(SwerveModuleState(math.atan2(vy, vx), float(speed)), float(target), limits,
+                                stopped_speed).angle if speed >= stopped_speed else float(angle)
+                           for (vx, vy), speed, target, angle in zip(velocities, magnitudes, targets, current)])
         step = limits.rate * dt
-        angles = np.array([min(max(t.angle, a - step, -limits.angle), a + step, limits.angle)
-                           for t, a in zip(targets, current)])
-        speeds_out = np.array([t.speed for t in targets])
-        alignment = np.clip(np.cos(np.array([t.angle for t in targets]) - np.asarray(measured, float)), 0.0, 1.0)
-        moving = np.abs(speeds_out) > 0.0
-        common = float(alignment[moving].min()) if np.any(moving) else 1.0
-        speeds_out = speeds_out * common
-        fastest = float(np.abs(speeds_out).max())
-        if fastest > limits.max_wheel_speed:
-            speeds_out *= limits.max_wheel_speed / fastest
-        return [SwerveModuleState(float(a), float(s)) for a, s in zip(angles, speeds_out)]
+        angles = np.clip(np.clip(chosen, current - step, current + step), -limits.angle, limits.angle)
+        wheel = np.where(magnitudes >= stopped_speed, wheel_speeds(velocities, measured), 0.0)
+        return ModuleCommands(angles, desaturate(wheel, limits), chosen)
 
 
-EDGE_TOLERANCE = 1e-9  # rad
+EDGE_TOLERANCE = 1e-9  # rad: an angle this close to an edge is at the edge (θ = π/2 + 2e-16 is not beyond it)
 DIRECTION_UNDEFINED = 1e-9  # m/s: below this a module's velocity has no direction (it sits at the rotation centre)
 
 
-def fold(state: SwerveModuleState, current: float, limits: SteeringLimits,
+def fold(state: SwerveModuleState, reference: float, limits: SteeringLimits,
          stopped_speed: float | None = None) -> SwerveModuleState:
-    """Fold a desired module state into ±``limits.angle`` near the ``current`` steering angle.
+    """Fold a desired module state into ±``limits.angle`` near the ``reference`` steering angle (rad: the target
+    the module turns towards, or its current angle).
 
-    The two realisations of a wheel velocity are (θ, s) and (θ ± π, −s); one always lies within ±90°. A module
-    already at an edge of its range keeps it while the wanted angle is less than the hysteresis beyond that edge
-    (clamped, its speed scaled by the cosine of the clamp), rather than sweeping through 180° to the other edge;
-    otherwise the exact realisation inside the range nearest ``current`` wins. A module slower than
-    ``stopped_speed`` (default ``limits.stopped_speed``) keeps ``current``.
+    The two realisations of a wheel velocity are (θ, s) and (θ ± π, −s); each is clamped into the range, its speed
+    scaled by the cosine of the clamp error ε. A realisation is admissible when it lies inside (ε = 0), or when
+    ε ≤ ``limits.edge_tolerance`` and ``reference`` is within that tolerance of the edge it is clamped to (a module at
+    an edge keeps it rather than turning through 180°); of the admissible ones, the least ``|θ − reference| + ε``
+    wins (with a range narrower than ±90° and neither admissible: the least ε). A module slower than
+    ``stopped_speed`` (default ``limits.stopped_speed``) keeps ``reference``.
     """
     if abs(state.speed) < (limits.stopped_speed if stopped_speed is None else stopped_speed):
-        return SwerveModuleState(current, 0.0)
-    best: tuple[float, SwerveModuleState] | None = None
+        return SwerveModuleState(reference, 0.0)
+    best: tuple[bool, float, SwerveModuleState] | None = None
     for angle, speed in ((state.angle, state.speed), (_wrap(state.angle + math.pi), -state.speed)):
         clamped = min(max(angle, -limits.angle), limits.angle)
         error = abs(angle - clamped)
-        if error < EDGE_TOLERANCE:  # at the edge up to rounding (θ = π/2 + 2e-16): exact, not clamped
+        if error < EDGE_TOLERANCE:  # at the edge up to rounding: exact, not clamped
             error = 0.0
-        if error > 0.0 and (error > limits.hysteresis or abs(clamped - current) > limits.hysteresis):
-            continue
-        cost = abs(clamped - current) + (0.0 if error == 0.0 else limits.hysteresis)
-        if best is None or cost < best[0]:
-            best = (cost, SwerveModuleState(clamped, speed * math.cos(error)))
-    assert best is not None  # one of θ, θ ± π always lies within ±π/2
-    return best[1]
+        admissible = error == 0.0 or (error <= limits.edge_tolerance
+                                      and abs(clamped - reference) <= limits.edge_tolerance)
+        rank = (not admissible, (abs(clamped - reference) + error) if admissible else error)
+        if best is None or rank < best[:2]:
+            best = (*rank, SwerveModuleState(clamped, speed * math.cos(error)))
+    assert best is not None
+    return best[2]
+
+
+def wheel_speeds(velocities: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    """Each wheel's speed (m/s) for wanted module velocities (n × 2, m/s) with the wheels pointing at ``headings``
+    (rad): the component along the heading, ``s_i = v_ix·cos θ_i + v_iy·sin θ_i`` = ``|v_i|·cos(φ_i − θ_i)``."""
+    headings = np.asarray(headings, dtype=float)
+    return velocities[:, 0] * np.cos(headings) + velocities[:, 1] * np.sin(headings)
+
+
+def desaturate(speeds: np.ndarray, limits: SteeringLimits) -> np.ndarray:
+    """``speeds`` (m/s), all slowed by one ratio when the fastest exceeds ``limits.max_wheel_speed``."""
+    fastest = float(np.abs(speeds).max())
+    if fastest > limits.max_wheel_speed:
+        return speeds * (limits.max_wheel_speed / fastest)
+    return speeds
 
 
 def _wrap(angle: float) -> float:

@@ -188,24 +188,35 @@ class PoseSmoother:
         return self.velocity[:3].copy(), self.reference @ (pin.Jexp3(self.state[3:]) @ self.velocity[3:])
 
 
+ON_LINE = 1e-6  # |a × Δ| ≤ this·|a|·|Δ|: the acceleration lies along the change (a ramp can stay on its line)
+
+
 class VelocityRamp:
     """Jerk-limited velocity changes (Ruckig's velocity interface): base twists, per DoF (m/s or rad/s).
 
     :meth:`set_target` sets the velocity to reach (re-planning from the current velocity and acceleration when it
     changes); each :meth:`step` advances the plan by the real elapsed ``period`` along a time-optimal profile under
-    the acceleration and jerk limits.
+    the acceleration and jerk limits. All DoFs are synchronised in phase: from a state whose acceleration lies
+    along the change ``Δ = v₁ − v₀`` (at rest, cruising, or on such a ramp: :meth:`on_line`), the velocity moves on
+    the straight line to the target, ``v(t) = v₀ + w(t)·Δ/|Δ|``, with ``w`` one jerk-limited profile under the
+    tightest of the per-DoF limits along that line (``min_i a_i/|u_i|`` for ``u = Δ/|Δ|``), so a base twist keeps
+    its direction. (Ruckig's own ``Synchronization.Phase`` asks for collinearity to the last bit, which a sampled
+    state rarely has.) From any other state, each DoF follows Ruckig's time-synchronised profile.
     """
 
     def __init__(self, dofs: int, max_acceleration: np.ndarray, max_jerk: np.ndarray) -> None:
         self.dofs = dofs
-        self.otg = Ruckig(dofs)
-        self.inp = InputParameter(dofs)
-        self.trajectory = Trajectory(dofs)
-        self.inp.control_interface = ControlInterface.Velocity
-        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
-        self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
-        self.inp.max_velocity = [1e3] * dofs  # unused by the velocity interface, but must be valid
-        self.target = np.zeros(dofs)
+        self.max_acceleration = np.asarray(max_acceleration, dtype=float).copy()
+        self.max_jerk = np.asarray(max_jerk, dtype=float).copy()
+        self.otg, self.inp, self.trajectory = Ruckig(dofs), InputParameter(dofs), Trajectory(dofs)
+        self.line_otg, self.line_inp, self.line_trajectory = Ruckig(1), InputParameter(1), Trajectory(1)
+        for inp, size in ((self.inp, dofs), (self.line_inp, 1)):
+            inp.control_interface = ControlInterface.Velocity
+            inp.max_velocity = [1e3] * size  # unused by the velocity interface, but must be valid
+            inp.current_position = [0.0] * size
+            inp.target_acceleration = [0.0] * size
+        self.origin = np.zeros(dofs)     # where the line starts (the velocity when it was planned)
+        self.direction: np.ndarray | None = None  # unit vector of the line; None: per-DoF profiles
         self.reset()
 
     def reset(self) -> None:
@@ -223,21 +234,48 @@ class VelocityRamp:
             self._planned = False
 
     def set_max_acceleration(self, max_acceleration: np.ndarray) -> None:
-        limits = np.asarray(max_acceleration, dtype=float).tolist()
-        if limits != list(self.inp.max_acceleration):
-            self.inp.max_acceleration = limits
+        limits = np.asarray(max_acceleration, dtype=float)
+        if not np.array_equal(limits, self.max_acceleration):
+            self.max_acceleration = limits.copy()
             self._planned = False
 
+    def on_line(self, target: np.ndarray) -> bool:
+        """Whether a plan from the current state to ``target`` runs on the straight line between them: the current
+        acceleration is zero, or lies along a change that is not zero (its part across it at most ``ON_LINE``)."""
+        push = float(np.linalg.norm(self.acceleration))
+        if push == 0.0:
+            return True
+        change = np.asarray(target, dtype=float) - self.velocity
+        distance = float(np.linalg.norm(change))
+        if distance == 0.0:
+            return False
+        across = self.acceleration - (self.acceleration @ change) / distance**2 * change
+        return float(np.linalg.norm(across)) <= ON_LINE * push
+
     def _plan(self) -> None:
-        self.inp.current_position = [0.0] * self.dofs
-        self.inp.current_velocity = self.velocity.tolist()
-        self.inp.current_acceleration = self.acceleration.tolist()
-        self.inp.target_velocity = self.target.tolist()
-        self.inp.target_acceleration = [0.0] * self.dofs
-        result = self.otg.calculate(self.inp, self.trajectory)
+        change = self.target - self.velocity
+        distance = float(np.linalg.norm(change))
+        self.origin = self.velocity.copy()
+        if self.on_line(self.target) and distance > 0.0:
+            self.direction = change / distance
+            along = np.abs(self.direction) > 0.0
+            inp, otg, trajectory = self.line_inp, self.line_otg, self.line_trajectory
+            inp.max_acceleration = [float((self.max_acceleration[along] / np.abs(self.direction[along])).min())]
+            inp.max_jerk = [float((self.max_jerk[along] / np.abs(self.direction[along])).min())]
+            inp.current_velocity = [0.0]
+            inp.current_acceleration = [float(self.acceleration @ self.direction)]
+            inp.target_velocity = [distance]
+        else:
+            self.direction = None
+            inp, otg, trajectory = self.inp, self.otg, self.trajectory
+            inp.max_acceleration, inp.max_jerk = self.max_acceleration.tolist(), self.max_jerk.tolist()
+            inp.current_velocity = self.velocity.tolist()
+            inp.current_acceleration = self.acceleration.tolist()
+            inp.target_velocity = self.target.tolist()
+        result = otg.calculate(inp, trajectory)
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the velocity ramp: {result.name}")
-        self.time, self.duration = 0.0, float(self.trajectory.duration)
+        self.time, self.duration = 0.0, float(trajectory.duration)
         self._planned = True
 
     def step(self, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -247,6 +285,9 @@ class VelocityRamp:
         self.time += period
         if self.time >= self.duration:
             self.velocity, self.acceleration = self.target.copy(), np.zeros(self.dofs)
+        elif self.direction is not None:
+            _position, (speed,), (rate,) = self.line_trajectory.at_time(self.time)
+            self.velocity, self.acceleration = self.origin + speed * self.direction, rate * self.direction
         else:
             _position, velocity, acceleration = self.trajectory.at_time(self.time)
             self.velocity, self.acceleration = np.array(velocity), np.array(acceleration)

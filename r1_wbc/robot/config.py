@@ -85,7 +85,14 @@ class PayloadConfig(StrictModel):
 
 
 class ChassisConfig(StrictModel):
-    """Swerve base limits: speeds (m/s, rad/s), accelerations (m/s², rad/s²), steering (rad, rad/s)."""
+    """Swerve base limits: speeds (m/s, rad/s), accelerations (m/s², rad/s²), jerks (m/s³, rad/s³), steering (rad,
+    rad/s), the wheel radius (m) and the tip-over safety factor (dimensionless).
+
+    ``max_linear_speed`` bounds the norm of the linear velocity; ``steering_edge_tolerance``: how far beyond an edge
+    of the steering range a module at that edge may be wanted (it drives with the cosine of that error) before it
+    turns to the other realisation; ``tip_over_safety_factor``: the centre of mass's acceleration is kept below
+    ``g·d/h`` divided by this (``d``: distance of the centre of mass to the nearest edge of the wheel triangle,
+    ``h``: its height above the floor; :mod:`r1_wbc.base.stability`)."""
 
     max_linear_speed: bounded(gt=0.0, le=1.5) = 1.5
     max_angular_speed: bounded(gt=0.0, le=3.0) = 3.0
@@ -97,6 +104,9 @@ class ChassisConfig(StrictModel):
     max_wheel_speed: bounded(gt=0.0, le=3.0) = 2.0
     steering_limit: bounded(gt=0.0, le=1.5708) = 1.5708
     steering_rate: bounded(gt=0.0, le=3.1416) = 3.1416
+    steering_edge_tolerance: bounded(ge=0.0, le=0.7854) = 0.35
+    wheel_radius: bounded(ge=0.02, le=0.3) = 0.07
+    tip_over_safety_factor: bounded(ge=1.0, le=5.0) = 1.5
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
 
 

@@ -73,7 +73,7 @@ class SupervisedTick:
         self.robot = robot
         self.config = config
         self.controller = WholeBodyController(robot, config)
-        self.chassis = ChassisController(config)
+        self.chassis = ChassisController(config, robot)
         self.supervisor = Supervisor(config)
         self.guard = OutputGuard(config)
         self.directives: dict[str, Directive] = {}
@@ -139,7 +139,7 @@ class SupervisedTick:
                    for gripper, stroke in output.strokes_mm.items()}
         chassis = None
         if state.chassis is not None:
-            chassis = self.chassis.step(state.chassis, now, period, directives.get(CHASSIS, RUN))
+            chassis = self.chassis.step(state.chassis, now, period, directives.get(CHASSIS, RUN), state.q)
         chassis = self.guard.chassis(chassis, None if state.chassis is None else state.chassis.steering, period)
         events += [Event(Level.WARNING, "safety", f"corrected an outgoing command: {report}")
                    for report in self.guard.end_tick()]

@@ -1,0 +1,167 @@
+"""The chassis in closed loop with the MuJoCo plant (tests/rig.py): turning on the spot, flips, stops that keep their
+path, and the speed and tip-over limits. The truth is the plant's own base twist (``rig.plant.base``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from rig import CONFIG, ROBOT, Rig, ready
+
+from r1_wbc.base.chassis import ChassisController
+from r1_wbc.base.swerve import R1_MODULE_POSITIONS
+from r1_wbc.control.commands import BaseTwist, EmergencyStop
+from r1_wbc.control.state import ChassisFeedback
+
+G = 9.81
+FLOOR = 0.12375 - 0.09525 - CONFIG.chassis.wheel_radius  # m: the wheel centres' height in base_link, less a radius
+
+
+def drive(rig: Rig, twist: tuple[float, float, float], seconds: float) -> list[dict[str, np.ndarray]]:
+    """Stream ``twist`` at 20 Hz for ``seconds``; per tick: the true, delivered and ramped twists and the set points."""
+    return [sample for _ in range(round(seconds / 0.05)) for sample in run(rig, 10, BaseTwist(*twist, "test"))]
+
+
+def run(rig: Rig, ticks: int, command=None) -> list[dict[str, np.ndarray]]:
+    if command is not None:
+        rig.queue(command)
+    samples = []
+    for _ in range(ticks):
+        rig.tick()
+        sent = rig.chassis_sent[-1]
+        samples.append({"true": rig.plant.base.twist.copy(), "delivered": rig.chassis.commanded_twist,
+                        "ramped": rig.chassis.ramped_twist, "steering": sent.steering.copy(),
+                        "wheel": sent.wheel_speed.copy(), "limited_by": rig.chassis.limited_by})
+    return samples
+
+
+def tip_over_margin(q: np.ndarray) -> tuple[float, np.ndarray]:
+    """The allowed acceleration (m/s²) of the centre of mass at ``q``, g·d/(k·h), and the centre of mass (m)."""
+    com = pin.centerOfMass(ROBOT.model, ROBOT.model.createData(), q)
+    corners = np.array(R1_MODULE_POSITIONS)
+    distances = []
+    for a, b in zip(corners, np.roll(corners, -1, axis=0)):
+        edge = (b - a) / np.linalg.norm(b - a)
+        distances.append(abs(edge[0] * (com[1] - a[1]) - edge[1] * (com[0] - a[0])))
+    return G * min(distances) / (CONFIG.chassis.tip_over_safety_factor * (com[2] - FLOOR)), com
+
+
+def test_turning_on_the_spot_with_small_corrections_keeps_its_yaw_rate():
+    """0.4 rad/s with ±0.02 m/s of x and y corrections every 50 ms: after the ramp, the delivered and the true yaw
+    rate never fall below 80 % (a rear module flipping between the ±90° edges made them pulse between 0 and 0.35)."""
+    rig = ready()
+    rng = np.random.default_rng(7)
+    samples = []
+    for _ in range(80):  # 4 s
+        vx, vy = rng.choice([-0.02, 0.02], size=2)
+        samples += run(rig, 10, BaseTwist(vx, vy, 0.4, "test"))
+    after_ramp = samples[200:]
+    assert min(s["delivered"][2] for s in after_ramp) >= 0.8 * 0.4
+    assert min(s["true"][2] for s in after_ramp) >= 0.8 * 0.4
+    assert not rig.violations, rig.violations[:5]
+
+
+def test_a_module_that_flips_leaves_the_others_driving():
+    """Sideways at 0.5 m/s, then turning up to 1.2 rad/s: the front-left module is wanted beyond +90° by more than
+    the edge tolerance and turns to the other side; the other two wheels keep driving all along."""
+    rig = ready()
+    drive(rig, (0.0, 0.5, 0.0), 2.0)
+    samples = drive(rig, (0.0, 0.5, 1.2), 3.0)
+    front_left = np.array([s["steering"][0] for s in samples])
+    assert front_left[0] > 1.5 and front_left[-1] < 0.0, "the front-left module did not flip"
+    others = np.array([s["wheel"][1:] for s in samples])
+    assert np.all(others > 0.1), others.min(axis=0)
+    wheel = np.array([s["wheel"][0] for s in samples])
+    assert np.abs(np.diff(wheel)).max() < 0.02, "the flipping wheel's set point jumped"
+    np.testing.assert_allclose(samples[-1]["true"], [0.0, 0.5, 1.2], atol=0.01)
+    assert not rig.violations, rig.violations[:5]
+
+
+@pytest.mark.parametrize("how", ["zero twist", "timeout", "emergency stop"])
+def test_a_stop_keeps_the_path_and_the_wheel_angles(how):
+    """Stopping from a curved twist: the ramp keeps the twist's direction all the way down, so every module keeps
+    its angle (per-axis ramps turned the curve into another one and swung the wheels by up to 0.26 rad)."""
+    rig = ready()
+    twist = np.array([0.2, -0.15, 0.3])
+    before = drive(rig, tuple(twist), 2.0)[-1]
+    np.testing.assert_allclose(before["true"], twist, atol=1e-3)
+    if how == "zero twist":
+        samples = drive(rig, (0.0, 0.0, 0.0), 1.5)
+    elif how == "timeout":
+        samples = run(rig, round((CONFIG.chassis.command_timeout + 1.5) / rig.period))
+    else:
+        samples = run(rig, round(1.5 / rig.period), EmergencyStop("test"))
+    assert np.abs(samples[-1]["true"]).max() < 1e-6, "the base did not stop"
+    deviation = max(np.abs(s["steering"] - before["steering"]).max() for s in samples)
+    assert deviation <= 0.02, f"the wheels turned by {deviation:.3f} rad while stopping"
+    direction = twist / np.linalg.norm(twist)
+    for s in samples:
+        for key in ("ramped", "delivered", "true"):
+            norm = np.linalg.norm(s[key])
+            if norm > 1e-3:
+                np.testing.assert_allclose(s[key] / norm, direction, atol=0.01, err_msg=key)
+
+
+def test_a_fast_diagonal_twist_stays_within_the_speed_limit_and_the_tip_over_margin():
+    """(1.5, 1.5, 3.0) was clamped per axis to 2.1 m/s with 3 m/s² sideways: now it is held with |v| ≤ 1.5 m/s and
+    a centripetal acceleration within the margin of the current pose, along the same path, and the chassis names
+    the limit."""
+    rig = ready()
+    margin, _com = tip_over_margin(rig.state.q)
+    outcome = rig.command(BaseTwist(1.5, 1.5, 3.0, "test"))
+    assert outcome.accepted and "clamped" in outcome.message
+    held = drive(rig, (1.5, 1.5, 3.0), 4.0)[-1]
+    np.testing.assert_allclose(held["true"], held["delivered"], atol=1e-3)
+    speed, omega = math.hypot(*held["delivered"][:2]), abs(held["delivered"][2])
+    assert speed <= 1.5 + 1e-9 and speed * omega <= margin
+    np.testing.assert_allclose(held["delivered"] / np.linalg.norm(held["delivered"]),
+                               np.array([1.5, 1.5, 3.0]) / math.sqrt(13.5), atol=1e-6)
+    assert "tip-over" in held["limited_by"]
+    assert not rig.violations, rig.violations[:5]
+
+
+@pytest.mark.parametrize("twist", [(1.5, 0.0, 0.0), (1.5, 1.5, 3.0), (0.0, 1.0, 2.0), (-1.0, 0.3, -2.5)])
+def test_the_centre_of_mass_accelerates_within_the_margin(twist):
+    """Starting, holding, changing to another twist and stopping: the centre of mass (at r in base_link) accelerates
+    at v̇ + ω̇ × r + ω × (v + ω × r), never beyond the tip-over margin (forward at the configured 2.5 m/s² it was)."""
+    rig = ready()
+    margin, com = tip_over_margin(rig.state.q)
+    samples = drive(rig, twist, 3.0) + drive(rig, (0.3, -0.5, 1.0), 3.0) + drive(rig, (0.0, 0.0, 0.0), 3.0)
+    twists = np.array([s["ramped"] for s in samples])
+    rate = np.gradient(twists, rig.period, axis=0)
+    r = com[:2]
+    velocity = twists[:, :2] + twists[:, 2:] * np.stack([-np.full(len(twists), r[1]), np.full(len(twists), r[0])], 1)
+    acceleration = rate[:, :2] + rate[:, 2:] * np.array([-r[1], r[0]]) \
+        + twists[:, 2:] * np.stack([-velocity[:, 1], velocity[:, 0]], axis=1)
+    worst = np.linalg.norm(acceleration, axis=1).max()
+    assert worst <= margin * 1.01, f"{worst:.3f} m/s² beyond the margin of {margin:.3f} m/s²"
+    assert np.abs(samples[-1]["true"]).max() < 1e-6
+
+
+def test_the_margin_follows_the_pose():
+    """Arms stretched forward move the centre of mass up and towards the front side: the margin shrinks, and a twist
+    the ready pose allows is slowed by it."""
+    chassis = ChassisController(CONFIG, ROBOT)
+    ready_pose = ROBOT.configuration({g: np.array(v) for g, v in CONFIG.ready_pose.items()})
+    stretched = ready_pose.copy()
+    ROBOT.set_group(stretched, "left_arm", np.array([1.56, 1.5, 0.0, 0.0, 0.0, 0.0]))
+    ROBOT.set_group(stretched, "right_arm", np.array([-1.56, 1.5, 0.0, 0.0, 0.0, 0.0]))
+    feedback = ChassisFeedback(np.zeros(3), np.zeros(3), 0.0)
+    margins = {}
+    for name, q in (("ready", ready_pose), ("stretched", stretched)):
+        chassis.step(feedback, 0.0, 0.005, configuration=q)
+        margins[name] = chassis.margin.acceleration
+        assert margins[name] == pytest.approx(tip_over_margin(q)[0], rel=1e-6)
+    assert margins["stretched"] < 0.9 * margins["ready"]
+    # A twist whose centripetal acceleration fits the ready pose's margin but not the stretched one's.
+    omega = math.sqrt(0.75 * 0.5 * (margins["ready"] + margins["stretched"]) / 1.1)  # c = ω·(|v| + ω·|r|), v = ω
+    for name, q in (("ready", ready_pose), ("stretched", stretched)):
+        chassis.command_twist(omega, 0.0, omega, 0.0)
+        chassis.step(feedback, 0.0, 0.005, configuration=q)
+        scale = np.linalg.norm(chassis.goal) / np.linalg.norm(chassis.target)  # what the ramp heads for
+        if name == "ready":
+            assert scale == 1.0
+        else:
+            assert scale < 0.99 and "tip-over" in chassis.limited_by, scale
