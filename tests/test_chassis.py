@@ -122,6 +122,12 @@ def test_a_fast_diagonal_twist_stays_within_the_speed_limit_and_the_tip_over_mar
     assert not rig.violations, rig.violations[:5]
 
 
+def test_the_speed_limit_is_on_the_norm_of_the_linear_velocity():
+    rig = ready()
+    held = drive(rig, (1.5, 1.5, 0.0), 3.0)[-1]["true"]
+    np.testing.assert_allclose(held, [1.5 / math.sqrt(2), 1.5 / math.sqrt(2), 0.0], atol=1e-6)
+
+
 @pytest.mark.parametrize("twist", [(1.5, 0.0, 0.0), (1.5, 1.5, 3.0), (0.0, 1.0, 2.0), (-1.0, 0.3, -2.5)])
 def test_the_centre_of_mass_accelerates_within_the_margin(twist):
     """Starting, holding, changing to another twist and stopping: the centre of mass (at r in base_link) accelerates

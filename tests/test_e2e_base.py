@@ -51,9 +51,11 @@ class BaseWatch:
                               2.0 * math.atan2(q.z, q.w)))
 
     def true_twist(self, window: float = 1.0) -> np.ndarray:
-        """The base twist in its own frame over the last ``window`` seconds of true poses (m/s, rad/s)."""
+        """The base twist in its own frame over the last ``window`` seconds of true poses (m/s, rad/s), by their
+        stamps (a loaded machine publishes fewer poses per second)."""
         with self.lock:
-            samples = np.array(self.truth[-int(window * 200):])
+            samples = np.array(self.truth[-int(window * 1000):])
+        samples = samples[samples[:, 0] >= samples[-1, 0] - window]
         t, x, y, yaw = samples.T
         dt = t[-1] - t[0]
         heading = np.unwrap(yaw)

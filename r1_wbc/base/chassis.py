@@ -3,18 +3,19 @@
 Path of a twist: validate (finite, not absurd) → scale into the configured limits, the whole twist by one factor
 so that the path keeps its curvature (norm of the linear velocity 1.5 m/s, 3 rad/s, no wheel above the maximum
 wheel speed) → scale into the tip-over margin of the current pose (:mod:`r1_wbc.base.stability`) → one
-jerk-limited velocity ramp for all three axes (Ruckig, phase-synchronised: a change of twist, a stop included, moves
-along a straight line in twist space, so the base keeps its direction and the wheels their angles) → swerve inverse
-kinematics within the steering limits (:mod:`r1_wbc.base.swerve`) → ``control_chassis``.
+jerk-limited velocity ramp for all three axes (:class:`~r1_wbc.control.trajectory.VelocityRamp`, synchronised in
+phase: a change of twist, a stop included, moves along a straight line in twist space, so the base keeps its
+direction and the wheels their angles) → swerve inverse kinematics within the steering limits
+(:mod:`r1_wbc.base.swerve`) → ``control_chassis``.
 
 - **Tip-over margin**: from the measured configuration of every tick (Pinocchio), the centre of mass's allowed
   acceleration ``a_max = g·d/(k·h)``. A held twist accelerates the centre of mass by at most
   ``c = |ω|·(|v| + |ω|·|r|)`` (:func:`~r1_wbc.base.stability.centripetal_acceleration`); the ramp heads for the
   requested twist scaled by ``s = √(CENTRIPETAL_SHARE·a_max / c)`` when ``c`` exceeds that share. The ramp's
   acceleration limits (configured, or lower from ``/motion_target/chassis_acc_limit``) are scaled by one factor so
-  that the centre of mass's acceleration along the ramp, ``|v̇| + |ω̇|·|r|`` plus the largest ``c`` on the way,
-  stays within ``a_max`` (the rest of it, at least). :attr:`ChassisController.limited_by` says when this is what
-  holds the base back.
+  that the centre of mass's acceleration on the way, its change of speed together with the largest ``c``, stays
+  within ``a_max`` (:meth:`ChassisController._ramp_acceleration`). :attr:`ChassisController.limited_by` says when
+  the margin is what holds the base back.
 - **Timeout**: no twist for ``chassis.command_timeout`` (0.5 s): the ramp goes to zero along the same profile,
   and the wheels keep their angles.
 - **Brake**: while braking is requested and the base is at rest, the modules turn radially (each wheel pointing

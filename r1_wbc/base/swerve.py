@@ -152,7 +152,7 @@ class SwerveKinematics:
         return ModuleCommands(angles, desaturate(wheel, limits), chosen)
 
 
-EDGE_TOLERANCE = 1e-9  # rad: an angle this close to an edge is at the edge (θ = π/2 + 2e-16 is not beyond it)
+AT_EDGE = 1e-9  # rad: an angle this close to an edge is at the edge (θ = π/2 + 2e-16 is not beyond it)
 DIRECTION_UNDEFINED = 1e-9  # m/s: below this a module's velocity has no direction (it sits at the rotation centre)
 
 
@@ -174,7 +174,7 @@ def fold(state: SwerveModuleState, reference: float, limits: SteeringLimits,
     for angle, speed in ((state.angle, state.speed), (_wrap(state.angle + math.pi), -state.speed)):
         clamped = min(max(angle, -limits.angle), limits.angle)
         error = abs(angle - clamped)
-        if error < EDGE_TOLERANCE:  # at the edge up to rounding: exact, not clamped
+        if error < AT_EDGE:  # at the edge up to rounding: exact, not clamped
             error = 0.0
         admissible = error == 0.0 or (error <= limits.edge_tolerance
                                       and abs(clamped - reference) <= limits.edge_tolerance)
