@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from harness import Stack, stamp_seconds
 from hdas_msg.msg import MotorControl
 from nav_msgs.msg import Odometry
@@ -96,12 +96,14 @@ def base(tmp_path_factory):
 
 
 def drive(stack: Stack, twist: tuple[float, float, float], seconds: float, topic: str = "/cmd_vel") -> None:
-    """Stream ``twist`` at 20 Hz for ``seconds``."""
-    msg = Twist()
-    msg.linear.x, msg.linear.y, msg.angular.z = twist
+    """Stream ``twist`` at 20 Hz for ``seconds`` (Twist on ``/cmd_vel``, TwistStamped on the vendor's topic)."""
+    stamped = topic != "/cmd_vel"
+    msg = TwistStamped() if stamped else Twist()
+    body = msg.twist if stamped else msg
+    body.linear.x, body.linear.y, body.angular.z = twist
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        stack.publish(Twist, topic, msg)
+        stack.publish(type(msg), topic, msg)
         time.sleep(0.05)
 
 
@@ -230,4 +232,20 @@ def test_bad_twists_are_rejected_and_over_limit_twists_clamped(base):
     drive(stack, (2.5, 0.0, 0.0), 2.5)
     assert watch.true_twist(0.5)[0] == pytest.approx(1.5, rel=0.02)
     assert "clamped" in " ".join(stack.controller_status.chassis.warnings)
+    stop(stack, watch)
+
+
+def test_a_fast_curved_twist_is_held_inside_the_tip_over_margin_and_the_status_says_so(base):
+    """(1.5, 1.5, 3.0) was clamped per axis to 2.1 m/s with 3 m/s² sideways: the base now drives it scaled as a
+    whole, with |v| ≤ 1.5 m/s and the centripetal acceleration |v|·|ω| within the margin the status reports."""
+    stack, watch = base
+    stop(stack, watch)
+    drive(stack, (1.5, 1.5, 3.0), 4.0)
+    measured = watch.true_twist(1.0)
+    chassis = stack.controller_status.chassis
+    speed = math.hypot(measured[0], measured[1])
+    assert speed <= 1.5 * 1.02, measured
+    assert speed * abs(measured[2]) <= 1.05 * chassis.tip_over_margin, (measured, chassis.tip_over_margin)
+    assert measured[2] > 0.5 and speed > 0.3, f"the twist should still be driven, scaled: {measured}"
+    assert chassis.limited_by.startswith("tip-over margin"), chassis.limited_by
     stop(stack, watch)

@@ -357,7 +357,7 @@ def test_vendor_joint_names_reorder_and_torso_targets_move(stack):
     ("nan", "non-finite value"),
     ("quaternion", "quaternion norm"),
     ("frame", "unknown frame 'hand_link'"),
-    ("stale", "old, older than the allowed 0.5 s"),
+    ("out_of_order", "(out of order)"),  # a target's age counts only with clocks.clients_synchronised
     ("joint_name", "are not the 6 joints of left_arm"),
     ("joint_limit", "is outside"),
 ])
@@ -374,8 +374,11 @@ def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
         msg.pose.orientation.w *= 1.1
     elif case == "frame":
         msg = pose_msg(pose, frame="hand_link")
-    elif case == "stale":
-        msg = pose_msg(pose, stamp=stack.node.get_clock().now().nanoseconds * 1e-9 - 2.0)
+    elif case == "out_of_order":
+        now = stack.node.get_clock().now().nanoseconds * 1e-9
+        stack.publish(PoseStamped, "/motion_target/target_pose_arm_left",
+                      pose_msg(hand_pose(stack, "left_arm"), stamp=now))  # where the hand is: no motion
+        msg = pose_msg(pose, stamp=now - 2.0)
     if case.startswith("joint"):
         names = [f"left_arm_joint{i}" for i in range(1, 6)] + ["left_wrist"] if case == "joint_name" else ()
         positions = READY["left_arm"] + (np.array([0, 5.0, 0, 0, 0, 0]) if case == "joint_limit" else 0.0)

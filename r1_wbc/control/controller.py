@@ -5,10 +5,9 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
 - **hold**: ``q_c`` fixed (the pose measured on entering hold, or where the last motion ended);
 - **free-drive** (arms): ``q_c`` = the measured pose, ``kp`` = 0, light damping, so the arm floats under a hand;
 - **joint move**: ``q_c`` follows a synchronised, jerk-limited Ruckig trajectory to a joint target;
-- **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target, through
-  a :class:`~r1_wbc.control.tracking.JointTracker` (the IK's own steps can turn sharply: at a constraint, a refused
-  step); the IK's joint limits for each step are narrowed to the braking distance, so that the tracker can stop
-  before them. A hand target brings every group that is not in free-drive or a joint move under the IK, so the
+- **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target; the IK's
+  joint limits for each step are narrowed to the braking distance, so that it slows down before them. (Its steps
+  are not themselves jerk-limited: near the wrist singularity they can turn sharply.) A hand target brings every group that is not in free-drive or a joint move under the IK, so the
   torso joins in and the other hand keeps its pose; once every hand has settled, those groups return to hold where
   they are.
 - **velocity** (torso): ``q_c`` integrates the joint velocities that realise a twist of ``torso_link4``,
@@ -52,7 +51,7 @@ from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
 from r1_wbc.control.state import MotorCommand, RobotState
-from r1_wbc.control.tracking import JointStop, JointTracker, braking_speed, stopping_point
+from r1_wbc.control.tracking import JointStop, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
@@ -125,9 +124,6 @@ class WholeBodyController:
         self.q_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.v_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.a_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
-        self.trackers = {g: JointTracker(robot.group_size(g), config.group(g).array("velocity"),
-                                         config.group(g).array("acceleration"), config.group(g).array("jerk"))
-                         for g in MOTOR_GROUPS}
         self.stops = {g: JointStop(robot.group_size(g), config.group(g).array("acceleration"),
                                    config.group(g).array("jerk"), config.group(g).array("position_lower"),
                                    config.group(g).array("position_upper")) for g in MOTOR_GROUPS}
@@ -555,12 +551,15 @@ class WholeBodyController:
     def _step_ik(self, period: float) -> None:
         """The IK groups over ``period``. The IK is a discrete integrator whose per-step costs depend on the step,
         so it always steps by the nominal period ``dt``: as many steps as the time owed holds (a late tick takes
-        several, at most :data:`MAX_IK_STEPS`; an early one may take none). After each step, each group's
-        :class:`JointTracker` plans from its state at that grid point toward the IK's new state, with the velocity
-        ``v + a·dt/2`` (``v`` the step's mean velocity, ``a`` its change within the acceleration limits); the
-        command is that plan read the time still owed after the last grid point. So the commanded motion is
-        jerk-limited and the same whatever the tick timing. An infeasible QP or a reference the tracker cannot
-        follow ends the motion along the jerk-limited stop."""
+        several, at most :data:`MAX_IK_STEPS`; an early one may take none), and the command is the parabola through the
+        IK's last three states evaluated the time still owed after the last: with ``v`` the last step's mean
+        velocity and ``a`` the change of it (within the acceleration limits), ``q_c = q_ik + (v + a·(dt + t)/2)·t``
+        and ``v_c = v + a·(dt/2 + t)`` (within the velocity limits). The motion is then the same whatever the tick
+        timing. An infeasible QP ends the motion along the jerk-limited stop.
+
+        A jerk-limited tracker between the IK and the commands was tried and withdrawn: where the IK turns sharply
+        (the wrist singularity) a follower under the same limits falls up to a radian behind, so the commands
+        leave the path the IK checked for collisions and torque."""
         dt = self.nominal_period
         self._ik_owed += period
         steps = int(self._ik_owed / dt + 1e-6)
@@ -591,21 +590,21 @@ class WholeBodyController:
                 velocity = (solved[group] - self._q_ik[group]) / dt  # over the step: at its middle
                 self._a_ik[group] = (velocity - self._v_ik[group]) / dt
                 self._q_ik[group], self._v_ik[group] = solved[group], velocity
-                acceleration = np.clip(self._a_ik[group], -self.accel_limit[group], self.accel_limit[group])
-                try:
-                    self.trackers[group].advance(solved[group], velocity + 0.5 * dt * acceleration, dt)
-                except TrajectoryError as exc:
-                    self._events.append(Event(Level.ERROR, group, f"{exc}; stopping"))
-                    self._stop_ik_group(group, period)
         settled = True
+        owed = self._ik_owed
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK or group in self.frozen:
                 continue
-            sample = self.trackers[group].sample(self._ik_owed)
+            # The parabola through the IK's last three states, evaluated the time owed after the last one (its
+            # acceleration within the joint limits: where a constraint turns the IK sharply, no overshoot).
+            acceleration = np.clip(self._a_ik[group], -self.accel_limit[group], self.accel_limit[group])
+            velocity = np.clip(self._v_ik[group] + acceleration * (0.5 * dt + owed), -self.velocity_limit[group],
+                               self.velocity_limit[group])
             limits = self.config.group(group)
-            self.q_c[group] = np.clip(sample.position, np.minimum(limits.position_lower, self.q_c[group]),
+            position = self._q_ik[group] + (self._v_ik[group] + 0.5 * acceleration * (dt + owed)) * owed
+            self.q_c[group] = np.clip(position, np.minimum(limits.position_lower, self.q_c[group]),
                                       np.maximum(limits.position_upper, self.q_c[group]))
-            self.v_c[group], self.a_c[group] = sample.velocity, sample.acceleration
+            self.v_c[group], self.a_c[group] = velocity, acceleration
             if group in ARMS:
                 position_error, orientation_error = self.ik.hand_error(group)
                 smoothed = self.hand_targets[group] is None or self.smoothers[group].motion.finished
@@ -630,8 +629,6 @@ class WholeBodyController:
         self._q_ik[group] = self.q_c[group].copy()
         self._v_ik[group] = self.v_c[group].copy()
         self._a_ik[group] = self.a_c[group].copy()
-        self.trackers[group].start(self.q_c[group], self.v_c[group], self.a_c[group], self.q_c[group],
-                                   self.v_c[group], offset=self._ik_owed)
 
     def _solve_ik(self) -> dict[str, np.ndarray]:
         """One IK step under the static torque guard: a step that overloads a joint is tried again with the torso
@@ -640,8 +637,10 @@ class WholeBodyController:
         overloaded = self._overloaded(solved)
         if overloaded and self.modes["torso"] == Mode.IK:
             self.ik.set_external("torso", self._q_ik["torso"])
-            solved = self.ik.step()
-            self.ik.set_external("torso", None)
+            try:
+                solved = self.ik.step()
+            finally:
+                self.ik.set_external("torso", None)
             overloaded = self._overloaded(solved)
         self.torque_limited = overloaded
         if overloaded:  # back to where the IK was

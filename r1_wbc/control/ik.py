@@ -226,15 +226,18 @@ class WholeBodyIK:
         """This step's position limits of every joint the IK moves: ``q − v_brake(q − lower)·dt`` to
         ``q + v_brake(upper − q)·dt`` within the operational limits, so that the IK slows down before a limit
         instead of stopping at it from full speed. A joint outside its range may only move back (its limit on that
-        side is where it is)."""
+        side is where it is). A group held from outside gets limits that hold where it is (placo keeps the limits
+        of masked DoFs in the QP, and a box left from an earlier step would make it infeasible)."""
         dt = self.solver.dt
         for group in MOTOR_GROUPS:
-            if group in self.external:
-                continue
             lower, upper, acceleration, jerk = self._limits[group]
             q = np.array([self.robot.get_joint(joint) for joint in GROUP_JOINTS[group]])
-            up = np.where(q < upper, np.minimum(upper, q + braking_speed(upper - q, acceleration, jerk) * dt), q)
-            down = np.where(q > lower, np.maximum(lower, q - braking_speed(q - lower, acceleration, jerk) * dt), q)
+            if group in self.external:
+                up, down = np.maximum(upper, q), np.minimum(lower, q)
+            else:
+                up = np.where(q < upper, np.minimum(upper, q + braking_speed(upper - q, acceleration, jerk) * dt), q)
+                down = np.where(q > lower, np.maximum(lower, q - braking_speed(q - lower, acceleration, jerk) * dt),
+                                q)
             for joint, low, high in zip(GROUP_JOINTS[group], down, up):
                 self.robot.set_joint_limits(joint, float(low), float(high))
 

@@ -1,10 +1,9 @@
-"""Jerk-limited joint commands that follow a moving reference, and jerk-limited stops (Ruckig).
+"""Jerk-limited stops of joint groups (Ruckig).
 
-The whole-body IK produces a joint reference that can turn sharply (a constraint becoming active, a refused step);
-motor commands must not: every command's velocity changes by at most ``a_max·period`` and its acceleration by at
-most ``j_max·period`` from one tick to the next. :class:`JointTracker` makes the commanded state
-``(q, v, a)`` follow the reference, and :class:`JointStop` brings it to rest, both under the group's velocity,
-acceleration and jerk limits (rad/s, rad/s², rad/s³). :func:`braking_speed` is the speed from which such a stop
+Every way a motion ends other than at its goal must not stop it in one tick: the command's velocity changes by at
+most ``a_max·period`` and its acceleration by at most ``j_max·period`` from one tick to the next.
+:class:`JointStop` brings the commanded state ``(q, v, a)`` to rest under the group's acceleration and jerk limits
+(rad/s², rad/s³). :func:`braking_speed` is the speed from which such a stop
 needs no more than a given distance, which keeps a reference approaching a joint limit stoppable before it.
 """
 
@@ -13,7 +12,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
+from ruckig import (
+    ControlInterface,
+    InputParameter,
+    Result,
+    Ruckig,
+    RuckigError,
+    Trajectory,
+)
 
 from r1_wbc.control.trajectory import MotionSample, TrajectoryError
 
@@ -56,85 +62,6 @@ def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.
         return np.asarray(position, dtype=float).copy()  # no valid stop: stay where it is
     end, _velocity, _acceleration = trajectory.at_time(trajectory.duration)
     return np.array(end, dtype=float)
-
-
-class JointTracker:
-    """A joint group's commanded state following a reference that moves on a fixed time grid (rad, rad/s).
-
-    At each grid point (every ``dt``, the IK's step) :meth:`advance` plans, by Ruckig's online trajectory
-    generation, the time-optimal motion from the commanded state ``(q, v, a)`` there to the reference
-    ``(q_ref, v_ref, 0)`` under the velocity, acceleration and jerk limits, every joint on its own (the reference is
-    the path; the tracker only removes what the limits forbid). :meth:`sample` reads that plan at any time after
-    its grid point, and the next grid point starts from the plan's state ``dt`` after the last. So the commands
-    are one continuous jerk-limited motion, whatever times the control ticks sample it at. A reference moving
-    within the limits is followed a few steps behind; one that turns sharply or stops dead is caught up with
-    smoothly (overshooting a stop by the braking distance, which callers keep inside the joint limits)."""
-
-    def __init__(self, dofs: int, max_velocity: np.ndarray, max_acceleration: np.ndarray,
-                 max_jerk: np.ndarray) -> None:
-        self.dofs = dofs
-        self.otg = Ruckig(dofs)
-        self.inp = InputParameter(dofs)
-        self.inp.synchronization = Synchronization.No
-        self.trajectory = Trajectory(dofs)
-        self.max_velocity = np.asarray(max_velocity, dtype=float)
-        self.inp.max_velocity = self.max_velocity.tolist()
-        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
-        self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
-        self._rest: np.ndarray | None = None  # the position where the plan is at rest (no Ruckig plan), else None
-        self._start = 0.0  # s after its grid point at which the plan begins
-        self._end = (np.zeros(dofs), np.zeros(dofs))  # the plan's final position and velocity
-
-    def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, reference: np.ndarray,
-              reference_velocity: np.ndarray, offset: float = 0.0) -> None:
-        """Plan from the commanded state ``(position, velocity, acceleration)``, ``offset`` s after the current grid
-        point, toward the reference. Raises :class:`TrajectoryError` when Ruckig finds no motion."""
-        self._plan(np.asarray(position, dtype=float), np.asarray(velocity, dtype=float),
-                   np.asarray(acceleration, dtype=float), reference, reference_velocity)
-        self._start = offset
-
-    def advance(self, reference: np.ndarray, reference_velocity: np.ndarray, dt: float) -> None:
-        """Move on to the next grid point, ``dt`` s after the current one, and plan from there toward the reference
-        (there at that point). Raises :class:`TrajectoryError` when Ruckig finds no motion."""
-        sample = self.sample(dt)
-        self._plan(sample.position, sample.velocity, sample.acceleration, reference, reference_velocity)
-        self._start = 0.0
-
-    def sample(self, elapsed: float) -> MotionSample:
-        """The commanded state ``elapsed`` s after the current grid point; ``finished`` once at the reference, at
-        rest."""
-        if self._rest is not None:
-            return MotionSample(self._rest.copy(), np.zeros(self.dofs), np.zeros(self.dofs), True)
-        t = elapsed - self._start
-        if t >= self.trajectory.duration:  # past the plan: on at the reference's velocity
-            position, velocity = self._end
-            return MotionSample(position + velocity * (t - self.trajectory.duration), velocity.copy(),
-                                np.zeros(self.dofs), False)
-        position, velocity, acceleration = self.trajectory.at_time(max(t, 0.0))
-        return MotionSample(np.array(position), np.array(velocity), np.array(acceleration), False)
-
-    def _plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, reference: np.ndarray,
-              reference_velocity: np.ndarray) -> None:
-        reference = np.asarray(reference, dtype=float)
-        target_velocity = np.clip(reference_velocity, -self.max_velocity, self.max_velocity)
-        if max(np.abs(reference - position).max(), np.abs(velocity).max(), np.abs(target_velocity).max(),
-               np.abs(acceleration).max()) < AT_REFERENCE:
-            self._rest = reference.copy()
-            return
-        self.inp.current_position = position.tolist()
-        self.inp.current_velocity = velocity.tolist()
-        self.inp.current_acceleration = acceleration.tolist()
-        self.inp.target_position = reference.tolist()
-        self.inp.target_velocity = target_velocity.tolist()
-        self.inp.target_acceleration = [0.0] * self.dofs
-        try:
-            result = self.otg.calculate(self.inp, self.trajectory)
-        except RuckigError as exc:
-            raise TrajectoryError(f"Ruckig failed to track the reference: {exc}") from None
-        if result not in (Result.Working, Result.Finished):
-            raise TrajectoryError(f"Ruckig failed to track the reference: {result.name}")
-        self._rest = None
-        self._end = (reference.copy(), target_velocity.copy())
 
 
 class JointStop:

@@ -114,6 +114,7 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
                                 commanded=_twist(chassis.commanded_twist),
                                 measured=_twist(odometry.twist.as_array()), slip_residual=odometry.slip,
                                 odom_x=odometry.x, odom_y=odometry.y, odom_yaw=odometry.yaw,
+                                tip_over_margin=float(chassis.margin.acceleration), limited_by=chassis.limited_by,
                                 warnings=list(node.chassis_warnings))
     return msg
 

@@ -2,10 +2,12 @@
 # angular rad/s.
 string mode                       # driving, stopped, braking, remote
 geometry_msgs/Twist target        # the requested twist, after clamping to the limits
-geometry_msgs/Twist commanded     # the ramped twist sent this tick
+geometry_msgs/Twist commanded     # the twist this tick's module set points deliver (their forward kinematics)
 geometry_msgs/Twist measured      # from the measured modules (least squares)
 float64 slip_residual             # m/s, residual of that least-squares fit
 float64 odom_x                    # m, base_link in odom
 float64 odom_y                    # m
 float64 odom_yaw                  # rad
+float64 tip_over_margin           # m/s², the acceleration the current pose allows (centre of mass over the wheels)
+string limited_by                 # what holds the base back this tick ("tip-over margin 1.46 m/s²"), or ""
 string[] warnings                 # the latest clamped or refused twists, in words
