@@ -33,7 +33,8 @@ def test_a_best_effort_driver_three_seconds_ahead_is_held_and_followed(tmp_path)
 
 def test_with_a_gripper_feedback_missing_the_arms_and_torso_hold_and_move(tmp_path):
     with Stack(tmp_path, sim_overrides={"publish": {"missing": ["feedback_gripper_left"]}}) as stack:
-        stack.wait_until(lambda: all(stack.commands[g] for g in MOTOR_GROUPS), 30.0, "commands for torso and arms")
+        stack.wait_until(lambda: all(stack.commands[g] and stack.feedback[g] for g in MOTOR_GROUPS), 30.0,
+                         "commands and feedback for torso and arms")
         stack.wait_until(lambda: stack.controller_status is not None and stack.controller_status.commanding, 10.0,
                          "the status")
         assert list(stack.controller_status.missing) == ["left_gripper"]
