@@ -69,6 +69,7 @@ chassis:
   steering_limit: 1.5708      # rad, +-90 deg
   steering_rate: 3.1416       # rad/s
   command_timeout: 0.5        # s without a twist before the base ramps to zero
+  wheel_radius: 0.07          # m (inferred from the wheel's size): wheel angles in /joint_states = speed / radius
 
 ik:                           # whole-body QP IK (placo), weights are dimensionless
   position_weight: 1.0        # hand position task
@@ -121,6 +122,10 @@ publish:                      # rates (Hz) of what the controller publishes besi
   graph_check_period: 0.5     # s between looks at the ROS graph for other publishers of our motor topics
   graph_settle_time: 2.0      # s after start before the motor publishers are created (discovery shows another
                               # controller first; until then the driver keeps its last command)
+  robot_state: true           # /joint_states, /robot_description, /tf, /tf_static (false: another node, e.g. the
+                              # vendor's robot_state_publisher, publishes them)
+  joint_states_rate_hz: 100.0 # /joint_states (every joint of the model, from the driver feedback)
+  tf_rate_hz: 50.0            # /tf: odom -> base_link and every moving link (sent with /joint_states, so at most its rate)
 
 payloads:                     # load held in each hand: mass (kg, 0..5), centre of mass in the gripper link frame (m)
   left_arm: {mass: 0.0, com: [0.0, 0.0, 0.0]}

@@ -30,7 +30,7 @@ from r1_wbc.control.commands import CommandError
 from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback
 from r1_wbc.control.trajectory import VelocityRamp
-from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.config import ChassisConfig, R1Config
 
 ABSURD_LINEAR = 10.0   # m/s: a twist beyond this is an error, not a request to clamp
 ABSURD_ANGULAR = 20.0  # rad/s
@@ -89,6 +89,17 @@ class ChassisController:
         if not (np.all(np.isfinite(request)) and np.all(request > 0.0)):
             raise CommandError(f"chassis acceleration limits {request.tolist()} must be finite and > 0")
         self.ramp.set_max_acceleration(np.minimum(request, self.max_acceleration))
+
+    def retune(self, chassis: ChassisConfig) -> None:
+        """Take new limits (``chassis`` differs from the running one in live keys only): the speed limits clamp the
+        current target at once (the ramp brings the base down to it) and every later twist; the acceleration limits
+        replace the ramp's (and any lower ones set on ``chassis_acc_limit``); the command timeout applies from the
+        next tick."""
+        self.config = chassis
+        linear, angular = chassis.max_linear_speed, chassis.max_angular_speed
+        self.target = np.clip(self.target, [-linear, -linear, -angular], [linear, linear, angular])
+        self.max_acceleration = np.array([chassis.acceleration_x, chassis.acceleration_y, chassis.acceleration_yaw])
+        self.ramp.set_max_acceleration(self.max_acceleration)
 
     def set_brake(self, enabled: bool) -> None:
         self.brake = bool(enabled)

@@ -145,8 +145,17 @@ class SafetyReset:
     """Release the emergency stop and the driver faults the driver no longer reports."""
 
 
+@dataclass(frozen=True)
+class Retune:
+    """A validated configuration that differs from the running one in live keys only (``keys``, dotted paths of
+    :data:`r1_wbc.robot.tuning.LIVE`): gains, chassis limits, publishing rates."""
+
+    config: R1Config
+    keys: tuple[str, ...]
+
+
 Command = (PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange | BaseTwist
-           | BaseAccelerationLimits | BaseBrake | RemoteMode | EmergencyStop | SafetyReset)
+           | BaseAccelerationLimits | BaseBrake | RemoteMode | EmergencyStop | SafetyReset | Retune)
 
 
 def check_age(stamp: float, now: float, max_age: float, what: str) -> None:

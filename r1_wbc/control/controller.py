@@ -150,6 +150,9 @@ class WholeBodyController:
         self.free_drive_kd = {arm: config.group(arm).array("free_drive_kd") if config.group(arm).free_drive_kd
                               else np.zeros(robot.group_size(arm)) for arm in ARMS}
         self.gain_scale = {g: 1.0 for g in MOTOR_GROUPS}
+        # Configured gains on their way to new values (:meth:`retune`): group → (from, to, time elapsed), each gain
+        # vector kp, kd (and an arm's free-drive kd) end to end.
+        self._gain_ramps: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}
         self.static_share = {g: (config.ik.torso_static_torque_share if g == "torso"
                                  else config.ik.arm_static_torque_share) for g in MOTOR_GROUPS}
         self.torque_limited: list[str] = []
@@ -448,6 +451,58 @@ class WholeBodyController:
         scale = self.gain_scale[group]
         self.gain_scale[group] = scale + min(max(target - scale, -rate), rate)
 
+    def retune(self, config: R1Config) -> None:
+        """Take ``config`` (which differs from the running one in live keys only): its gains (kp, kd and an arm's
+        free-drive kd) ramp linearly from those in use to the new ones over ``safety.gain_ramp_time`` (one tick
+        advances a ramp by at most :data:`GAIN_RAMP_STEP`), so the motor torque does not step; before
+        :meth:`start`, they apply at once."""
+        self.config = config
+        for group in MOTOR_GROUPS:
+            target = self._configured_gains(group)
+            start = self._gains(group)
+            if not self.started:
+                self._set_gains(group, target)
+            elif not np.array_equal(start, target):
+                self._gain_ramps[group] = (start, target, 0.0)
+
+    @property
+    def gains_ramping(self) -> bool:
+        """Whether a configured gain is still on its way to a new value (:meth:`retune`)."""
+        return bool(self._gain_ramps)
+
+    def _configured_gains(self, group: str) -> np.ndarray:
+        section = self.config.group(group)
+        gains = [section.array("kp"), section.array("kd")]
+        if group in ARMS:
+            gains.append(section.array("free_drive_kd") if section.free_drive_kd
+                         else np.zeros(self.robot.group_size(group)))
+        return np.concatenate(gains)
+
+    def _gains(self, group: str) -> np.ndarray:
+        return np.concatenate([self.kp[group], self.kd[group], *([self.free_drive_kd[group]] if group in ARMS
+                                                                   else [])])
+
+    def _set_gains(self, group: str, gains: np.ndarray) -> None:
+        n = self.robot.group_size(group)
+        self.kp[group], self.kd[group] = gains[:n].copy(), gains[n:2 * n].copy()
+        if group in ARMS:
+            self.free_drive_kd[group] = gains[2 * n:].copy()
+
+    def _advance_gain_ramp(self, group: str, period: float) -> None:
+        """Gains ``from + s·(to − from)``, ``s`` the share of ``safety.gain_ramp_time`` elapsed (exactly ``to`` at
+        the end)."""
+        if group not in self._gain_ramps:
+            return
+        start, target, elapsed = self._gain_ramps[group]
+        elapsed += min(period, GAIN_RAMP_STEP)
+        share = elapsed / self.config.safety.gain_ramp_time
+        if share >= 1.0:
+            self._set_gains(group, target)
+            del self._gain_ramps[group]
+        else:
+            self._set_gains(group, start + share * (target - start))
+            self._gain_ramps[group] = (start, target, elapsed)
+
     # --- the tick ---------------------------------------------------------------------------------------
 
     def step(self, state: RobotState, now: float, period: float, directives: Mapping[str, Directive]) -> ControlOutput:
@@ -471,6 +526,7 @@ class WholeBodyController:
             else:
                 self._obey(group, directive, state)
                 self._ramp_gains(group, directive, period)
+                self._advance_gain_ramp(group, period)
         for group in MOTOR_GROUPS:
             mode = self.modes[group]
             if group in self.frozen or self.actions[group] == Action.YIELD:

@@ -67,6 +67,14 @@ class JointGroupConfig(StrictModel):
                 raise ValueError(f"position_lower[{i}] = {lo} must be below position_upper[{i}] = {hi}")
         return self
 
+    @model_validator(mode="after")
+    def _free_drive_within_kd(self) -> JointGroupConfig:
+        """The output guard bounds every kd sent by ``kd``: free-drive's damping must lie within it."""
+        for i, (free, kd) in enumerate(zip(self.free_drive_kd, self.kd)):
+            if free > kd:
+                raise ValueError(f"free_drive_kd[{i}] = {free} must not exceed kd[{i}] = {kd}")
+        return self
+
     def array(self, key: str) -> np.ndarray:
         return np.asarray(getattr(self, key), dtype=float)
 
@@ -98,6 +106,7 @@ class ChassisConfig(StrictModel):
     steering_limit: bounded(gt=0.0, le=1.5708) = 1.5708
     steering_rate: bounded(gt=0.0, le=3.1416) = 3.1416
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
+    wheel_radius: bounded(gt=0.0, le=0.5) = 0.07  # m: wheel rotation angles in /joint_states (speed / radius)
 
 
 class GripperConfig(StrictModel):
@@ -287,6 +296,16 @@ class PublishConfig(StrictModel):
     diagnostics_rate_hz: bounded(gt=0.0, le=10.0) = 1.0       # /diagnostics (diagnostic_msgs/DiagnosticArray)
     graph_check_period: bounded(gt=0.0, le=10.0) = 0.5        # s between looks for other publishers of our motor topics
     graph_settle_time: bounded(ge=0.0, le=30.0) = 2.0         # s after start before our motor publishers are created
+    robot_state: bool = True  # /joint_states, /robot_description, /tf, /tf_static (false: another node publishes them)
+    joint_states_rate_hz: bounded(gt=0.0, le=1000.0) = 100.0  # /joint_states
+    tf_rate_hz: bounded(gt=0.0, le=1000.0) = 50.0             # /tf (odom → base_link and the moving links)
+
+    @model_validator(mode="after")
+    def _tf_with_joint_states(self) -> PublishConfig:
+        if self.tf_rate_hz > self.joint_states_rate_hz:
+            raise ValueError(f"tf_rate_hz = {self.tf_rate_hz} must not exceed joint_states_rate_hz = "
+                             f"{self.joint_states_rate_hz} (/tf is sent with /joint_states)")
+        return self
 
 
 class R1Config(StrictModel):
@@ -395,7 +414,9 @@ def validate(schema: type[SchemaT], data: Any, source: str) -> SchemaT:
     except ValidationError as exc:
         lines = []
         for error in exc.errors():
-            value = f" (got {error['input']!r})" if error["type"] != "missing" else ""
+            # A whole section's check (its own message names the values) does not repeat the section.
+            shown = error["type"] != "missing" and not isinstance(error["input"], dict)
+            value = f" (got {error['input']!r})" if shown else ""
             where = _format_location(error["loc"])
             message = error["msg"].removeprefix("Value error, ")
             lines.append(f"{source}: {where + ': ' if where else ''}{message}{value}")

@@ -18,6 +18,7 @@ same invariants without correcting anything.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -147,6 +148,12 @@ class OutputGuard:
         self._active: set[tuple[str, str]] = set()
         self._seen: set[tuple[str, str]] = set()
         self._correcting = False
+
+    def set_gain_bounds(self, group: str, kp: np.ndarray, kd: np.ndarray) -> None:
+        """New upper bounds of ``group``'s kp (Nm/rad) and kd (Nm·s/rad), per joint in driver order."""
+        bounds = dataclasses.replace(self.bounds[group], kp=np.asarray(kp, dtype=float), kd=np.asarray(kd, dtype=float))
+        self.bounds[group] = bounds
+        self._high[group][2], self._high[group][3] = bounds.kp, bounds.kd
 
     def restart(self, group: str, p_des: np.ndarray) -> None:
         bounds = self.bounds[group]

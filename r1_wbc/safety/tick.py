@@ -17,9 +17,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from r1_wbc.base.chassis import ChassisController
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
-                                     JointTarget, PoseRequest, RemoteMode, SafetyReset, TorsoTwist)
+                                     JointTarget, PoseRequest, RemoteMode, Retune, SafetyReset, TorsoTwist)
 from r1_wbc.control.controller import MAX_PERIOD, WholeBodyController
 from r1_wbc.control.directives import RUN, Directive
 from r1_wbc.control.events import Event, Level
@@ -68,6 +70,7 @@ class SupervisedTick:
         self.guard = OutputGuard(config)
         self.directives: dict[str, Directive] = {}
         self._yielded: set[str] = set()
+        self._gain_bounds_pending = False  # the guard's gain bounds wait for the end of the controller's gain ramps
 
     @property
     def started(self) -> bool:
@@ -93,6 +96,8 @@ class SupervisedTick:
                 outcomes.append(Outcome(True, str(self.supervisor.engage_estop(command.source))))
             elif isinstance(command, (BaseBrake, RemoteMode, BaseAccelerationLimits)):
                 outcomes.append(self._apply(command, state, now, {}))
+            elif isinstance(command, Retune):
+                outcomes.append(self.retune(command))
             else:
                 outcomes.append(Outcome(False, "not commanding yet: waiting for driver feedback"))
         return tuple(outcomes)
@@ -114,6 +119,8 @@ class SupervisedTick:
                 released, message = self.supervisor.reset()
                 events.append(Event(Level.INFO if released else Level.WARNING, "safety", f"reset: {message}"))
                 outcomes[index] = Outcome(released, message)
+            elif isinstance(command, Retune):
+                outcomes[index] = self.retune(command)
         decision = self.supervisor.decide(state, now, foreign)
         self.directives = directives = decision.directives
         events += decision.events
@@ -122,6 +129,11 @@ class SupervisedTick:
                 outcomes[index] = self._apply(command, state, now, directives)
         output = self.controller.step(state, now, period, directives)
         events += output.events
+        if self._gain_bounds_pending and not self.controller.gains_ramping:
+            self._gain_bounds_pending = False
+            for group in MOTOR_GROUPS:
+                section = self.config.group(group)
+                self.guard.set_gain_bounds(group, section.array("kp"), section.array("kd"))
         guarded: dict[str, MotorCommand | None] = {}
         for group, command in output.commands.items():
             if command is None:
@@ -142,6 +154,21 @@ class SupervisedTick:
                    for report in self.guard.end_tick()]
         return TickOutput(guarded, strokes, chassis, tuple(outcomes[i] for i in range(len(commands))),
                           directives, tuple(events))
+
+    def retune(self, command: Retune) -> Outcome:
+        """Take a new configuration that differs in live keys only: the controller ramps its gains to the new ones
+        (until the ramps end, the output guard bounds kp and kd by the larger of its bounds so far and the new
+        values, which covers every gain on the way; then by the new values); the chassis takes its new limits at
+        once."""
+        for group in MOTOR_GROUPS:
+            bounds, new = self.guard.bounds[group], command.config.group(group)
+            self.guard.set_gain_bounds(group, np.maximum(bounds.kp, new.array("kp")),
+                                       np.maximum(bounds.kd, new.array("kd")))
+        self._gain_bounds_pending = True
+        self.config = command.config
+        self.controller.retune(command.config)
+        self.chassis.retune(command.config.chassis)
+        return Outcome(True, f"parameters applied: {', '.join(command.keys)}")
 
     def _apply(self, command: Command, state: RobotState, now: float,
                directives: Mapping[str, Directive]) -> Outcome:
