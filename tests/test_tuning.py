@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from rig import CONFIG, ROBOT, ready
 
 from r1_wbc.control.commands import BaseTwist, FreeDrive, Retune
 from r1_wbc.robot.config import ConfigError, load_config, merge, parse_config, read_yaml
 from r1_wbc.robot.model import MOTOR_GROUPS
 from r1_wbc.robot.tuning import LIVE, flatten, retuned, unflatten
 from r1_wbc.safety.guard import GroupBounds
-from rig import CONFIG, ROBOT, ready
 
 
 def test_flat_values_round_trip_through_yaml_and_the_loader(tmp_path):
@@ -73,7 +73,8 @@ def test_new_gains_ramp_over_the_gain_ramp_time_without_a_correction():
 
 def test_raised_gains_and_free_drive_damping_ramp_up_inside_the_guard_s_bounds():
     rig = ready()
-    changes = {"left_arm.kd": [20.0, 60.0, 10.0, 2.0, 2.0, 0.8], "left_arm.free_drive_kd": [6.0, 6.0, 3.0, 0.6, 0.6, 0.2],
+    changes = {"left_arm.kd": [20.0, 60.0, 10.0, 2.0, 2.0, 0.8],
+               "left_arm.free_drive_kd": [6.0, 6.0, 3.0, 0.6, 0.6, 0.2],
                "left_arm.kp": [200.0, 250.0, 150.0, 25.0, 25.0, 25.0]}
     config = retuned(CONFIG, changes, "parameters", ROBOT)
     rig.bounds = {group: GroupBounds.from_config(config, group) for group in MOTOR_GROUPS}

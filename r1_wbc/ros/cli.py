@@ -1,4 +1,5 @@
-"""The ``r1-wbc`` command: ``check``, ``sim`` (the simulated R1) and ``run`` (the controller)."""
+"""The ``r1-wbc`` command: ``check``, ``sim`` (the simulated R1), ``run`` (the controller), ``task``, ``demo``,
+``record``, ``ui`` and ``params`` (the controller's live parameters written back as a config file)."""
 
 from __future__ import annotations
 
@@ -116,6 +117,15 @@ def _record(args: argparse.Namespace) -> int:
     return spin_node(lambda: RecorderNode(path, args.topics), duration=args.duration)
 
 
+def _params(args: argparse.Namespace) -> int:
+    """Write the running controller's configuration parameters (live values included) to a config file."""
+    from r1_wbc.ros.parameters import dump
+
+    dump(args.dump, RobotModel(args.urdf), args.node, args.timeout)
+    print(f"wrote the parameters of {args.node} to {args.dump} (load it with --config {args.dump})")
+    return 0
+
+
 def _session_options(args: argparse.Namespace, **extra):
     from r1_wbc.ros.task_session import SessionOptions
 
@@ -198,6 +208,14 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--topics", nargs="+", metavar="TOPIC", help="record only these topics")
     record.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     record.set_defaults(func=_record)
+
+    params = sub.add_parser("params", help="write the running controller's parameters to a config file")
+    params.add_argument("--dump", type=Path, required=True, metavar="FILE",
+                        help="the config file to write (YAML, loads with --config)")
+    params.add_argument("--node", default="/r1_wbc", help="the controller node (default: %(default)s)")
+    params.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="robot URDF (default: %(default)s)")
+    params.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node (default 5)")
+    params.set_defaults(func=_params)
     return parser
 
 

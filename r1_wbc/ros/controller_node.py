@@ -60,8 +60,8 @@ from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
 
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
-                                     FreeDrive, PayloadChange, RemoteMode, SafetyReset, StrokeTarget, TorsoTwist,
-                                     check_age, joint_target, pose_request)
+                                     FreeDrive, PayloadChange, RemoteMode, Retune, SafetyReset, StrokeTarget,
+                                     TorsoTwist, check_age, joint_target, pose_request)
 from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
@@ -70,6 +70,8 @@ from r1_wbc.control.state import RobotState
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
+from r1_wbc.ros.parameters import ConfigParameters
+from r1_wbc.ros.robot_state import RobotStatePublisher
 from r1_wbc.ros.status import NodeReport, controller_status, diagnostics
 from r1_wbc.safety.supervisor import CHASSIS
 from r1_wbc.safety.tick import Outcome, SupervisedTick
@@ -211,6 +213,9 @@ class ControllerNode(Node):
         self.create_service(Trigger, "/r1_wbc/estop", self._srv_estop)
         self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
         self.add_on_set_parameters_callback(self._on_parameters)
+        # /joint_states, /robot_description, /tf, /tf_static; the config keys as parameters (live ones: Retune).
+        self.robot_state = RobotStatePublisher(self, robot, config) if publish.robot_state else None
+        self.config_parameters = ConfigParameters(self, robot, config, self._queue, self.robot_state)
         self.create_timer(publish.graph_check_period, self._manage_motor_topics)
         self._status: ControllerStatus | None = None  # built by the loop, published by these timers
         self._sent_status: ControllerStatus | None = None
@@ -508,6 +513,8 @@ class ControllerNode(Node):
         # since the loop's monotonic reading (so that stamps are as far apart as the periods the core advances by).
         stamp = self._stamp(now)
         self._take_feedback()
+        if self.robot_state is not None:
+            self.robot_state.take(self.state, self.core.chassis.odometry, stamp)
         commands, replies = self._take_commands()
         core = self.core
         missing = self.state.missing()
@@ -560,7 +567,7 @@ class ControllerNode(Node):
             elif outcome.warning:
                 self._chassis_warnings.append(outcome.message)
                 self.get_logger().warning(outcome.message, throttle_duration_sec=1.0)
-            elif isinstance(command, (FreeDrive, PayloadChange, RemoteMode)) and outcome.message:
+            elif isinstance(command, (FreeDrive, PayloadChange, RemoteMode, Retune)) and outcome.message:
                 self.get_logger().info(outcome.message)
 
     def _log(self, event: Event) -> None:

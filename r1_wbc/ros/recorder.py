@@ -2,7 +2,9 @@
 
 Topics are discovered every ``DISCOVERY_PERIOD`` seconds, so those that appear later are recorded from then on.
 Subscriptions take the serialised message (no deserialisation): reliable unless a publisher of the topic is
-best-effort, volatile, deep queues. A topic whose definition cannot be found is logged once and skipped.
+best-effort; transient-local where every publisher is (``/tf_static``, ``/robot_description``: their one message
+was sent before the recorder saw the topic), else volatile; deep queues. A topic whose definition cannot be found
+is logged once and skipped.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import time
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from r1_wbc.records.recording import McapWriter, RecordingError
 
@@ -59,8 +61,10 @@ class RecorderNode(Node):
                 self._skip(topic, str(exc))
                 continue
             best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers)
+            latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
             qos = QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
-                             else ReliabilityPolicy.RELIABLE)
+                             else ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             self._recorded[topic] = self.create_subscription(
                 message_type, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)
 

@@ -29,10 +29,11 @@ from collections.abc import Mapping
 import numpy as np
 import pinocchio as pin
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from hdas_msg.msg import Bms, ControllerSignalStamped, FeedbackStatus, FeedbackStatusDetail, MotorControl
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float32
+from tf2_msgs.msg import TFMessage
 
 from r1_wbc.robot.driver_errors import DRIVER_ERRORS
 from r1_wbc.sim.driver_values import JointReadings, ModuleReadings, ModuleTargets, MotorTarget
@@ -198,3 +199,17 @@ def base_pose(x: float, y: float, yaw: float, seconds: float) -> PoseStamped:
     msg.pose.position.x, msg.pose.position.y = float(x), float(y)
     msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
     return msg
+
+
+TRUE_BASE_FRAME = "sim_true_base_link"
+
+
+def base_transform(x: float, y: float, yaw: float, seconds: float) -> TFMessage:
+    """The true base pose (test API) as the transform ``odom → sim_true_base_link`` for /tf, beside the
+    controller's odometry (``odom → base_link``): position (m) and yaw (rad) from the start pose."""
+    transform = TransformStamped()
+    transform.header.stamp = stamp(seconds)
+    transform.header.frame_id, transform.child_frame_id = "odom", TRUE_BASE_FRAME
+    transform.transform.translation.x, transform.transform.translation.y = float(x), float(y)
+    transform.transform.rotation.z, transform.transform.rotation.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+    return TFMessage(transforms=[transform])

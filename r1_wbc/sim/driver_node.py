@@ -14,7 +14,8 @@ driver):
 - ``/sim/remote_control`` (std_srvs/SetBool): ``/controller`` mode 2 (true) or 5 (false).
 
 The true base pose is published on ``/sim/base_pose`` (geometry_msgs/PoseStamped, frame ``odom``, reliable, stamped
-on this machine's clock without the driver's offset).
+on this machine's clock without the driver's offset) and on ``/tf`` as ``odom → sim_true_base_link``, so that RViz
+and Foxglove show it beside the controller's odometry (``odom → base_link``).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool
+from tf2_msgs.msg import TFMessage
 
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.driver_errors import DRIVER_ERRORS
@@ -90,6 +92,7 @@ class SimNode(Node):
             msg_type = MESSAGE_TYPES.get(key, FeedbackStatus if key.startswith("feedback_status_") else JointState)
             self.pubs[key] = self.create_publisher(msg_type, self.topics.name(key), feedback_qos)
         self.base_pose_pub = self.create_publisher(PoseStamped, "/sim/base_pose", QUEUE_DEPTH)
+        self.base_tf_pub = self.create_publisher(TFMessage, "/tf", 100)
 
         for key, group in MOTOR_TOPICS.items():
             self.create_subscription(MotorControl, self.topics.name(key),
@@ -297,6 +300,7 @@ class SimNode(Node):
                         if key == BASE_POSE:
                             base = self.plant.base
                             self._queue(self.base_pose_pub, messages.base_pose(base.x, base.y, base.yaw, now))
+                            self._queue(self.base_tf_pub, messages.base_transform(base.x, base.y, base.yaw, now))
                         elif key not in self.stopped:
                             self._queue(self.pubs[key], self._message(key, now + self.options.clock_offset),
                                         self.options.delay + self.delays.get(key, 0.0))
