@@ -5,7 +5,9 @@
   its name. Torso and arms as fed back (positions, velocities, efforts); each gripper finger at half the fed-back
   stroke (m); the steering angles fed back; each wheel's rotation integrated from its speed, ``θ += v/r·Δt`` with
   ``r = chassis.wheel_radius`` and ``Δt`` the time between chassis feedback stamps (at most :data:`MAX_GAP`). What
-  the driver does not report (steering rates, fingers' and wheels' efforts) is 0, as is a group not heard from yet.
+  the driver does not report (steering rates, fingers' and wheels' efforts) is 0, as is a gripper or the chassis
+  before its first feedback. Nothing is published before torso and arms have reported (a robot drawn at 0 would
+  be wrong).
 - ``/tf`` (tf2_msgs/TFMessage, at ``publish.tf_rate_hz``, each with a ``/joint_states`` message of the same stamp):
   ``odom → base_link`` from our odometry and the child link of every moving joint in its parent
   (:class:`r1_wbc.robot.kinematic_tree.KinematicTree`).
@@ -150,11 +152,12 @@ class RobotStatePublisher:
         return position, velocity, effort
 
     def _publish(self) -> None:
-        """/joint_states of the latest snapshot not sent yet, and /tf with it when its rate's share is due."""
+        """/joint_states of the latest snapshot not sent yet (once torso and arms have reported), and /tf with it
+        when its rate's share is due."""
         if self._rates is not self._applied:
             self._take_rates()
         snapshot = self._latest
-        if snapshot is None or snapshot is self._sent:
+        if snapshot is None or snapshot is self._sent or len(snapshot.joints) < len(MOTOR_GROUPS):
             return
         self._sent = snapshot
         position, velocity, effort = self.joint_values(snapshot)
