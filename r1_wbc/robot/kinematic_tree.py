@@ -59,18 +59,28 @@ def rpy_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float,
             cr * cp * cy + sr * sp * sy)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of n × 3 arrays (``np.cross`` costs several times more on small arrays)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
 def quaternion_product(q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Row-wise Hamilton product ``q ⊗ r`` of n × 4 arrays of quaternions (x, y, z, w)."""
+    """Row-wise Hamilton product ``q ⊗ r`` of n × 4 arrays of quaternions (x, y, z, w):
+    ``(q_w·r_v + r_w·q_v + q_v × r_v, q_w·r_w − q_v·r_v)``."""
     qv, qw, rv, rw = q[:, :3], q[:, 3:], r[:, :3], r[:, 3:]
-    return np.hstack([qw * rv + rw * qv + np.cross(qv, rv), qw * rw - np.sum(qv * rv, axis=1, keepdims=True)])
+    product = np.empty((len(q), 4))
+    product[:, :3] = qw * rv + rw * qv + cross(qv, rv)
+    product[:, 3] = qw[:, 0] * rw[:, 0] - (qv * rv).sum(axis=1)
+    return product
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Row-wise rotation of vectors ``v`` (n × 3) by unit quaternions ``q`` (n × 4, x, y, z, w):
     ``v + 2w(u × v) + 2u × (u × v)`` with ``u`` the vector part."""
     u, w = q[:, :3], q[:, 3:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def _floats(element: ElementTree.Element | None, key: str, default: tuple[float, ...], what: str) -> tuple[float, ...]:
@@ -153,8 +163,10 @@ class KinematicTree:
         positions = np.asarray(positions, dtype=float)
         if positions.shape != (len(self.moving),):
             raise ValueError(f"expected {len(self.moving)} joint positions, got shape {positions.shape}")
-        half = np.where(self._revolute, 0.5 * positions, 0.0)[:, None]
-        turn = np.hstack([self._axes * np.sin(half), np.cos(half)])
+        half = np.where(self._revolute, 0.5 * positions, 0.0)
+        turn = np.empty((len(half), 4))
+        turn[:, :3] = self._axes * np.sin(half)[:, None]
+        turn[:, 3] = np.cos(half)
         return LinkTransforms(tuple(j.parent for j in self.moving), tuple(j.child for j in self.moving),
                               self._origin_xyz + self._slide * positions[:, None],
                               quaternion_product(self._origin_rotation, turn))

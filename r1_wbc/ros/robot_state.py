@@ -109,10 +109,11 @@ class RobotStatePublisher:
 
     # --- the loop thread ----------------------------------------------------------------------------------
 
-    def take(self, state: RobotState, odometry: Odometry, stamp: float) -> None:
-        """Keep what the tick stamped ``stamp`` (s, ROS time) saw, for the next publication."""
+    def take(self, state: RobotState, odometry: Odometry, stamp: float) -> Snapshot:
+        """Keep (and return) what the tick stamped ``stamp`` (s, ROS time) saw, for the next publication."""
         pose = (odometry.x, odometry.y, odometry.yaw) if odometry.stamp is not None else None
-        self._latest = Snapshot(stamp, dict(state.joints), dict(state.stroke_mm), state.chassis, pose)
+        self._latest = snapshot = Snapshot(stamp, dict(state.joints), dict(state.stroke_mm), state.chassis, pose)
+        return snapshot
 
     # --- the executor thread ------------------------------------------------------------------------------
 
