@@ -72,11 +72,11 @@ chassis:
   steering_rate: 3.1416       # rad/s
   steering_edge_tolerance: 0.35  # rad (20 deg): a module at +-90 deg keeps that edge while it is wanted up to this
                               # far beyond it (driving with the cosine of the error) rather than turning by 180 deg
-  wheel_radius: 0.07          # m (inferred from the mesh, not documented): the contact points of the wheel triangle
+  wheel_radius: 0.07          # m (inferred from the mesh, not documented): the wheel triangle's contact points,
+                              # and the wheel angles in /joint_states (speed / radius)
   tip_over_safety_factor: 1.5 # the centre of mass's acceleration stays below g*d/h / this (d: its distance to the
                               # nearest side of the wheel triangle, h: its height; from the measured pose), 1..5
   command_timeout: 0.5        # s without a twist before the base ramps to zero
-  wheel_radius: 0.07          # m (inferred from the wheel's size): wheel angles in /joint_states = speed / radius
 
 ik:                           # whole-body QP IK (placo), weights are dimensionless
   position_weight: 1.0        # hand position task

@@ -113,10 +113,9 @@ class ChassisConfig(StrictModel):
     steering_limit: bounded(gt=0.0, le=1.5708) = 1.5708
     steering_rate: bounded(gt=0.0, le=3.1416) = 3.1416
     steering_edge_tolerance: bounded(ge=0.0, le=0.7854) = 0.35
-    wheel_radius: bounded(ge=0.02, le=0.3) = 0.07
+    wheel_radius: bounded(ge=0.02, le=0.3) = 0.07  # m: wheel contacts; /joint_states wheel angles
     tip_over_safety_factor: bounded(ge=1.0, le=5.0) = 1.5
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
-    wheel_radius: bounded(gt=0.0, le=0.5) = 0.07  # m: wheel rotation angles in /joint_states (speed / radius)
 
 
 class GripperConfig(StrictModel):
