@@ -72,7 +72,8 @@ chassis:
   steering_rate: 3.1416       # rad/s
   steering_edge_tolerance: 0.35  # rad (20 deg): a module at +-90 deg keeps that edge while it is wanted up to this
                               # far beyond it (driving with the cosine of the error) rather than turning by 180 deg
-  wheel_radius: 0.07          # m (inferred from the mesh, not documented): the contact points of the wheel triangle
+  wheel_radius: 0.07          # m (inferred from the mesh, not documented): the wheel triangle's contact points,
+                              # and the wheel angles in /joint_states (speed / radius)
   tip_over_safety_factor: 1.5 # the centre of mass's acceleration stays below g*d/h / this (d: its distance to the
                               # nearest side of the wheel triangle, h: its height; from the measured pose), 1..5
   command_timeout: 0.5        # s without a twist before the base ramps to zero
@@ -128,6 +129,10 @@ publish:                      # rates (Hz) of what the controller publishes besi
   graph_check_period: 0.5     # s between looks at the ROS graph for other publishers of our motor topics
   graph_settle_time: 2.0      # s after start before the motor publishers are created (discovery shows another
                               # controller first; until then the driver keeps its last command)
+  robot_state: true           # /joint_states, /robot_description, /tf, /tf_static (false: another node, e.g. the
+                              # vendor's robot_state_publisher, publishes them)
+  joint_states_rate_hz: 100.0 # /joint_states (every joint of the model, from the driver feedback)
+  tf_rate_hz: 50.0            # /tf: odom -> base_link and every moving link (sent with /joint_states, so at most its rate)
 
 payloads:                     # load held in each hand: mass (kg, 0..5), centre of mass in the gripper link frame (m)
   left_arm: {mass: 0.0, com: [0.0, 0.0, 0.0]}
