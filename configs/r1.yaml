@@ -7,6 +7,8 @@ realtime_priority: 50         # SCHED_FIFO priority of the control loop thread, 
                               # the OS refuses it (no root, CAP_SYS_NICE or rtprio limit) the loop runs normally
 motor_mode: 0                 # MotorControl.mode sent for the hybrid (kp, kd, t_ff) mode; undocumented by the driver
 gravity_feedforward: true     # t_ff = g(q). false only for tests that show what the feedforward does: never on a robot
+base_acceleration_feedforward: true  # t_ff with the gravity felt on the accelerating base, g - a_base (a_base: the
+                              # base ramp's commanded acceleration); false only for tests that show what it does
 
 topics:
   prefix: ""                  # e.g. "/teleoperation": prepended to every driver topic name

@@ -14,6 +14,7 @@ from r1_wbc.base.chassis import ChassisController
 from r1_wbc.base.swerve import R1_MODULE_POSITIONS
 from r1_wbc.control.commands import BaseTwist, EmergencyStop
 from r1_wbc.control.state import ChassisFeedback
+from r1_wbc.robot.config import load_config
 
 G = 9.81
 FLOOR = 0.12375 - 0.09525 - CONFIG.chassis.wheel_radius  # m: the wheel centres' height in base_link, less a radius
@@ -171,3 +172,43 @@ def test_the_margin_follows_the_pose():
             assert scale == 1.0
         else:
             assert scale < 0.99 and "tip-over" in chassis.limited_by, scale
+
+
+def _held_arm_while_the_base_accelerates(config) -> tuple[float, float, float]:
+    """From rest, drive forward at 1.5 m/s and back to rest, the arms and torso held at the start pose: the largest
+    deviation of any held joint from its command (rad), the largest base acceleration the plant felt (m/s²), and
+    the largest difference (Nm) between the feedforward sent while the ramp's acceleration was steady and MuJoCo's
+    own bias forces under the gravity it applies then (an independent reference for ``g − a_base``)."""
+    rig = Rig(config)
+    rig.tick(40)
+    deviation = felt = difference = 0.0
+    for twist in ((1.5, 0.0, 0.0), (0.0, 0.0, 0.0)):
+        for _ in range(round(1.5 / 0.05)):
+            rig.queue(BaseTwist(*twist, "test"))
+            for _ in range(10):
+                rig.tick()
+                felt = max(felt, float(np.abs(rig.plant.base_acceleration).max()))
+                for group in ("torso", "left_arm", "right_arm"):
+                    sent = rig.sent[group][-1]
+                    deviation = max(deviation, float(np.abs(rig.state.position(group) - sent.p_des).max()))
+                ramp = rig.chassis.ramp
+                if abs(ramp.acceleration[0]) > 0.5 and abs(np.abs(rig.plant.base_acceleration[0])
+                                                           - abs(ramp.acceleration[0])) < 0.02:
+                    qpos = rig.plant.data.qpos.copy()
+                    bias = rig.plant.bias_torques(qpos)
+                    for group in ("left_arm", "right_arm"):
+                        reference = bias[rig.plant.dof[group]]
+                        difference = max(difference, float(np.abs(rig.sent[group][-1].t_ff - reference).max()))
+    return deviation, felt, difference
+
+
+def test_the_feedforward_carries_the_base_s_acceleration_so_held_arms_stay_put():
+    """The arms have no brakes and the plant's arms feel the base accelerate (gravity g − a_base in base_link):
+    with the base's commanded acceleration in the feedforward the held joints stay within a third of what they
+    deviate without it, and the feedforward matches MuJoCo's own bias forces under the felt gravity."""
+    with_term, felt, difference = _held_arm_while_the_base_accelerates(CONFIG)
+    without_term, _felt, _difference = _held_arm_while_the_base_accelerates(
+        load_config(model=ROBOT, overrides={"base_acceleration_feedforward": False}))
+    assert felt > 0.5, f"the base must accelerate noticeably (felt {felt:.2f} m/s²)"
+    assert with_term < without_term / 3.0, (with_term, without_term)
+    assert difference < 0.3, f"feedforward and MuJoCo's bias forces differ by {difference:.3f} Nm"

@@ -249,6 +249,14 @@ class ChassisController:
         return ChassisCommand(self.angles.copy(), modules.speeds)
 
     @property
+    def base_acceleration(self) -> np.ndarray:
+        """The acceleration (m/s², base_link: x, y, z = 0) of the ``base_link`` origin along the ramp's motion,
+        ``a = v̇ + ω × v`` from the ramp's twist ``(v_x, v_y, ω)`` and its rate."""
+        vx, vy, omega = self.ramp.velocity
+        ax, ay, _alpha = self.ramp.acceleration
+        return np.array([ax - omega * vy, ay + omega * vx, 0.0])
+
+    @property
     def commanded_twist(self) -> np.ndarray:
         """The twist the last step's module set points deliver (m/s, m/s, rad/s): their forward kinematics."""
         return self.delivered.copy()

@@ -7,9 +7,9 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
 - **joint move**: ``q_c`` follows a synchronised, jerk-limited Ruckig trajectory to a joint target;
 - **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target; the IK's
   joint limits for each step are narrowed to the braking distance, so that it slows down before them. (Its steps
-  are not themselves jerk-limited: near the wrist singularity they can turn sharply.) A hand target brings every group that is not in free-drive or a joint move under the IK, so the
-  torso joins in and the other hand keeps its pose; once every hand has settled, those groups return to hold where
-  they are.
+  are not themselves jerk-limited: near the wrist singularity they can turn sharply.) A hand target brings every
+  group that is not in free-drive or a joint move under the IK, so the torso joins in and the other hand keeps its
+  pose; once every hand has settled, those groups return to hold where they are.
 - **velocity** (torso): ``q_c`` integrates the joint velocities that realise a twist of ``torso_link4``,
   ``q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·t`` with ``J`` the rows (vx, vz, ωy, ωz) of its Jacobian, each joint's speed bounded by
   its limit and by the braking speed at a distance ``d`` from its position limit, through a jerk-limited ramp; a
@@ -150,6 +150,7 @@ class WholeBodyController:
         self._zeros = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self._v_full = np.zeros(robot.nv)
         self._a_full = np.zeros(robot.nv)
+        self._base_acceleration: np.ndarray | None = None  # m/s², base_link: what the base is commanded to do
         self._q_plan = robot.neutral()
         self._settled_time = 0.0
         # The IK's own state (it steps by the nominal period; the commands extrapolate it by the time owed).
@@ -531,12 +532,15 @@ class WholeBodyController:
 
     # --- the tick ---------------------------------------------------------------------------------------
 
-    def step(self, state: RobotState, now: float, period: float, directives: Mapping[str, Directive]) -> ControlOutput:
+    def step(self, state: RobotState, now: float, period: float, directives: Mapping[str, Directive],
+             base_acceleration: np.ndarray | None = None) -> ControlOutput:
         """Motor commands for the measured ``state`` (assembled) at ``now`` (s), ``period`` s after the last tick,
-        under the supervisor's ``directives`` (a group without one runs)."""
+        under the supervisor's ``directives`` (a group without one runs); ``base_acceleration`` (m/s², base_link)
+        is the base's commanded acceleration, which the feedforward compensates (none: at rest)."""
         if not self.started:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
         period = min(max(period, 0.0), MAX_PERIOD)
+        self._base_acceleration = base_acceleration
         events, self._events = self._events, []
         self._start_grippers(state)
         for group in (*MOTOR_GROUPS, *GRIPPERS):
@@ -728,7 +732,8 @@ class WholeBodyController:
             self._v_full[index] = self.v_c[group]
             self._a_full[index] = self.a_c[group]
         if self.config.gravity_feedforward:
-            tau = self.dynamics.inverse_dynamics(state.q, self._v_full, self._a_full)
+            felt = self._base_acceleration if self.config.base_acceleration_feedforward else None
+            tau = self.dynamics.inverse_dynamics(state.q, self._v_full, self._a_full, felt)
             torques, clamped = self.dynamics.group_torques(tau)
         else:
             torques, clamped = self._zeros, {}

@@ -70,9 +70,19 @@ class RigidBodyDynamics:
         """g(q): joint torques (Nm, or N for prismatic joints) that hold ``q`` against gravity; ``nv`` entries."""
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
-    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """τ = M(q)·a + C(q, v)·v + g(q) (Nm); ``v`` in rad/s, ``a`` in rad/s², ``nv`` entries each."""
-        return pin.rnea(self.model, self.data, q, v, a)
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                         base_acceleration: np.ndarray | None = None) -> np.ndarray:
+        """τ = M(q)·a + C(q, v)·v + g'(q) (Nm); ``v`` in rad/s, ``a`` in rad/s², ``nv`` entries each. ``g'`` is the
+        gravity felt in ``base_link`` when its origin accelerates at ``base_acceleration`` (m/s², base_link): the
+        inertial force of a translating frame, ``g' = g − a_base`` (none: a base at rest)."""
+        if base_acceleration is None:
+            return pin.rnea(self.model, self.data, q, v, a)
+        gravity = self.model.gravity.linear.copy()
+        self.model.gravity.linear = gravity - np.asarray(base_acceleration, dtype=float)
+        try:
+            return pin.rnea(self.model, self.data, q, v, a)
+        finally:
+            self.model.gravity.linear = gravity
 
     def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, tuple[float, float]]]:
         """Split a full torque vector into motor groups (driver order), clamped to the torque limits; also returns

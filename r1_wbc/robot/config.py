@@ -326,6 +326,8 @@ class R1Config(StrictModel):
     motor_mode: Annotated[int, Field(ge=0, le=255)] = 0
     gravity_feedforward: bool = Field(
         True, description="send t_ff = g(q); false exists only to show what the feedforward does (tests)")
+    base_acceleration_feedforward: bool = Field(
+        True, description="t_ff with the gravity felt on the accelerating base, g − a_base; false shows what it does")
     topics: TopicsConfig = Field(default_factory=TopicsConfig)
     torso: JointGroupConfig
     left_arm: JointGroupConfig

@@ -127,7 +127,8 @@ class SupervisedTick:
         for index, command in enumerate(commands):
             if index not in outcomes:
                 outcomes[index] = self._apply(command, state, now, directives)
-        output = self.controller.step(state, now, period, directives)
+        # The base's acceleration from the chassis ramp as the last tick left it (the chassis steps below).
+        output = self.controller.step(state, now, period, directives, self.chassis.base_acceleration)
         events += output.events
         if self._gain_bounds_pending and not self.controller.gains_ramping:
             self._gain_bounds_pending = False

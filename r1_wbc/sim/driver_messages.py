@@ -161,9 +161,11 @@ def quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
     return sign * float(x), sign * float(y), sign * float(z), sign * float(w)
 
 
-def imu(rotation: np.ndarray, angular_velocity: np.ndarray, seconds: float, frame: str) -> Imu:
-    """An IMU on a frame that does not accelerate: orientation ``rotation`` (sensor to world), angular velocity
-    (rad/s, sensor frame) and the specific force it measures, gravity's reaction ``Rᵀ·(0, 0, g)`` (m/s²)."""
+def imu(rotation: np.ndarray, angular_velocity: np.ndarray, seconds: float, frame: str,
+        acceleration: np.ndarray | None = None) -> Imu:
+    """An IMU: orientation ``rotation`` (sensor to world), angular velocity (rad/s, sensor frame) and the specific
+    force it measures, ``Rᵀ·(a + (0, 0, g))`` (m/s²) with ``a`` the sensor's acceleration in the world (none: at
+    rest)."""
     msg = Imu()
     msg.header.stamp = stamp(seconds)
     msg.header.frame_id = frame
@@ -172,7 +174,8 @@ def imu(rotation: np.ndarray, angular_velocity: np.ndarray, seconds: float, fram
     w = msg.angular_velocity
     w.x, w.y, w.z = (float(a) for a in angular_velocity)
     a = msg.linear_acceleration
-    a.x, a.y, a.z = (float(f) for f in np.asarray(rotation, float).T @ np.array([0.0, 0.0, STANDARD_GRAVITY]))
+    world = np.array([0.0, 0.0, STANDARD_GRAVITY]) + (0.0 if acceleration is None else np.asarray(acceleration))
+    a.x, a.y, a.z = (float(f) for f in np.asarray(rotation, float).T @ world)
     return msg
 
 

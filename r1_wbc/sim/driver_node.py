@@ -343,8 +343,9 @@ class SimNode(Node):
             group = key.removeprefix("feedback_status_")
             return messages.status(group, self._status_errors(group), stamp)
         if key == "imu_chassis":
-            return messages.imu(_yaw_matrix(plant.base.yaw), np.array([0.0, 0.0, plant.base.twist[2]]), stamp,
-                                "imu_chassis_link")
+            yaw = _yaw_matrix(plant.base.yaw)
+            return messages.imu(yaw, np.array([0.0, 0.0, plant.base.twist[2]]), stamp, "imu_chassis_link",
+                                yaw @ plant.base_acceleration)
         if key == "imu_torso":
             _position, rotation = plant.body_pose("torso_link4")
             world_rotation = _yaw_matrix(plant.base.yaw) @ rotation

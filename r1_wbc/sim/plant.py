@@ -11,8 +11,11 @@ start pose); after that only commands drive it, so zero torque lets an arm fall.
 The grippers follow their stroke set point (0–100 mm, both fingers each at half the stroke) at a limited speed.
 The chassis is :class:`r1_wbc.sim.base.SwerveBase`: the modules steer toward ``p_des`` at the steering rate within
 ±90° and their wheel speeds follow ``v_des`` with a first-order lag; the base moves kinematically by the
-least-squares rigid twist of the module velocities (the arm dynamics see a fixed base). Contacts are off: the plant
-has no floor or self-collision. Commands and readings are the simulator's own values
+least-squares rigid twist of the module velocities. The MuJoCo world is ``base_link``: the arm dynamics feel the
+base's acceleration as the inertial force of a translating frame, gravity taken as ``g − a_base`` with ``a_base =
+v̇ + ω × v`` the acceleration of the ``base_link`` origin in ``base_link``. The centrifugal and Euler forces of the
+base's turning are left out (they would reach ω²·r = 4.5 m/s² at 3 rad/s, 0.5 m from the origin). Contacts are
+off: the plant has no floor or self-collision. Commands and readings are the simulator's own values
 (:mod:`r1_wbc.sim.driver_values`).
 """
 
@@ -92,6 +95,9 @@ class R1Plant:
         self.stroke_target_mm = dict(self.stroke_mm)
         self.chassis = SwerveBase(module_positions(robot), config.chassis)
         self.base: BasePose = self.chassis.pose
+        self.base_acceleration = np.zeros(3)  # m/s², of the base_link origin in base_link
+        self._twist_before = self.base.twist.copy()
+        self._gravity = self.model.opt.gravity.copy()
         self.wrenches: list[ExternalWrench] = []
         self.energy_used_wh = 0.0
         self.power_w = config.battery.idle_power_w
@@ -153,6 +159,7 @@ class R1Plant:
             mujoco.mj_step(self.model, self.data)
             self._step_grippers_and_chassis()
             self._write_kinematic_joints()
+            self._feel_base_acceleration()
 
     def _apply_motor_law(self) -> None:
         power = self.config.battery.idle_power_w
@@ -187,6 +194,15 @@ class R1Plant:
             error = self.stroke_target_mm[gripper] - self.stroke_mm[gripper]
             self.stroke_mm[gripper] += float(np.clip(error, -step_mm, step_mm))
         self.chassis.step(dt)
+
+    def _feel_base_acceleration(self) -> None:
+        """The gravity of the next physics step: ``g − a_base``, ``a_base = v̇ + ω × v`` from this step's change of
+        the base twist ``(v_x, v_y, ω)`` (m/s², base_link)."""
+        vx, vy, omega = self.base.twist
+        rate = (self.base.twist - self._twist_before) / self.model.opt.timestep
+        self.base_acceleration = np.array([rate[0] - omega * vy, rate[1] + omega * vx, 0.0])
+        self._twist_before = self.base.twist.copy()
+        self.model.opt.gravity[:] = self._gravity - self.base_acceleration
 
     def _write_kinematic_joints(self) -> None:
         """Steering and wheel joints (on the fixed base, coupled to nothing else) are set kinematically; the
