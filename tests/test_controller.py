@@ -9,7 +9,7 @@ import pytest
 from rig import CONFIG, ROBOT, Rig
 
 from r1_wbc.control.commands import joint_target, pose_request
-from r1_wbc.control.controller import Mode
+from r1_wbc.control.controller import GOAL_TORQUE_SHARE, Mode
 from r1_wbc.robot.config import load_config
 
 DT = 1.0 / CONFIG.control_rate_hz
@@ -132,3 +132,57 @@ def test_a_jittery_loop_moves_the_hand_along_the_same_path_in_time():
     deviation = np.abs(commands[inside] - expected).max()
     assert np.abs(steady_q[-1] - steady_q[0]).max() > 0.1, "the hand target did not move the arm"
     assert deviation < 1e-4, f"the jittery loop's commands are {deviation * 1e3:.3f} mrad off the steady motion"
+
+
+THROUGH_THE_TORSO = np.add(CONFIG.ready_pose["left_arm"], [0.0, 0.0, 1.5, 0.0, 0.0, 0.0])  # the hand sweeps past it
+
+
+def _closest_along(rig: Rig, start: int) -> float:
+    """The smallest distance (m) between the listed collision pairs over the configurations the plant went through
+    since command ``start`` (Pinocchio + coal on the measured joints, every 10th tick)."""
+    from test_e2e_motion import Collisions  # the tests' own distance model
+
+    collisions = Collisions(ROBOT)
+    positions = {g: np.array(CONFIG.ready_pose[g]) for g in ("torso", "left_arm", "right_arm")}
+    closest = np.inf
+    for command in rig.sent["left_arm"][start::10]:
+        positions["left_arm"] = command.p_des
+        closest = min(closest, collisions.min_distance(ROBOT.configuration(positions)))
+    return float(closest)
+
+
+def test_a_joint_move_through_a_collision_is_refused_and_changes_nothing():
+    """The move is planned and checked before it starts: the left arm would sweep into the torso; with the check
+    off (``ik.self_collisions: false``) the same move goes through and the commanded path does reach into the
+    torso's primitives, so the refusal is not a false alarm."""
+    rig = Rig()
+    rig.tick(20)
+    before = rig.state.position("left_arm").copy()
+    outcome = rig.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), []))
+    assert not outcome.accepted and "torso_link" in outcome.message and "at least 5 mm" in outcome.message, outcome
+    rig.tick(200)
+    assert rig.controller.modes["left_arm"] == Mode.HOLD
+    np.testing.assert_allclose(rig.state.position("left_arm"), before, atol=2e-3)
+    unchecked = Rig(load_config(model=ROBOT, overrides={"ik": {"self_collisions": False}}))
+    unchecked.tick(20)
+    start = len(unchecked.sent["left_arm"])
+    assert unchecked.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), [])).accepted
+    unchecked.tick(400)
+    assert _closest_along(unchecked, start) < 0.0
+
+
+def test_a_joint_move_to_a_pose_the_motors_cannot_hold_is_refused():
+    """At the goal the torso would hold 221 Nm against gravity (limit 100 Nm, 90 % allowed): refused, naming the
+    joint and the load, and the torso stays where it is."""
+    rig = Rig()
+    rig.tick(20)
+    before = rig.state.position("torso").copy()
+    goal = np.add(CONFIG.ready_pose["torso"], [1.0, 0.5, 0.0, 0.0])
+    outcome = rig.command(joint_target(CONFIG, "torso", [], list(goal), []))
+    assert not outcome.accepted and "torso_joint1 would hold" in outcome.message, outcome
+    gravity = rig.controller.dynamics.gravity(ROBOT.configuration(
+        {"torso": goal, "left_arm": CONFIG.ready_pose["left_arm"], "right_arm": CONFIG.ready_pose["right_arm"]}))
+    load = abs(gravity[ROBOT.v_index["torso"]][0])
+    assert load > GOAL_TORQUE_SHARE * CONFIG.torso.torque[0]
+    rig.tick(100)
+    np.testing.assert_allclose(rig.state.position("torso"), before, atol=2e-3)

@@ -40,6 +40,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -50,17 +51,24 @@ from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
+from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.control.state import MotorCommand, RobotState
 from r1_wbc.control.tracking import JointStop, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME, RobotModel
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TIME (what remains is slow posture drift in the null space, not worth the motion).
 SETTLED_POSITION = 5e-4   # m
 SETTLED_ORIENTATION = 2e-3  # rad
 SETTLED_TIME = 0.25       # s
+# A joint target's goal may load a joint statically up to this share of its torque limit (the rest is for moving
+# there and for disturbances); beyond it the target is refused.
+GOAL_TORQUE_SHARE = 0.9
+# A joint target's path may pass closer to a collision than the IK's margin (it is asked for, and may have to, on
+# its way back from a pose the IK reached), but not into contact: the clearance covers the ~10 mm between samples.
+JOINT_MOVE_CLEARANCE = 0.005  # m
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
@@ -120,6 +128,14 @@ class WholeBodyController:
                                        config.group(g).array("acceleration"), config.group(g).array("jerk"),
                                        config.group(g).array("position_lower"), config.group(g).array("position_upper"))
                         for g in MOTOR_GROUPS}
+        # The same moves planned again to check them before they start (so a refused one leaves the running one).
+        self._probes = {g: JointMotion(robot.group_size(g), config.group(g).array("velocity"),
+                                       config.group(g).array("acceleration"), config.group(g).array("jerk"),
+                                       config.group(g).array("position_lower"), config.group(g).array("position_upper"))
+                        for g in MOTOR_GROUPS}
+        pairs = Path(config.ik.collision_pairs)
+        self.self_collisions = (SelfCollisions(robot, pairs if pairs.is_absolute() else REPO_ROOT / pairs)
+                                if config.ik.self_collisions else None)
         self.modes: dict[str, Mode] = {group: Mode.HOLD for group in MOTOR_GROUPS}
         self.q_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.v_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
@@ -239,12 +255,48 @@ class WholeBodyController:
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
         return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
 
+    def _check_joint_move(self, target: JointTarget) -> str:
+        """Why a joint move must be refused, or "": at its goal (the other groups where they are commanded) a joint
+        whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is above its load now; on its
+        way (the move as planned, sampled) a listed collision pair closer than :data:`JOINT_MOVE_CLEARANCE`. (The
+        IK's torque shares and collision margin are wider: the IK wanders into poses on its own, a joint target is
+        asked for.)"""
+        group = target.group
+        q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})
+        now_load = np.abs(self.dynamics.gravity(q))
+        goal = q.copy()
+        self.robot.set_group(goal, group, np.asarray(target.positions, dtype=float))
+        goal_load = np.abs(self.dynamics.gravity(goal))
+        for g in MOTOR_GROUPS:
+            index = self.robot.v_index[g]
+            limit = GOAL_TORQUE_SHARE * self.dynamics.torque_limits[g]
+            for i in np.flatnonzero((goal_load[index] > limit) & (goal_load[index] > now_load[index] + 1e-6)):
+                return (f"at the goal {GROUP_JOINTS[g][i]} would hold {goal_load[index][i]:.1f} Nm against gravity, "
+                        f"more than {limit[i]:.1f} Nm ({GOAL_TORQUE_SHARE:.0%} of its torque limit)")
+        if self.self_collisions is None:
+            return ""
+        probe = self._probes[group]
+        try:
+            duration = probe.start(self.q_c[group], self.v_c[group], self.a_c[group], target.positions,
+                                   target.velocity_cap)
+        except TrajectoryError:
+            return ""  # the move itself reports it
+
+        def set_positions(configuration: np.ndarray, t: float) -> None:
+            self.robot.set_group(configuration, group, np.array(probe.trajectory.at_time(min(t, duration))[0]))
+
+        span = float(np.abs(np.asarray(target.positions) - self.q_c[group]).max())
+        return self.self_collisions.check_move(q, set_positions, duration, span, JOINT_MOVE_CLEARANCE)
+
     def _set_joint_target(self, target: JointTarget, directives: Mapping[str, Directive]) -> str:
         """Move a group to a joint target along a jerk-limited trajectory."""
         group = target.group
         self._check_accepted(group, f"{group} joint target", directives)
         if self.modes[group] == Mode.FREE_DRIVE:
             raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
+        refusal = self._check_joint_move(target)
+        if refusal:
+            raise CommandError(f"{group} joint target refused: {refusal}")
         if group in ARMS:
             self.hand_targets[group] = None
         try:

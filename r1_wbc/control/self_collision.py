@@ -1,0 +1,56 @@
+"""Self-collision distances at any configuration, and the check of a planned joint move against them.
+
+The primitives are the URDF's collision geometry and the pairs are the ones the IK keeps apart (``ik.collision_pairs``,
+``urdf/collisions.json``); distances by Pinocchio and coal, independent of the IK's placo.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from r1_wbc.robot.model import RobotModel
+
+MAX_JOINT_STEP = 0.02  # rad: a move is checked at samples no joint moves more than this between (≈ 10 mm at a hand)
+
+
+class SelfCollisions:
+    """The smallest distance (m) between the listed pairs of collision primitives at a configuration."""
+
+    def __init__(self, robot: RobotModel, pairs: Path) -> None:
+        self.robot = robot
+        self.geometry = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.COLLISION)
+        for a, b in json.loads(pairs.read_text()):
+            self.geometry.addCollisionPair(pin.CollisionPair(self.geometry.getGeometryId(f"{a}_0"),
+                                                             self.geometry.getGeometryId(f"{b}_0")))
+        self.data = pin.GeometryData(self.geometry)
+        self.model_data = robot.model.createData()
+
+    def closest(self, q: np.ndarray) -> tuple[float, str]:
+        """The smallest distance (m) between listed primitives at ``q`` (negative: penetration), and the pair."""
+        pin.computeDistances(self.robot.model, self.model_data, self.geometry, self.data, q)
+        distances = np.array([result.min_distance for result in self.data.distanceResults])
+        pair = self.geometry.collisionPairs[int(np.argmin(distances))]
+        first, second = (self.geometry.geometryObjects[i].name.removesuffix("_0") for i in (pair.first, pair.second))
+        return float(distances.min()), f"{first}/{second}"
+
+    def check_move(self, q: np.ndarray, set_positions: Callable[[np.ndarray, float], None], duration: float,
+                   span: float, margin: float) -> str:
+        """Why a move must be refused, or "": ``set_positions(q, t)`` writes the move's positions ``t`` s in into the
+        configuration ``q``; the move (``duration`` s, its joints moving at most ``span`` rad) is sampled so that no
+        joint moves more than :data:`MAX_JOINT_STEP` between samples. A move that brings a pair closer than
+        ``margin`` (m), and closer than it was at the start, is refused (one that starts closer may move apart)."""
+        set_positions(q, 0.0)
+        start, _pair = self.closest(q)
+        samples = max(int(np.ceil(span / MAX_JOINT_STEP)), 1)
+        for t in np.linspace(0.0, duration, samples + 1)[1:]:
+            set_positions(q, float(t))
+            distance, pair = self.closest(q)
+            if distance < margin and distance < start - 1e-4:
+                return (f"{pair} would come {distance * 1e3:.0f} mm apart {t:.2f} s into the move (at least "
+                        f"{margin * 1e3:.0f} mm)")
+        return ""
