@@ -9,7 +9,7 @@ import pytest
 from rig import CONFIG, ROBOT, Rig
 
 from r1_wbc.control.commands import joint_target, pose_request
-from r1_wbc.control.controller import GOAL_TORQUE_SHARE, Mode
+from r1_wbc.control.controller import GOAL_TORQUE_SHARE, JOINT_MOVE_CLEARANCE, Mode
 from r1_wbc.robot.config import load_config
 
 DT = 1.0 / CONFIG.control_rate_hz
@@ -159,7 +159,7 @@ def test_a_joint_move_through_a_collision_is_refused_and_changes_nothing():
     rig.tick(20)
     before = rig.state.position("left_arm").copy()
     outcome = rig.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), []))
-    assert not outcome.accepted and "torso_link" in outcome.message and "at least 5 mm" in outcome.message, outcome
+    assert not outcome.accepted and "torso_link" in outcome.message and "allowed: -30 mm" in outcome.message, outcome
     rig.tick(200)
     assert rig.controller.modes["left_arm"] == Mode.HOLD
     np.testing.assert_allclose(rig.state.position("left_arm"), before, atol=2e-3)
@@ -168,7 +168,7 @@ def test_a_joint_move_through_a_collision_is_refused_and_changes_nothing():
     start = len(unchecked.sent["left_arm"])
     assert unchecked.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), [])).accepted
     unchecked.tick(400)
-    assert _closest_along(unchecked, start) < 0.0
+    assert _closest_along(unchecked, start) < JOINT_MOVE_CLEARANCE
 
 
 def test_a_joint_move_to_a_pose_the_motors_cannot_hold_is_refused():

@@ -66,9 +66,10 @@ SETTLED_TIME = 0.25       # s
 # A joint target's goal may load a joint statically up to this share of its torque limit (the rest is for moving
 # there and for disturbances); beyond it the target is refused.
 GOAL_TORQUE_SHARE = 0.9
-# A joint target's path may pass closer to a collision than the IK's margin (it is asked for, and may have to, on
-# its way back from a pose the IK reached), but not into contact: the clearance covers the ~10 mm between samples.
-JOINT_MOVE_CLEARANCE = 0.005  # m
+# A joint target's path may pass closer than the IK's margin, and dip into the collision primitives (they are drawn
+# around the links with room to spare): the straight way back to ready from poses the IK reached does (seen: up to
+# 10 mm into base_link's). A path that goes deeper, through a link, is refused.
+JOINT_MOVE_CLEARANCE = -0.03  # m: the smallest distance allowed (negative: that far into each other)
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
@@ -258,7 +259,7 @@ class WholeBodyController:
     def _check_joint_move(self, target: JointTarget) -> str:
         """Why a joint move must be refused, or "": at its goal (the other groups where they are commanded) a joint
         whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is above its load now; on its
-        way (the move as planned, sampled) a listed collision pair closer than :data:`JOINT_MOVE_CLEARANCE`. (The
+        way (the move as planned, sampled) a listed collision pair nearer than :data:`JOINT_MOVE_CLEARANCE`. (The
         IK's torque shares and collision margin are wider: the IK wanders into poses on its own, a joint target is
         asked for.)"""
         group = target.group

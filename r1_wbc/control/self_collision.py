@@ -42,8 +42,9 @@ class SelfCollisions:
                    span: float, margin: float) -> str:
         """Why a move must be refused, or "": ``set_positions(q, t)`` writes the move's positions ``t`` s in into the
         configuration ``q``; the move (``duration`` s, its joints moving at most ``span`` rad) is sampled so that no
-        joint moves more than :data:`MAX_JOINT_STEP` between samples. A move that brings a pair closer than
-        ``margin`` (m), and closer than it was at the start, is refused (one that starts closer may move apart)."""
+        joint moves more than :data:`MAX_JOINT_STEP` between samples. A move that brings a pair nearer than
+        ``margin`` (m; negative: that far into each other), and nearer than it was at the start, is refused (one that
+        starts nearer may move apart)."""
         set_positions(q, 0.0)
         start, _pair = self.closest(q)
         samples = max(int(np.ceil(span / MAX_JOINT_STEP)), 1)
@@ -51,6 +52,6 @@ class SelfCollisions:
             set_positions(q, float(t))
             distance, pair = self.closest(q)
             if distance < margin and distance < start - 1e-4:
-                return (f"{pair} would come {distance * 1e3:.0f} mm apart {t:.2f} s into the move (at least "
-                        f"{margin * 1e3:.0f} mm)")
+                return (f"{pair} would come {distance * 1e3:.0f} mm apart {t:.2f} s into the move (allowed: "
+                        f"{margin * 1e3:.0f} mm; negative is into each other)")
         return ""
