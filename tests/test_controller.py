@@ -10,6 +10,7 @@ from rig import CONFIG, ROBOT, Rig
 
 from r1_wbc.control.commands import joint_target, pose_request
 from r1_wbc.control.controller import GOAL_TORQUE_SHARE, JOINT_MOVE_CLEARANCE, Mode
+from r1_wbc.control.events import Level
 from r1_wbc.robot.config import load_config
 
 DT = 1.0 / CONFIG.control_rate_hz
@@ -151,24 +152,27 @@ def _closest_along(rig: Rig, start: int) -> float:
     return float(closest)
 
 
-def test_a_joint_move_through_a_collision_is_refused_and_changes_nothing():
-    """The move is planned and checked before it starts: the left arm would sweep into the torso; with the check
-    off (``ik.self_collisions: false``) the same move goes through and the commanded path does reach into the
-    torso's primitives, so the refusal is not a false alarm."""
+def test_a_joint_move_through_a_collision_is_reported_before_it_starts():
+    """The move is planned and checked before it starts: the left arm would sweep into the torso, and the warning
+    names the pair; its commanded path does reach that deep into the torso's primitives (the tests' own distance
+    model), so the warning is not a false alarm. (Not a refusal: the straight way back to ready from poses the IK
+    reached also dips into the primitives, and refusing it would leave the arm with no way back.)"""
     rig = Rig()
     rig.tick(20)
-    before = rig.state.position("left_arm").copy()
+    start = len(rig.sent["left_arm"])
     outcome = rig.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), []))
-    assert not outcome.accepted and "torso_link" in outcome.message and "allowed: -30 mm" in outcome.message, outcome
-    rig.tick(200)
-    assert rig.controller.modes["left_arm"] == Mode.HOLD
-    np.testing.assert_allclose(rig.state.position("left_arm"), before, atol=2e-3)
-    unchecked = Rig(load_config(model=ROBOT, overrides={"ik": {"self_collisions": False}}))
-    unchecked.tick(20)
-    start = len(unchecked.sent["left_arm"])
-    assert unchecked.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), [])).accepted
-    unchecked.tick(400)
-    assert _closest_along(unchecked, start) < JOINT_MOVE_CLEARANCE
+    assert outcome.accepted, outcome
+    warnings = [e.text for e in rig.events if e.level == Level.WARNING and "joint move" in e.text]
+    assert warnings and "torso_link" in warnings[0] and "allowed: -30 mm" in warnings[0], rig.event_texts()
+    rig.tick(400)
+    assert _closest_along(rig, start) < JOINT_MOVE_CLEARANCE
+
+
+def test_a_joint_move_to_the_ready_pose_is_not_reported():
+    rig = Rig()
+    rig.tick(20)
+    assert rig.command(joint_target(CONFIG, "left_arm", [], list(CONFIG.ready_pose["left_arm"]), [])).accepted
+    assert not [e for e in rig.events if "joint move:" in e.text], rig.event_texts()
 
 
 def test_a_joint_move_to_a_pose_the_motors_cannot_hold_is_refused():

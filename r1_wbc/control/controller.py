@@ -66,10 +66,10 @@ SETTLED_TIME = 0.25       # s
 # A joint target's goal may load a joint statically up to this share of its torque limit (the rest is for moving
 # there and for disturbances); beyond it the target is refused.
 GOAL_TORQUE_SHARE = 0.9
-# A joint target's path may pass closer than the IK's margin, and dip into the collision primitives (they are drawn
-# around the links with room to spare): the straight way back to ready from poses the IK reached does (seen: up to
-# 10 mm into base_link's). A path that goes deeper, through a link, is refused.
-JOINT_MOVE_CLEARANCE = -0.03  # m: the smallest distance allowed (negative: that far into each other)
+# A joint target's path that comes nearer than this between collision primitives (negative: that far into each
+# other; they are drawn around the links with room to spare) is reported as a warning. Straight joint paths back to
+# ready from poses the IK reached dip 10–33 mm into them, so refusing would leave the arm with no way back.
+JOINT_MOVE_CLEARANCE = -0.03  # m
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
@@ -256,26 +256,29 @@ class WholeBodyController:
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
         return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
 
-    def _check_joint_move(self, target: JointTarget) -> str:
-        """Why a joint move must be refused, or "": at its goal (the other groups where they are commanded) a joint
-        whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is above its load now; on its
-        way (the move as planned, sampled) a listed collision pair nearer than :data:`JOINT_MOVE_CLEARANCE`. (The
-        IK's torque shares and collision margin are wider: the IK wanders into poses on its own, a joint target is
-        asked for.)"""
+    def _goal_overload(self, target: JointTarget) -> str:
+        """Why a joint target must be refused, or "": at its goal (the other groups where they are commanded) a joint
+        whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is above its load now."""
         group = target.group
         q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})
         now_load = np.abs(self.dynamics.gravity(q))
-        goal = q.copy()
-        self.robot.set_group(goal, group, np.asarray(target.positions, dtype=float))
-        goal_load = np.abs(self.dynamics.gravity(goal))
+        self.robot.set_group(q, group, np.asarray(target.positions, dtype=float))
+        goal_load = np.abs(self.dynamics.gravity(q))
         for g in MOTOR_GROUPS:
             index = self.robot.v_index[g]
             limit = GOAL_TORQUE_SHARE * self.dynamics.torque_limits[g]
             for i in np.flatnonzero((goal_load[index] > limit) & (goal_load[index] > now_load[index] + 1e-6)):
                 return (f"at the goal {GROUP_JOINTS[g][i]} would hold {goal_load[index][i]:.1f} Nm against gravity, "
                         f"more than {limit[i]:.1f} Nm ({GOAL_TORQUE_SHARE:.0%} of its torque limit)")
+        return ""
+
+    def _path_contact(self, target: JointTarget) -> str:
+        """Where a joint move's planned path (sampled; the other groups where they are commanded) brings a listed
+        collision pair nearer than :data:`JOINT_MOVE_CLEARANCE`, or "". Joint paths are straight in joint space and
+        do not route around anything: this is reported, and routing is the planner's job."""
         if self.self_collisions is None:
             return ""
+        group = target.group
         probe = self._probes[group]
         try:
             duration = probe.start(self.q_c[group], self.v_c[group], self.a_c[group], target.positions,
@@ -286,6 +289,7 @@ class WholeBodyController:
         def set_positions(configuration: np.ndarray, t: float) -> None:
             self.robot.set_group(configuration, group, np.array(probe.trajectory.at_time(min(t, duration))[0]))
 
+        q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})
         span = float(np.abs(np.asarray(target.positions) - self.q_c[group]).max())
         return self.self_collisions.check_move(q, set_positions, duration, span, JOINT_MOVE_CLEARANCE)
 
@@ -295,9 +299,12 @@ class WholeBodyController:
         self._check_accepted(group, f"{group} joint target", directives)
         if self.modes[group] == Mode.FREE_DRIVE:
             raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
-        refusal = self._check_joint_move(target)
+        refusal = self._goal_overload(target)
         if refusal:
             raise CommandError(f"{group} joint target refused: {refusal}")
+        contact = self._path_contact(target)
+        if contact:  # a warning, not a refusal: refusing the way back to ready would leave the arm with no way back
+            self._events.append(Event(Level.WARNING, group, f"joint move: {contact}"))
         if group in ARMS:
             self.hand_targets[group] = None
         try:

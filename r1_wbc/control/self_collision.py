@@ -1,4 +1,4 @@
-"""Self-collision distances at any configuration, and the check of a planned joint move against them.
+"""Self-collision distances at any configuration, and where a planned joint move comes too near.
 
 The primitives are the URDF's collision geometry and the pairs are the ones the IK keeps apart (``ik.collision_pairs``,
 ``urdf/collisions.json``); distances by Pinocchio and coal, independent of the IK's placo.
@@ -40,10 +40,10 @@ class SelfCollisions:
 
     def check_move(self, q: np.ndarray, set_positions: Callable[[np.ndarray, float], None], duration: float,
                    span: float, margin: float) -> str:
-        """Why a move must be refused, or "": ``set_positions(q, t)`` writes the move's positions ``t`` s in into the
+        """Where a move comes too near, or "": ``set_positions(q, t)`` writes the move's positions ``t`` s in into the
         configuration ``q``; the move (``duration`` s, its joints moving at most ``span`` rad) is sampled so that no
         joint moves more than :data:`MAX_JOINT_STEP` between samples. A move that brings a pair nearer than
-        ``margin`` (m; negative: that far into each other), and nearer than it was at the start, is refused (one that
+        ``margin`` (m; negative: that far into each other), and nearer than it was at the start, is reported (one that
         starts nearer may move apart)."""
         set_positions(q, 0.0)
         start, _pair = self.closest(q)
