@@ -389,14 +389,14 @@ class ControllerNode(Node):
         the groups the loop commands (created only where nobody else publishes).
 
         Our own publisher is one entry of this node's name and namespace. Another r1_wbc controller has the same
-        name: its entries count only if it started before this one (its status says when); a younger one yields to
-        us on its own. Any other publisher counts once it has been seen on :data:`FOREIGN_CHECKS` consecutive checks
+        name: its entries count if it started before this one (its status says when) or while no status of it has
+        arrived; a younger one yields to us on its own. Any other publisher counts once it has been seen on :data:`FOREIGN_CHECKS` consecutive checks
         (a stalled process's discovery can list an entry twice for a moment). No publisher is created while any
         other one is listed, nor in the first ``publish.graph_settle_time`` (discovery shows an older controller)."""
         me = (self.get_name(), self.get_namespace())
         now = time.monotonic()
-        older = any(started < self.started_at and now - seen < STATUS_ALIVE
-                    for started, seen in list(self._others.values()))
+        alive = [started for started, seen in list(self._others.values()) if now - seen < STATUS_ALIVE]
+        older = any(started < self.started_at for started in alive)
         settled = now - self._created >= self.config.publish.graph_settle_time
         foreign = {}
         acknowledge, self._acknowledge = self._acknowledge, False
@@ -405,8 +405,10 @@ class ControllerNode(Node):
             publishers = [(info.node_name, info.node_namespace) for info in self.get_publishers_info_by_topic(topic)]
             if group in self.motor_pubs and me in publishers:
                 publishers.remove(me)
-            if not older:  # the other r1_wbc controllers are younger: they yield to this one
+            if not older and alive:  # the other r1_wbc controllers are younger: they yield to this one
                 publishers = [p for p in publishers if p != me]
+            # (With none heard from yet, an entry of our name is one whose age is not known: it counts until its
+            # status says it is younger, so a slow discovery of the older one's status cannot make two publishers.)
             if acknowledge:  # /r1_wbc/reset: take over from the publishers there now
                 self._acknowledged[group] = set(publishers)
             self._acknowledged[group] &= set(publishers)  # one that left and comes back counts again
