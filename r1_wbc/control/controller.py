@@ -40,7 +40,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -56,7 +55,7 @@ from r1_wbc.control.state import MotorCommand, RobotState
 from r1_wbc.control.tracking import JointStop, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TIME (what remains is slow posture drift in the null space, not worth the motion).
@@ -125,18 +124,16 @@ class WholeBodyController:
         self.torso_twist = np.zeros(4)
         self.torso_twist_at = -np.inf
         self.smoother_frames = {arm: BASE_FRAME for arm in ARMS}  # the frame each hand's smoothing runs in
-        self.motions = {g: JointMotion(robot.group_size(g), config.group(g).array("velocity"),
-                                       config.group(g).array("acceleration"), config.group(g).array("jerk"),
-                                       config.group(g).array("position_lower"), config.group(g).array("position_upper"))
-                        for g in MOTOR_GROUPS}
+        def joint_motion(g: str) -> JointMotion:
+            section = config.group(g)
+            return JointMotion(robot.group_size(g), section.array("velocity"), section.array("acceleration"),
+                               section.array("jerk"), section.array("position_lower"), section.array("position_upper"))
+
+        self.motions = {g: joint_motion(g) for g in MOTOR_GROUPS}
         # The same moves planned again to check them before they start (so a refused one leaves the running one).
-        self._probes = {g: JointMotion(robot.group_size(g), config.group(g).array("velocity"),
-                                       config.group(g).array("acceleration"), config.group(g).array("jerk"),
-                                       config.group(g).array("position_lower"), config.group(g).array("position_upper"))
-                        for g in MOTOR_GROUPS}
-        pairs = Path(config.ik.collision_pairs)
-        self.self_collisions = (SelfCollisions(robot, pairs if pairs.is_absolute() else REPO_ROOT / pairs)
-                                if config.ik.self_collisions else None)
+        self._probes = {g: joint_motion(g) for g in MOTOR_GROUPS}
+        self.self_collisions = (SelfCollisions(robot, self.ik.collision_pairs) if config.ik.self_collisions
+                                else None)
         self.modes: dict[str, Mode] = {group: Mode.HOLD for group in MOTOR_GROUPS}
         self.q_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self.v_c = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
@@ -256,14 +253,14 @@ class WholeBodyController:
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
         return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
 
-    def _goal_overload(self, target: JointTarget) -> str:
+    def _goal_overload(self, target: JointTarget, q: np.ndarray) -> str:
         """Why a joint target must be refused, or "": at its goal (the other groups where they are commanded) a joint
         whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is above its load now."""
         group = target.group
-        q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})
         now_load = np.abs(self.dynamics.gravity(q))
-        self.robot.set_group(q, group, np.asarray(target.positions, dtype=float))
-        goal_load = np.abs(self.dynamics.gravity(q))
+        goal = q.copy()
+        self.robot.set_group(goal, group, np.asarray(target.positions, dtype=float))
+        goal_load = np.abs(self.dynamics.gravity(goal))
         for g in MOTOR_GROUPS:
             index = self.robot.v_index[g]
             limit = GOAL_TORQUE_SHARE * self.dynamics.torque_limits[g]
@@ -272,7 +269,7 @@ class WholeBodyController:
                         f"more than {limit[i]:.1f} Nm ({GOAL_TORQUE_SHARE:.0%} of its torque limit)")
         return ""
 
-    def _path_contact(self, target: JointTarget) -> str:
+    def _path_contact(self, target: JointTarget, q: np.ndarray) -> str:
         """Where a joint move's planned path (sampled; the other groups where they are commanded) brings a listed
         collision pair nearer than :data:`JOINT_MOVE_CLEARANCE`, or "". Joint paths are straight in joint space and
         do not route around anything: this is reported, and routing is the planner's job."""
@@ -289,7 +286,6 @@ class WholeBodyController:
         def set_positions(configuration: np.ndarray, t: float) -> None:
             self.robot.set_group(configuration, group, np.array(probe.trajectory.at_time(min(t, duration))[0]))
 
-        q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})
         span = float(np.abs(np.asarray(target.positions) - self.q_c[group]).max())
         return self.self_collisions.check_move(q, set_positions, duration, span, JOINT_MOVE_CLEARANCE)
 
@@ -299,10 +295,11 @@ class WholeBodyController:
         self._check_accepted(group, f"{group} joint target", directives)
         if self.modes[group] == Mode.FREE_DRIVE:
             raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
-        refusal = self._goal_overload(target)
+        q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})  # the commanded configuration
+        refusal = self._goal_overload(target, q)
         if refusal:
             raise CommandError(f"{group} joint target refused: {refusal}")
-        contact = self._path_contact(target)
+        contact = self._path_contact(target, q)
         if contact:  # a warning, not a refusal: refusing the way back to ready would leave the arm with no way back
             self._events.append(Event(Level.WARNING, group, f"joint move: {contact}"))
         if group in ARMS:

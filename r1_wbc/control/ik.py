@@ -70,7 +70,8 @@ class WholeBodyIK:
         self.config = config
         self.robot = placo.RobotWrapper(str(robot.urdf_path), 0)
         pairs = Path(ik.collision_pairs)
-        self.robot.load_collision_pairs(str(pairs if pairs.is_absolute() else REPO_ROOT / pairs))
+        self.collision_pairs = pairs if pairs.is_absolute() else REPO_ROOT / pairs  # the pairs kept apart
+        self.robot.load_collision_pairs(str(self.collision_pairs))
         self.solver = placo.KinematicsSolver(self.robot)
         self.solver.mask_fbase(True)
         self.solver.dt = dt
