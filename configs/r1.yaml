@@ -122,6 +122,26 @@ safety:                       # the supervisor between controller and driver (r1
   fault_release: reset        # a driver fault the driver no longer reports: released by /r1_wbc/reset (reset), or
   fault_quiet_time: 2.0       # also after this many seconds without an error (quiet)
 
+remote:                       # the robot's remote controller on /controller (mode 2: "remote control (chassis)")
+  drive_chassis: true         # mode 2: the base follows the sticks (our limits, ramps, timeout); host twists refused.
+                              # false: in mode 2 the base is not commanded (a driver that drives it from the remote)
+  # The driver document gives neither the axes' signs nor their ranges: check each on the robot, wheels off the
+  # floor, and flip a sign (live: ros2 param set /r1_wbc remote.vx.sign -1) where the base goes the wrong way.
+  input_full_scale: 1.0       # an axis' value at full deflection
+  input_limit: 1.5            # an axis beyond this x input_full_scale is a misreading: refused (the base times out)
+  dead_zone: 0.08             # share of full deflection around centre that drives nothing
+  expo: 0.3                   # stick curve y = (1 - expo)*x + expo*x^3: fine control near centre
+  vx: {axis: left_y_axis, sign: 1, full_scale: 0.4}       # m/s forward at full deflection (modest on purpose)
+  vy: {axis: left_x_axis, sign: -1, full_scale: 0.3}      # m/s to the left
+  omega: {axis: right_x_axis, sign: -1, full_scale: 0.6}  # rad/s counter-clockwise
+
+battery:                      # from /hdas/bms (state of charge in %)
+  warning_charge: 20.0        # below: a warning, then one every warning_period
+  critical_charge: 10.0       # below: new base motion and arm/torso targets refused, moving groups stop smoothly and
+                              # hold (never dropped); accepted again once above warning_charge
+  warning_period: 60.0        # s
+  stale_timeout: 5.0          # s without a report: "stale" in the status (not taken for an empty battery)
+
 publish:                      # rates (Hz) of what the controller publishes besides its motor commands (every tick)
   gripper_rate_hz: 100.0      # position_control_gripper_* stroke set points
   hand_pose_rate_hz: 50.0     # /motion_control/pose_ee_arm_* (forward kinematics of the feedback)

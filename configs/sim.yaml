@@ -24,6 +24,8 @@ chassis:
   steering_limit: 1.5708      # rad
   wheel_time_constant: 0.05   # s
   wheel_radius: 0.07          # m
+  remote_ignores_host: false  # /controller mode 2: false, the host's chassis commands are executed (the driver only
+                              # reports the sticks); true, ignored (a driver that drives the base from the remote)
 
 publish:                      # the simulated driver's feedback (topic keys as in configs/r1.yaml topics)
   joint_rate_hz: 500          # arm, torso, gripper, chassis feedback (a public client puts the driver above 400 Hz)

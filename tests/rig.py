@@ -14,7 +14,8 @@ import numpy as np
 
 from r1_wbc.control.commands import Command
 from r1_wbc.control.events import Event
-from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, RobotState
+from r1_wbc.control.state import (BatteryReading, ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand,
+                                  RobotState)
 from r1_wbc.robot.config import R1Config, load_config
 from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
 from r1_wbc.safety.guard import ChassisBounds, GroupBounds, chassis_violations, motor_violations
@@ -82,7 +83,8 @@ class Rig:
         self._start_pose = {g: self.state.position(g).copy() for g in MOTOR_GROUPS}
 
     def feed(self) -> None:
-        """Deliver the plant's feedback, stamped and received now (the groups in :attr:`silent` send nothing)."""
+        """Deliver the plant's feedback and battery report, stamped and received now (the groups in :attr:`silent`,
+        and the battery when ``"battery"`` is among them, send nothing)."""
         for group in MOTOR_GROUPS:
             if group not in self.silent:
                 readings = self.plant.joint_feedback(group, self.now - self.latency)
@@ -96,6 +98,10 @@ class Rig:
                 self.chassis.update_odometry(feedback)
         for group in (*MOTOR_GROUPS, CHASSIS, *GRIPPERS):
             self.state.update_driver_status(group, self.driver_errors.get(group, {}))
+        if "battery" not in self.silent:
+            plant = self.plant
+            self.state.battery = BatteryReading(plant.battery_voltage(), plant.battery_current(),
+                                                plant.state_of_charge(), self.now)
 
     def queue(self, command: Command) -> None:
         """Apply ``command`` in the next tick."""

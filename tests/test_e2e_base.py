@@ -1,5 +1,5 @@
-"""The swerve base over real ROS 2 against the simulated R1: steps, a square, odometry, timeout, brake, mode 2, turning
-on the spot with corrections, and a stop that keeps the wheel angles.
+"""The swerve base over real ROS 2 against the simulated R1: steps, a square, odometry, timeout, brake, turning on the
+spot with corrections, and a stop that keeps the wheel angles (the remote's mode 2: tests/test_e2e_remote.py).
 
 The truth is the simulator's own base pose (``/sim/base_pose``); the stack sees only the driver's chassis feedback.
 """
@@ -17,7 +17,6 @@ from harness import Stack, stamp_seconds
 from hdas_msg.msg import MotorControl
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool
-from std_srvs.srv import SetBool
 
 from r1_wbc.base.chassis import ChassisController
 from r1_wbc.robot.config import load_config
@@ -201,24 +200,6 @@ def test_brake_turns_the_modules_to_the_locking_pattern_at_rest(base):
     stack.publish(Bool, "/motion_target/brake_mode", Bool(data=True))
     stack.wait_until(lambda: np.abs(np.array(watch.commands[-1][1].p_des) - lock).max() < 1e-3, 5.0, "the lock")
     stack.publish(Bool, "/motion_target/brake_mode", Bool(data=False))
-
-
-def test_remote_control_mode_leaves_the_chassis_alone_and_resumes_from_zero(base):
-    stack, watch = base
-    stop(stack, watch)
-    assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=True)).success
-    stack.wait_until(lambda: stack.group("chassis").mode == "remote", 5.0,
-                     "the remote-control status")
-    time.sleep(0.3)
-    count = len(watch.commands)
-    drive(stack, (0.5, 0.0, 0.0), 1.0)
-    assert len(watch.commands) == count, "commands were sent on control_chassis in mode 2"
-    assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=False)).success
-    stack.wait_until(lambda: len(watch.commands) > count + 20, 5.0, "commands again in mode 5")
-    assert all(abs(v) < 1e-9 for v in watch.commands[count][1].v_des), "did not resume from zero speed"
-    drive(stack, (0.5, 0.0, 0.0), 2.0)
-    assert watch.true_twist(0.5)[0] > 0.3
-    stop(stack, watch)
 
 
 def test_bad_twists_are_rejected_and_over_limit_twists_clamped(base):

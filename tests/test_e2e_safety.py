@@ -56,10 +56,14 @@ def reason(stack: Stack, group: str) -> str:
     return stack.group(group).safety_reason
 
 
+RESTART_GAP = 0.5  # s between two commands: a controller restarted (its first command starts at the measured pose)
+
+
 def assert_invariants(stack: Stack) -> None:
     """Every command our controller published satisfies the output guard's invariants, each |Δp_des| within v_max
     times the time between the commands' stamps (taken at the start of each tick; gaps from messages the observer
-    missed or from yielding allow their motion)."""
+    missed or from yielding allow their motion). After a gap of :data:`RESTART_GAP` (a restarted controller) a command
+    is checked as a first one: it starts at the measured pose, which may lie just outside the range it returns into."""
     for group in MOTOR_GROUPS:
         bounds = GroupBounds.from_config(CONFIG, group)
         with stack.lock:
@@ -68,6 +72,8 @@ def assert_invariants(stack: Stack) -> None:
         for msg in messages:
             command = _as_command(msg)
             stamp = stamp_seconds(msg)
+            if previous_stamp is not None and stamp - previous_stamp > RESTART_GAP:
+                previous, previous_stamp = None, None
             period = 0.0 if previous_stamp is None else (stamp - previous_stamp) * 1.0001 + CLOCK_JITTER
             problems = motor_violations(bounds, command, previous, period, tolerance=1e-5)
             assert not problems, f"{group} at {stamp:.3f}: {problems}"

@@ -12,7 +12,7 @@ import pytest
 import yaml
 from harness import Stack
 from hdas_msg.msg import Bms, ControllerSignalStamped, FeedbackStatus, MotorControl
-from r1_wbc_msgs.srv import InjectError, SetFeedback
+from r1_wbc_msgs.srv import InjectError, SetBattery, SetFeedback, SetSticks
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
@@ -259,6 +259,21 @@ class TestTheDriverProcess:
         stack.wait_until(lambda: rec.last("/controller").data.mode == 2, 5.0, "mode 2")
         assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=False)).success
         stack.wait_until(lambda: rec.last("/controller").data.mode == 5, 5.0, "mode 5")
+
+    def test_the_sticks_and_the_battery_are_set_through_the_test_api(self, sim):
+        stack, rec = sim
+        request = SetSticks.Request(left_x_axis=0.25, left_y_axis=-1.0, right_x_axis=0.5, right_y_axis=0.0)
+        assert stack.call(SetSticks, "/sim/set_sticks", request).success
+        stack.wait_until(lambda: rec.last("/controller").data.left_y_axis == -1.0, 5.0, "the sticks")
+        data = rec.last("/controller").data
+        assert (data.left_x_axis, data.right_x_axis, data.right_y_axis) == (0.25, 0.5, 0.0)
+        assert not stack.call(SetSticks, "/sim/set_sticks", SetSticks.Request(left_x_axis=float("nan"))).success
+        assert stack.call(SetSticks, "/sim/set_sticks", SetSticks.Request()).success
+        assert stack.call(SetBattery, "/sim/set_battery", SetBattery.Request(charge=12.5)).success
+        stack.wait_until(lambda: abs(rec.last("/hdas/bms").capital - 12.5) < 0.1, 5.0, "the battery at 12.5 %")
+        refused = stack.call(SetBattery, "/sim/set_battery", SetBattery.Request(charge=120.0))
+        assert not refused.success and "outside 0..100" in refused.message
+        assert stack.call(SetBattery, "/sim/set_battery", SetBattery.Request(charge=90.0)).success
 
     def test_malformed_commands_are_rejected_and_change_nothing(self, sim):
         stack, rec = sim

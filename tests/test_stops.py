@@ -1,7 +1,8 @@
 """How motion ends, in the deterministic in-process rig: every way a fast motion ends other than at its goal (stale
-feedback, a driver fault, the e-stop, a refused IK step, a joint limit under the IK) is a jerk-limited stop, and the
-IK's own output is acceleration- and jerk-limited like every other motion. The cases that go through the IK's own
-steps are expected failures (:data:`IK_NOT_JERK_LIMITED`, strict: they fail the run once they pass).
+feedback, a driver fault, the e-stop, a critical battery, a refused IK step, a joint limit under the IK) is a
+jerk-limited stop, and the IK's own output is acceleration- and jerk-limited like every other motion. The cases that
+go through the IK's own steps are expected failures (:data:`IK_NOT_JERK_LIMITED`, strict: they fail the run once they
+pass).
 
 The measure is the commands as sent: per tick, the change of ``v_des`` against ``a_max·period`` and the change of the
 implied acceleration ``Δv_des/period`` against ``j_max·period``, for every joint of torso and arms (the configured
@@ -87,7 +88,11 @@ def emergency_stop(rig: Rig) -> None:
     rig.queue(EmergencyStop("test"))
 
 
-@pytest.mark.parametrize("interrupt", [stale_feedback, driver_fault, emergency_stop])
+def battery_critical(rig: Rig) -> None:
+    rig.plant.set_state_of_charge(CONFIG.battery.critical_charge - 2.0)
+
+
+@pytest.mark.parametrize("interrupt", [stale_feedback, driver_fault, emergency_stop, battery_critical])
 def test_a_fast_joint_move_that_is_interrupted_stops_jerk_limited(interrupt):
     rig = ready()
     joint_move(rig)
@@ -100,7 +105,8 @@ def test_a_fast_joint_move_that_is_interrupted_stops_jerk_limited(interrupt):
 
 
 @pytest.mark.parametrize("interrupt", [pytest.param(stale_feedback, marks=IK_NOT_JERK_LIMITED),
-                                       pytest.param(driver_fault, marks=IK_NOT_JERK_LIMITED), emergency_stop])
+                                       pytest.param(driver_fault, marks=IK_NOT_JERK_LIMITED), emergency_stop,
+                                       battery_critical])
 def test_a_fast_hand_motion_that_is_interrupted_stops_jerk_limited(interrupt):
     rig = ready()
     hand_reach(rig, 0.4, 0.8)

@@ -8,7 +8,7 @@ import pytest
 import yaml
 from rig import CONFIG, ROBOT, ready
 
-from r1_wbc.control.commands import BaseTwist, FreeDrive, Retune
+from r1_wbc.control.commands import REMOTE_MODE, BaseTwist, FreeDrive, RemoteSignal, Retune
 from r1_wbc.robot.config import ConfigError, load_config, merge, parse_config, read_yaml
 from r1_wbc.robot.model import MOTOR_GROUPS
 from r1_wbc.robot.tuning import LIVE, flatten, retuned, unflatten
@@ -108,3 +108,23 @@ def test_a_lower_speed_limit_slows_the_base_at_once():
     assert rig.chassis.commanded_twist[0] == pytest.approx(0.3, abs=1e-6)
     assert "clamped to [0.3, 0.0, 0.0]" in rig.command(BaseTwist(1.0, 0.0, 0.0, "test")).message
     assert rig.core.guard.corrected == 0 and not rig.violations
+
+
+def test_a_flipped_stick_sign_and_new_battery_levels_apply_while_running():
+    rig = ready()
+    sticks = {"left_x_axis": 0.0, "left_y_axis": 1.0, "right_x_axis": 0.0, "right_y_axis": 0.0}
+    for _ in range(40):
+        rig.queue(RemoteSignal(REMOTE_MODE, sticks))
+        rig.tick(4)
+    assert rig.chassis.target[0] == pytest.approx(CONFIG.remote.vx.full_scale)
+    config = retuned(CONFIG, {"remote.vx.sign": -1}, "parameters", ROBOT)
+    assert rig.command(Retune(config, ("remote.vx.sign",))).accepted
+    rig.queue(RemoteSignal(REMOTE_MODE, sticks))
+    rig.tick()
+    assert rig.chassis.target[0] == pytest.approx(-CONFIG.remote.vx.full_scale)
+    changes = {"battery.warning_charge": 99.0, "battery.critical_charge": 98.0}
+    assert rig.command(Retune(retuned(config, changes, "parameters", ROBOT), tuple(changes))).accepted
+    rig.tick(2)
+    assert rig.supervisor.battery.status.critical, "the plant's 95 % is below the new critical level"
+    with pytest.raises(ConfigError, match="parameters: remote.drive_chassis: fixed while running"):
+        retuned(CONFIG, {"remote.drive_chassis": False}, "parameters", ROBOT)

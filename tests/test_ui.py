@@ -15,7 +15,7 @@ import viser
 import yaml
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from r1_wbc_msgs.msg import ControllerStatus, GroupStatus, LoopStatus
+from r1_wbc_msgs.msg import BatteryStatus, ChassisStatus, ControllerStatus, GroupStatus, LoopStatus
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
@@ -126,9 +126,12 @@ def test_the_status_panel_summarises_the_typed_status():
                 GroupStatus(name="right_arm", mode="hold", safety_state="damped_hold",
                             safety_reason="feedback lost: right_arm")],
         rejected_count=3, rejected=["old one", "left target: frame_id 'map' is not base_link"],
-        guard_checked=1000, guard_corrected=2, guard_reports=["torso velocity clamped"])
+        guard_checked=1000, guard_corrected=2, guard_reports=["torso velocity clamped"],
+        battery=BatteryStatus(level="ok", voltage=51.2, current=3.4, charge=76.0, age=0.2),
+        chassis=ChassisStatus(remote_mode=5, driven_by="host"))
     text = format_status(status, 0.3)
     for piece in ("status 0.3 s old", "loop 499.4 Hz of 500, 0.2% of ticks late", "e-stop released",
+                  "battery 76.0 %, 51.2 V, 3.4 A\n", "remote: mode 5 (host); base driven by host",
                   "- torso: hold, ok", "- left_arm: ik, ok; target error 1.2 mm",
                   "**limited by joint limit left_arm_joint4**", "- right_arm: hold, **damped_hold** (feedback lost: "
                   "right_arm)", "rejected: 3 since start, latest `left target: frame_id 'map' is not base_link`",
@@ -137,8 +140,13 @@ def test_the_status_panel_summarises_the_typed_status():
     assert "stale" not in text and "old one" not in text and "not commanding" not in text
     status.estop, status.loop.late_share, status.commanding, status.missing = "e-stop by the UI", 0.2, False, ["torso"]
     status.rejected, status.guard_reports = [], []
+    status.battery = BatteryStatus(level="critical", critical=True, voltage=44.0, current=2.0, charge=8.0,
+                                   reason="battery critical: 8.0 %")
+    status.chassis = ChassisStatus(remote_mode=2, driven_by="remote sticks")
     text = format_status(status, 5.0)
-    for piece in ("(**stale**: is the controller running?)", "**e-stop: e-stop by the UI**", "**20.0% of ticks late**",
+    for piece in ("battery 8.0 %, 44.0 V, 2.0 A, **critical**: battery critical: 8.0 %",
+                  "remote: mode 2 (remote controller); base driven by remote sticks",
+                  "(**stale**: is the controller running?)", "**e-stop: e-stop by the UI**", "**20.0% of ticks late**",
                   "**not commanding**: no feedback yet from torso", "no rejected command",
                   "output guard: 2 of 1000 commands corrected\n"):
         assert piece in text + "\n", piece

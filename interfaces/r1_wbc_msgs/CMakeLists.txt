@@ -10,10 +10,13 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GroupStatus.msg"
   "msg/ChassisStatus.msg"
   "msg/LoopStatus.msg"
+  "msg/BatteryStatus.msg"
   "msg/ControllerStatus.msg"
   "srv/ApplyWrench.srv"
   "srv/InjectError.srv"
   "srv/SetFeedback.srv"
+  "srv/SetSticks.srv"
+  "srv/SetBattery.srv"
   DEPENDENCIES geometry_msgs std_msgs
 )
 

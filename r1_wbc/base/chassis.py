@@ -23,8 +23,12 @@ direction and the wheels their angles) → swerve inverse kinematics within the 
 - **Safe stop** (a directive other than ``RUN`` from the safety supervisor): the ramp goes to zero at the configured
   maximum deceleration (a lower limit set on ``chassis_acc_limit`` no longer applies; the tip-over margin does) and
   twists are refused with the directive's reason until it runs again; ``YIELD`` sends nothing.
-- **Remote control**: while ``/controller`` reports mode 2 the remote drives the chassis and :meth:`step`
-  returns no command; on return to mode 5 the base resumes from zero speed.
+- **Remote control**: while ``/controller`` reports mode 2 the remote drives the chassis. With
+  ``remote.drive_chassis`` (the default) the sticks do, through this same path (:mod:`r1_wbc.base.remote`; their
+  twists time out like any other) and host twists are refused; a change of mode ends the other source's twist and
+  the ramp takes the base from its current speed to the new source's request. Without it, :meth:`step` returns no
+  command in mode 2 (a driver that drives the chassis from the remote itself) and the base resumes from zero speed
+  in mode 5.
 
 :attr:`ChassisController.commanded_twist` is the twist the module set points deliver (their forward kinematics:
 the ramp's twist once the modules point where they should, less while one turns); odometry
@@ -83,7 +87,8 @@ class ChassisController:
         self.angles: np.ndarray | None = None  # steering angles commanded last tick (rad)
         self.steering_targets: np.ndarray | None = None  # where they were turning to (rad; None: at rest)
         self.brake = False
-        self.remote = False
+        self.remote = False  # /controller reports mode 2
+        self.follows_sticks = config.remote.drive_chassis  # in mode 2: the sticks drive through us (else: no command)
         self.timed_out = True
         self.locked: str | None = None  # why twists are refused (a safe stop), or None
         self.odometry = Odometry()
@@ -140,13 +145,25 @@ class ChassisController:
         self.brake = bool(enabled)
 
     def set_remote(self, active: bool) -> None:
-        """Mode 2 (True): the remote drives the chassis. Leaving it resumes from zero speed."""
-        if self.remote and not active:
-            self.ramp.reset()
+        """Mode 2 (True): the remote drives the chassis; a change ends the twist of the source left behind. Without
+        :attr:`follows_sticks` the chassis is not commanded in mode 2 and leaving it resumes from zero speed (the
+        driver has moved the base meanwhile); with it the ramp goes on from where it is."""
+        active = bool(active)
+        if active != self.remote:
             self.target = np.zeros(3)
             self.last_command = None
             self.timed_out = True
-        self.remote = bool(active)
+            if not active and not self.follows_sticks:
+                self.ramp.reset()
+        self.remote = active
+
+    @property
+    def driven_by(self) -> str:
+        """Who drives the base: ``host`` (mode 5), ``remote sticks`` (mode 2, through this path) or ``remote, not
+        commanded`` (mode 2 without :attr:`follows_sticks`)."""
+        if not self.remote:
+            return "host"
+        return "remote sticks" if self.follows_sticks else "remote, not commanded"
 
     def update_odometry(self, measured: ChassisFeedback) -> None:
         """Integrate one chassis feedback sample into the odometry."""
@@ -214,12 +231,13 @@ class ChassisController:
     def step(self, measured: ChassisFeedback, now: float, period: float, directive: Directive = RUN,
              configuration: np.ndarray | None = None) -> ChassisCommand | None:
         """Module set points for this tick, ``period`` s after the last one; None while the remote controller drives
-        the chassis or the supervisor yields it to another node. ``configuration``: the measured configuration
+        the chassis (without :attr:`follows_sticks`) or the supervisor yields it to another node. ``configuration``:
+        the measured configuration
         (Pinocchio layout) whose tip-over margin applies from now on (None: the last one's)."""
         self._obey(directive)
         if configuration is not None:
             self.margin = self.tip_over.margin(configuration)
-        if self.remote or directive.action == Action.YIELD:
+        if (self.remote and not self.follows_sticks) or directive.action == Action.YIELD:
             self.angles, self.steering_targets = measured.steering.copy(), None
             self.delivered = np.zeros(3)
             self.limited_by = ""
@@ -268,8 +286,9 @@ class ChassisController:
 
     @property
     def mode(self) -> str:
-        """``remote`` (mode 2), ``braking`` (locked wheels at rest), ``stopped`` (no twist) or ``driving``."""
-        if self.remote:
+        """``remote`` (mode 2, not commanded), ``braking`` (locked wheels at rest), ``stopped`` (no twist) or
+        ``driving`` (the sticks' twists included)."""
+        if self.remote and not self.follows_sticks:
             return "remote"
         if self.brake and not np.any(self.ramp.velocity):
             return "braking"

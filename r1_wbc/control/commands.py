@@ -10,7 +10,8 @@ configured maximum (a zero stamp counts as "now", since much existing code leave
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -126,11 +127,22 @@ class BaseBrake:
     enabled: bool
 
 
-@dataclass(frozen=True)
-class RemoteMode:
-    """The remote controller drives the chassis (``active``: ``/controller`` mode 2) or the host does (mode 5)."""
+REMOTE_MODE = 2  # ControllerSignal.mode: "remote control (chassis)"; 5 is "host computer control (chassis)"
 
-    active: bool
+
+@dataclass(frozen=True)
+class RemoteSignal:
+    """One ``/controller`` report: its ``mode`` (:data:`REMOTE_MODE`: the remote controller drives the chassis; 5: the
+    host does) and the stick axes as the driver reports them (``left_x_axis`` ... ``right_y_axis``: undocumented
+    units; :mod:`r1_wbc.base.remote`)."""
+
+    mode: int
+    axes: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def active(self) -> bool:
+        """Whether the remote controller drives the chassis (mode 2)."""
+        return self.mode == REMOTE_MODE
 
 
 @dataclass(frozen=True)
@@ -155,7 +167,7 @@ class Retune:
 
 
 Command = (PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange | BaseTwist
-           | BaseAccelerationLimits | BaseBrake | RemoteMode | EmergencyStop | SafetyReset | Retune)
+           | BaseAccelerationLimits | BaseBrake | RemoteSignal | EmergencyStop | SafetyReset | Retune)
 
 
 def check_age(stamp: float, now: float, max_age: float, what: str) -> None:

@@ -64,6 +64,17 @@ class ChassisCommand:
     wheel_speed: np.ndarray
 
 
+@dataclass(frozen=True)
+class BatteryReading:
+    """One battery report (``/hdas/bms``): voltage (V), current (A), state of charge (%), and when it arrived (s,
+    the controller's monotonic clock)."""
+
+    voltage: float
+    current: float
+    charge: float
+    received: float
+
+
 @dataclass
 class StatusReport:
     """A driver group's error report: error code per joint name (0 entries means no error)."""
@@ -85,7 +96,7 @@ class RobotState:
     For each feedback group (:data:`FEEDBACK_GROUPS`): ``received`` is when its latest message arrived (s, on the
     controller's monotonic clock) and ``latency`` how long after its driver stamp it arrived (s, wall clock against
     the stamp; 0 without a stamp). ``driver_errors`` holds the error codes each group's driver status reports now
-    (joint name → code; empty: no error).
+    (joint name → code; empty: no error). ``battery`` is the latest battery report (None: none yet).
     """
 
     def __init__(self, robot: RobotModel) -> None:
@@ -96,6 +107,7 @@ class RobotState:
         self.received: dict[str, float] = {}
         self.latency: dict[str, float] = {}
         self.driver_errors: dict[str, dict[str, int]] = {}
+        self.battery: BatteryReading | None = None
         self.q = robot.neutral()
         self.v = np.zeros(robot.nv)
 

@@ -118,6 +118,68 @@ class ChassisConfig(StrictModel):
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
 
 
+STICK_AXES = ("left_x_axis", "left_y_axis", "right_x_axis", "right_y_axis")  # hdas_msg/ControllerSignal fields
+
+
+class StickAxis(StrictModel):
+    """One twist component driven by one stick axis of ``/controller``: the axis, its sign (flip it when the base
+    goes the wrong way: the driver document gives neither the axes' signs nor their ranges) and the speed at full
+    deflection (m/s or rad/s)."""
+
+    axis: Literal["left_x_axis", "left_y_axis", "right_x_axis", "right_y_axis"]
+    sign: Literal[-1, 1] = 1
+    full_scale: bounded(ge=0.0, le=3.0)
+
+
+class RemoteConfig(StrictModel):
+    """The robot's own remote controller (``/controller``; :mod:`r1_wbc.base.remote`).
+
+    ``drive_chassis``: in mode 2 ("remote control (chassis)") the base follows the sticks through the chassis path of
+    every twist (limits, ramps, flips, timeout, tip-over margin) and host twists are refused; false: in mode 2 the
+    base is not commanded at all (for a driver that drives the chassis from the remote itself). ``input_full_scale``:
+    an axis' value at full deflection (the range is undocumented; 1.0 for a normalised stick); a value beyond
+    ``input_limit`` × that is refused as a misreading. ``dead_zone``: the share of full deflection around centre that
+    drives nothing; ``expo``: the share of the cubic term of the stick curve, ``y = (1 − e)·x + e·x³`` (0: linear). The
+    base stops when the sticks fall silent for ``chassis.command_timeout``, as on a twist timeout."""
+
+    drive_chassis: bool = True
+    input_full_scale: bounded(gt=0.0, le=10000.0) = 1.0
+    input_limit: bounded(ge=1.0, le=10.0) = 1.5
+    dead_zone: bounded(ge=0.0, le=0.5) = 0.08
+    expo: bounded(ge=0.0, le=1.0) = 0.3
+    vx: StickAxis = StickAxis(axis="left_y_axis", sign=1, full_scale=0.4)
+    vy: StickAxis = StickAxis(axis="left_x_axis", sign=-1, full_scale=0.3)
+    omega: StickAxis = StickAxis(axis="right_x_axis", sign=-1, full_scale=0.6)
+
+    @model_validator(mode="after")
+    def _distinct_axes(self) -> "RemoteConfig":
+        axes = [self.vx.axis, self.vy.axis, self.omega.axis]
+        if len(set(axes)) != len(axes):
+            raise ValueError(f"vx.axis, vy.axis and omega.axis must be three different sticks axes, got {axes}")
+        return self
+
+
+class BatteryConfig(StrictModel):
+    """Battery-aware behaviour from ``/hdas/bms`` (:mod:`r1_wbc.safety.battery`); charges in %, times in s.
+
+    Below ``warning_charge`` the controller warns (once, then every ``warning_period``); below ``critical_charge``
+    it refuses new base motion and new arm and torso targets, brings the moving groups to a jerk-limited stop and
+    holds them (gravity kept), until the charge is back above ``warning_charge``. A battery report older than
+    ``stale_timeout`` (or none) is reported as stale (missing), never taken for an empty battery."""
+
+    warning_charge: bounded(ge=0.0, le=100.0) = 20.0
+    critical_charge: bounded(ge=0.0, le=100.0) = 10.0
+    warning_period: bounded(gt=0.0, le=3600.0) = 60.0
+    stale_timeout: bounded(gt=0.0, le=600.0) = 5.0
+
+    @model_validator(mode="after")
+    def _critical_below_warning(self) -> "BatteryConfig":
+        if self.critical_charge >= self.warning_charge:
+            raise ValueError(f"critical_charge = {self.critical_charge} % must be below warning_charge = "
+                             f"{self.warning_charge} %")
+        return self
+
+
 class GripperConfig(StrictModel):
     """Gripper stroke commands: stroke range (mm) and rate limit (mm/s)."""
 
@@ -337,6 +399,8 @@ class R1Config(StrictModel):
     cartesian: CartesianConfig = Field(default_factory=CartesianConfig)
     gripper: GripperConfig = Field(default_factory=GripperConfig)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    remote: RemoteConfig = Field(default_factory=RemoteConfig)
+    battery: BatteryConfig = Field(default_factory=BatteryConfig)
     publish: PublishConfig = Field(default_factory=PublishConfig)
     qos: QoSConfig = Field(default_factory=QoSConfig)
     clocks: ClocksConfig = Field(default_factory=ClocksConfig)

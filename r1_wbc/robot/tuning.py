@@ -7,9 +7,10 @@ lists and mappings have no leaf (their defaults restore them). :func:`flatten` a
 so a set of values written back as YAML loads into the same configuration.
 
 :data:`LIVE` are the keys a running controller takes (:func:`retuned` validates a change of them exactly as a file
-is validated: the same models and messages). They are the gains, the chassis' speed and acceleration limits and
-the rates of /joint_states and /tf. The others shape what is planned and checked in flight (joint limits, the
-output guard's bounds), the loop itself (its rate, topics, QoS) or the IK: they change only with a restart.
+is validated: the same models and messages). They are the gains, the chassis' speed and acceleration limits,
+the rates of /joint_states and /tf, the remote's stick mapping and the battery levels. The others shape what is
+planned and checked in flight (joint limits, the output guard's bounds), the loop itself (its rate, topics, QoS) or
+the IK: they change only with a restart.
 """
 
 from __future__ import annotations
@@ -25,7 +26,10 @@ LIVE: frozenset[str] = frozenset(
     | {f"{arm}.free_drive_kd" for arm in ARMS}
     | {f"chassis.{key}" for key in ("max_linear_speed", "max_angular_speed", "acceleration_x", "acceleration_y",
                                     "acceleration_yaw", "command_timeout")}
-    | {"publish.joint_states_rate_hz", "publish.tf_rate_hz"})
+    | {"publish.joint_states_rate_hz", "publish.tf_rate_hz"}
+    | {f"remote.{key}" for key in ("input_full_scale", "input_limit", "dead_zone", "expo")}
+    | {f"remote.{twist}.{key}" for twist in ("vx", "vy", "omega") for key in ("axis", "sign", "full_scale")}
+    | {f"battery.{key}" for key in ("warning_charge", "critical_charge", "warning_period", "stale_timeout")})
 
 Value = bool | int | float | str | list
 

@@ -35,9 +35,6 @@ TORSO_JOINTS = 4
 CHASSIS_MODULES = 3
 CHASSIS_VELOCITY_SIZE = 6  # [v_fl, v_fr, v_rear, 0, 0, 0]
 STROKE_RANGE_MM = (0.0, 100.0)
-# ControllerSignal.mode: who drives the chassis.
-MODE_REMOTE = 2  # the remote controller
-MODE_HOST = 5    # the host computer (this stack)
 
 
 class CodecError(ValueError):

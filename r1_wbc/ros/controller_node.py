@@ -21,7 +21,8 @@ commands ``/motion_control/control_{arm_left,arm_right,torso,chassis}`` and ``po
 side: hand pose targets (``/motion_target/target_pose_arm_*``, PoseStamped), joint targets
 (``/motion_target/target_joint_state_*``, JointState), gripper strokes (``/r1_wbc/target_gripper_*``, Float32 mm),
 base twists (``/motion_target/target_speed_chassis`` and ``/cmd_vel``, Twist), ``/motion_target/chassis_acc_limit``,
-``/motion_target/brake_mode``, ``/controller`` (mode 2: the remote drives the chassis), the e-stop
+``/motion_target/brake_mode``, ``/controller`` (mode 2: the remote drives the chassis, by default through our
+chassis path from its sticks), ``/hdas/bms`` (the battery: warnings, and a stop at a critical charge), the e-stop
 (``/r1_wbc/emergency_stop``, Bool). Out: measured hand poses (``/motion_control/pose_ee_arm_*``, frame
 ``torso_link4``), ``/odom``, ``/r1_wbc/status`` (r1_wbc_msgs/ControllerStatus) and ``/diagnostics``. Services:
 ``/r1_wbc/free_drive_{left,right}`` (SetBool), ``/r1_wbc/estop`` and ``/r1_wbc/reset`` (Trigger). Parameters
@@ -43,13 +44,13 @@ from concurrent.futures import TimeoutError as FutureTimeout
 
 import numpy as np
 import pinocchio as pin
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from hdas_msg.msg import ControllerSignalStamped, FeedbackStatus, MotorControl
+from hdas_msg.msg import Bms, ControllerSignalStamped, FeedbackStatus, MotorControl
 from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus
 from rcl_interfaces.msg import SetParametersResult
-from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -60,13 +61,13 @@ from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
 
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
-                                     FreeDrive, PayloadChange, RemoteMode, Retune, SafetyReset, StrokeTarget,
+                                     FreeDrive, PayloadChange, RemoteSignal, Retune, SafetyReset, StrokeTarget,
                                      TorsoTwist, check_age, joint_target, pose_request)
 from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
-from r1_wbc.control.state import RobotState
+from r1_wbc.control.state import BatteryReading, RobotState
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
@@ -127,6 +128,7 @@ class ControllerNode(Node):
         # Written by callbacks, taken by the loop (single assignments and deque operations: atomic under the GIL).
         self._latest: dict[str, tuple[bytes, float, float]] = {}
         self._latest_chassis: tuple[bytes, float, float] | None = None
+        self._battery: BatteryReading | None = None
         self._taken_chassis: tuple[bytes, float, float] | None = None  # (loop thread) the latest one decoded
         self._inbox: deque[tuple[Command, Future | None]] = deque()
         self._foreign: dict[str, tuple[str, ...]] = {}  # confirmed other publishers per motor topic
@@ -209,6 +211,7 @@ class ControllerNode(Node):
         self.create_subscription(Twist, topics.name("chassis_acc_limit"), self._on_acceleration_limit, listen)
         self.create_subscription(Bool, topics.name("brake_mode"), lambda msg: self._queue(BaseBrake(msg.data)), listen)
         self.create_subscription(ControllerSignalStamped, topics.name("controller"), self._on_controller, listen)
+        self.create_subscription(Bms, topics.name("bms"), self._on_bms, listen)
         self.create_subscription(Bool, topics.name("estop"), self._on_estop, listen)
         self.create_service(Trigger, "/r1_wbc/estop", self._srv_estop)
         self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
@@ -332,7 +335,12 @@ class ControllerNode(Node):
         self._queue(BaseAccelerationLimits(msg.linear.x, msg.linear.y, msg.angular.z))
 
     def _on_controller(self, msg: ControllerSignalStamped) -> None:
-        self._queue(RemoteMode(msg.data.mode == codec.MODE_REMOTE))
+        data = msg.data
+        self._queue(RemoteSignal(data.mode, {"left_x_axis": data.left_x_axis, "left_y_axis": data.left_y_axis,
+                                             "right_x_axis": data.right_x_axis, "right_y_axis": data.right_y_axis}))
+
+    def _on_bms(self, msg: Bms) -> None:
+        self._battery = BatteryReading(msg.voltage, msg.current, msg.capital, time.monotonic())
 
     def _on_estop(self, msg: Bool) -> None:
         if msg.data:
@@ -390,8 +398,9 @@ class ControllerNode(Node):
 
         Our own publisher is one entry of this node's name and namespace. Another r1_wbc controller has the same
         name: its entries count if it started before this one (its status says when) or while no status of it has
-        arrived; a younger one yields to us on its own. Any other publisher counts once it has been seen on :data:`FOREIGN_CHECKS` consecutive checks
-        (a stalled process's discovery can list an entry twice for a moment). No publisher is created while any
+        arrived; a younger one yields to us on its own. Any other publisher counts once it has been seen on
+        :data:`FOREIGN_CHECKS` consecutive checks (a stalled process's discovery can list an entry twice for a
+        moment). No publisher is created while any
         other one is listed, nor in the first ``publish.graph_settle_time`` (discovery shows an older controller)."""
         me = (self.get_name(), self.get_namespace())
         now = time.monotonic()
@@ -492,6 +501,7 @@ class ControllerNode(Node):
                     self.core.chassis.update_odometry(feedback)
             except codec.CodecError as exc:
                 self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
+        state.battery = self._battery
         state.assemble()
 
     def _take_commands(self) -> tuple[list[Command], list[Future | None]]:
@@ -569,7 +579,7 @@ class ControllerNode(Node):
             elif outcome.warning:
                 self._chassis_warnings.append(outcome.message)
                 self.get_logger().warning(outcome.message, throttle_duration_sec=1.0)
-            elif isinstance(command, (FreeDrive, PayloadChange, RemoteMode, Retune)) and outcome.message:
+            elif isinstance(command, (FreeDrive, PayloadChange, RemoteSignal, Retune)) and outcome.message:
                 self.get_logger().info(outcome.message)
 
     def _log(self, event: Event) -> None:

@@ -5,6 +5,7 @@ generic tools such as rqt_robot_monitor), written from the same status message.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -12,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, Twist
-from r1_wbc_msgs.msg import ChassisStatus, ControllerStatus, GroupStatus, LoopStatus
+from r1_wbc_msgs.msg import BatteryStatus, ChassisStatus, ControllerStatus, GroupStatus, LoopStatus
 
 from r1_wbc.control.commands import in_base
 from r1_wbc.control.controller import GRIPPERS
@@ -24,7 +25,9 @@ from r1_wbc.safety.supervisor import CHASSIS, SUPERVISED, SafeState
 from r1_wbc.safety.tick import SupervisedTick
 
 STATUS_LEVELS = {SafeState.OK.value: DiagnosticStatus.OK, SafeState.HOLD.value: DiagnosticStatus.WARN,
+                 SafeState.STOPPED.value: DiagnosticStatus.WARN,
                  SafeState.YIELDED.value: DiagnosticStatus.WARN, SafeState.DAMPED.value: DiagnosticStatus.ERROR}
+BATTERY_LEVELS = {"ok": DiagnosticStatus.OK, "critical": DiagnosticStatus.ERROR}
 
 
 def _pose(matrix: np.ndarray) -> Pose:
@@ -69,10 +72,14 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
                       node: NodeReport) -> ControllerStatus:
     """The status at ``now`` (s, monotonic), stamped ``stamp`` (s, ROS time). Call it at status rate, not every
     tick (it may compute every collision pair's distance)."""
+    battery = tick.supervisor.battery.status
     msg = ControllerStatus(controller_id=node.controller_id, started_at=node.started_at, commanding=tick.started,
                            missing=state.missing(),
                            driver_clock_offset=node.driver_clock_offset, client_clock_offset=node.client_clock_offset,
                            loop=loop_status(loop), estop=tick.supervisor.estop, guard_checked=tick.guard.checked,
+                           battery=BatteryStatus(level=battery.level.value, critical=battery.critical,
+                                                 voltage=battery.voltage, current=battery.current,
+                                                 charge=battery.charge, age=battery.age, reason=battery.reason),
                            guard_corrected=tick.guard.corrected, guard_reports=list(node.guard_reports),
                            rejected_count=node.rejected_count, rejected=list(node.rejected))
     msg.header.stamp = seconds_to_stamp(stamp)
@@ -110,7 +117,8 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
             status.mode = tick.chassis.mode
         msg.groups.append(status)
     chassis, odometry = tick.chassis, tick.chassis.odometry
-    msg.chassis = ChassisStatus(mode=chassis.mode, target=_twist(chassis.target),
+    msg.chassis = ChassisStatus(mode=chassis.mode, remote_mode=tick.remote_mode, driven_by=chassis.driven_by,
+                                target=_twist(chassis.target),
                                 commanded=_twist(chassis.commanded_twist),
                                 measured=_twist(odometry.twist.as_array()), slip_residual=odometry.slip,
                                 odom_x=odometry.x, odom_y=odometry.y, odom_yaw=odometry.yaw,
@@ -157,6 +165,13 @@ def diagnostics(status: ControllerStatus) -> DiagnosticArray:
                                     message=status.estop or f"{status.guard_corrected} of {status.guard_checked} "
                                                             "commands corrected by the output guard",
                                     values=[KeyValue(key="guard_reports", value="; ".join(status.guard_reports))]))
+    battery = status.battery
+    charge = f"{battery.charge:.1f} %, {battery.voltage:.1f} V" if math.isfinite(battery.charge) else "no report"
+    entries.append(DiagnosticStatus(level=BATTERY_LEVELS.get(battery.level, DiagnosticStatus.WARN),
+                                    name="r1_wbc/battery", hardware_id="r1",
+                                    message=f"{battery.level}: {charge}" + (f"; {battery.reason}" if battery.reason
+                                                                           else ""),
+                                    values=_values(battery)))
     entries.append(DiagnosticStatus(level=DiagnosticStatus.WARN if status.rejected else DiagnosticStatus.OK,
                                     name="r1_wbc/commands", hardware_id="r1",
                                     message=status.rejected[-1] if status.rejected else "no rejected command",

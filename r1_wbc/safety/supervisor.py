@@ -14,6 +14,9 @@ per group what the controller and the chassis may do this tick (:mod:`r1_wbc.con
   measured pose, as a restarted node does.
 - ``disabled`` → ``FOLLOW``: the driver's status lists the group's motors as disabled (codes 0 and 1, as before the
   driver enables them): reported, never latched; ``p_des`` follows the measured pose, targets are refused.
+- ``stopped`` → ``STOP`` (full gains): the battery is critical (:mod:`r1_wbc.safety.battery`; torso, arms and the
+  base, not the grippers): the motion ends along its jerk-limited stop, the group holds, new targets are refused,
+  until the charge is back above the warning level.
 
 Transient reasons (feedback) pause the group's motion, which resumes when they go; a target sent meanwhile is kept
 and starts then. Latched reasons and yielding end the motion and refuse new targets with the reason. A driver fault
@@ -47,6 +50,7 @@ from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.driver_errors import DRIVER_ERRORS, faults
 from r1_wbc.robot.driver_errors import disabled as disabled_joints
 from r1_wbc.robot.model import MOTOR_GROUPS
+from r1_wbc.safety.battery import BatteryMonitor
 
 CHASSIS = "chassis"
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
@@ -59,12 +63,15 @@ STREAM_TARGETS = 3  # consecutive targets of one kind, each within stream_timeou
 class SafeState(str, Enum):
     OK = "ok"
     DISABLED = "disabled"
+    STOPPED = "stopped"
     HOLD = "hold"
     DAMPED = "damped_hold"
     YIELDED = "yielded"
 
 
-SEVERITY = {SafeState.OK: 0, SafeState.DISABLED: 1, SafeState.HOLD: 2, SafeState.DAMPED: 3, SafeState.YIELDED: 4}
+# Disabled motors outrank a battery stop: their p_des must follow the measured pose, or it would jump at the enable.
+SEVERITY = {SafeState.OK: 0, SafeState.STOPPED: 1, SafeState.DISABLED: 2, SafeState.HOLD: 3, SafeState.DAMPED: 4,
+            SafeState.YIELDED: 5}
 
 
 def describe_errors(errors: Mapping[str, int]) -> str:
@@ -120,8 +127,13 @@ class Supervisor:
         self.groups = {group: GroupSafety() for group in SUPERVISED}
         self.watch: dict[str, FeedbackWatch] = {}
         self.estop: str = ""
+        self.battery = BatteryMonitor(config.battery)
 
     # --- inputs -----------------------------------------------------------------------------------------
+
+    def retune(self, config: R1Config) -> None:
+        """Take the live keys of a new configuration: the battery levels."""
+        self.battery.config = config.battery
 
     def engage_estop(self, source: str) -> Event:
         """Latch the emergency stop (``source`` says who asked); only :meth:`reset` releases it."""
@@ -196,7 +208,8 @@ class Supervisor:
                foreign: Mapping[str, Sequence[str]] | None = None) -> Decision:
         """The directives for this tick at ``now`` (s, monotonic) from the measured ``state`` and ``foreign``: per
         motor group or the chassis, the other nodes that publish on its motor topic (the ROS graph)."""
-        events: list[Event] = []
+        events: list[Event] = self.battery.assess(state.battery, now)
+        battery = self.battery.status.reason
         self._observe_feedback(state)
         stale = self._feedback_reasons(now)
         lost = [why for why, safe in stale.values() if safe == SafeState.DAMPED]
@@ -225,6 +238,8 @@ class Supervisor:
             latched = [why for why in (self.estop, safety.fault) if why]
             for why in latched:
                 reasons[why] = SafeState.DAMPED
+            if battery and group not in GRIPPERS:
+                reasons[battery] = SafeState.STOPPED
             if lost:
                 reasons["feedback lost: " + ", ".join(lost)] = SafeState.HOLD if group in GRIPPERS else \
                     SafeState.DAMPED
@@ -245,7 +260,8 @@ class Supervisor:
                 events.append(Event(Level.WARNING if new != SafeState.OK else Level.INFO, group,
                                     f"{safety.state.value} -> {new.value} ({'; '.join(reasons) or 'released'})"))
             safety.state, safety.reasons = new, reasons
-            directives[group] = self._directive(safety, bool(latched), brake)
+            stopping = bool(latched) or (bool(battery) and battery in reasons)
+            directives[group] = self._directive(safety, bool(latched), stopping, brake)
         return Decision(directives, tuple(events))
 
     def _release_when_quiet(self, group: str, safety: GroupSafety, now: float) -> list[Event]:
@@ -263,15 +279,16 @@ class Supervisor:
                                          f"{self.config.fault_quiet_time:g} s")]
 
     @staticmethod
-    def _directive(safety: GroupSafety, latched: bool, brake: bool) -> Directive:
+    def _directive(safety: GroupSafety, damped_latch: bool, latched: bool, brake: bool) -> Directive:
+        """``damped_latch``: an e-stop or a driver fault holds the group; ``latched``: that or a critical battery."""
         state = safety.state
         if state == SafeState.OK:
             return Directive(brake=True) if brake else RUN
         reason = safety.reason
         if state == SafeState.YIELDED:
-            return Directive(Action.YIELD, damped=latched, refuse=reason, reason=reason)
+            return Directive(Action.YIELD, damped=damped_latch, refuse=reason, reason=reason)
         if state == SafeState.DISABLED:
             return Directive(Action.FOLLOW, refuse=reason, reason=reason)
         if latched:
-            return Directive(Action.STOP, damped=True, refuse=reason, reason=reason)
+            return Directive(Action.STOP, damped=state == SafeState.DAMPED, refuse=reason, reason=reason)
         return Directive(Action.PAUSE, damped=state == SafeState.DAMPED, reason=reason)

@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from r1_wbc.base.chassis import ChassisController
+from r1_wbc.base.remote import stick_twist
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
-                                     JointTarget, PoseRequest, RemoteMode, Retune, SafetyReset, TorsoTwist)
+                                     JointTarget, PoseRequest, RemoteSignal, Retune, SafetyReset, TorsoTwist)
 from r1_wbc.control.controller import MAX_PERIOD, WholeBodyController
 from r1_wbc.control.directives import RUN, Directive
 from r1_wbc.control.events import Event, Level
@@ -31,7 +32,7 @@ from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
 from r1_wbc.safety.guard import OutputGuard
 from r1_wbc.safety.supervisor import CHASSIS, Supervisor
 
-CHASSIS_COMMANDS = (BaseTwist, BaseAccelerationLimits, BaseBrake, RemoteMode)
+CHASSIS_COMMANDS = (BaseTwist, BaseAccelerationLimits, BaseBrake)
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,7 @@ class SupervisedTick:
         self.guard = OutputGuard(config)
         self.directives: dict[str, Directive] = {}
         self._yielded: set[str] = set()
+        self.remote_mode = 0  # the /controller mode last heard (0: none yet)
         self._gain_bounds_pending = False  # the guard's gain bounds wait for the end of the controller's gain ramps
 
     @property
@@ -94,7 +96,7 @@ class SupervisedTick:
         for command in commands:
             if isinstance(command, EmergencyStop):
                 outcomes.append(Outcome(True, str(self.supervisor.engage_estop(command.source))))
-            elif isinstance(command, (BaseBrake, RemoteMode, BaseAccelerationLimits)):
+            elif isinstance(command, (BaseBrake, RemoteSignal, BaseAccelerationLimits)):
                 outcomes.append(self._apply(command, state, now, {}))
             elif isinstance(command, Retune):
                 outcomes.append(self.retune(command))
@@ -160,7 +162,7 @@ class SupervisedTick:
         """Take a new configuration that differs in live keys only: the controller ramps its gains to the new ones
         (until the ramps end, the output guard bounds kp and kd by the larger of its bounds so far and the new
         values, which covers every gain on the way; then by the new values); the chassis takes its new limits at
-        once."""
+        once, the stick mapping (read from :attr:`config` at each report) and the battery levels too."""
         for group in MOTOR_GROUPS:
             bounds, new = self.guard.bounds[group], command.config.group(group)
             self.guard.set_gain_bounds(group, np.maximum(bounds.kp, new.array("kp")),
@@ -169,11 +171,15 @@ class SupervisedTick:
         self.config = command.config
         self.controller.retune(command.config)
         self.chassis.retune(command.config.chassis)
+        self.supervisor.retune(command.config)
         return Outcome(True, f"parameters applied: {', '.join(command.keys)}")
 
     def _apply(self, command: Command, state: RobotState, now: float,
                directives: Mapping[str, Directive]) -> Outcome:
         try:
+            if isinstance(command, RemoteSignal):
+                change, clamped = self._apply_remote(command, now, directives.get(CHASSIS, RUN))
+                return Outcome(True, change or clamped, warning=not change and bool(clamped))
             if isinstance(command, CHASSIS_COMMANDS):
                 message = self._apply_chassis(command, now, directives.get(CHASSIS, RUN))
                 if isinstance(command, BaseTwist):
@@ -190,19 +196,15 @@ class SupervisedTick:
             return Outcome(False, str(exc))
         return Outcome(True, message)
 
-    def _apply_chassis(self, command: BaseTwist | BaseAccelerationLimits | BaseBrake | RemoteMode, now: float,
+    def _apply_chassis(self, command: BaseTwist | BaseAccelerationLimits | BaseBrake, now: float,
                        directive: Directive) -> str:
         chassis = self.chassis
         if isinstance(command, BaseBrake):
             chassis.set_brake(command.enabled)
             return f"brake mode {'on' if command.enabled else 'off'}"
-        if isinstance(command, RemoteMode):
-            changed = command.active != chassis.remote
-            chassis.set_remote(command.active)
-            if not changed:
-                return ""
-            return ("remote controller drives the chassis (mode 2): not commanding it" if command.active
-                    else "host drives the chassis again (mode 5): resuming from zero speed")
+        if isinstance(command, BaseTwist) and chassis.remote:
+            raise CommandError(f"{command.source}: host twist ignored: the remote controller drives the base "
+                               f"(/controller mode 2, {chassis.driven_by})")
         if not directive.running:
             what = "base twist" if isinstance(command, BaseTwist) else "chassis acceleration limits"
             raise CommandError(f"{what} refused: {directive.reason}")
@@ -213,3 +215,28 @@ class SupervisedTick:
             return chassis.command_twist(command.vx, command.vy, command.omega, now)
         except CommandError as exc:
             raise CommandError(f"{command.source}: {exc}") from None
+
+    def _apply_remote(self, signal: RemoteSignal, now: float, directive: Directive) -> tuple[str, str]:
+        """A ``/controller`` report: the mode it gives, and in mode 2 (with ``remote.drive_chassis``) the sticks'
+        twist for the chassis path; returns the change of mode and the twist's clamping in words ("": none). Sticks
+        at centre ask for nothing, so a refusal (the base in a safe stop) is raised only for a deflected stick."""
+        chassis = self.chassis
+        self.remote_mode = signal.mode
+        changed = signal.active != chassis.remote
+        chassis.set_remote(signal.active)
+        message = ""
+        if changed and signal.active:
+            message = ("remote controller drives the chassis (mode 2): the base follows the sticks, host twists are "
+                       "ignored" if chassis.follows_sticks else
+                       "remote controller drives the chassis (mode 2): not commanding it")
+        elif changed:
+            message = "host drives the chassis again (mode 5)" + (
+                "" if chassis.follows_sticks else ": resuming from zero speed")
+        if not (signal.active and chassis.follows_sticks):
+            return message, ""
+        twist = stick_twist(signal.axes, self.config.remote)
+        if not directive.running:
+            if np.any(twist):
+                raise CommandError(f"stick driving refused: {directive.reason}")
+            return message, ""
+        return message, chassis.command_twist(*twist, now)

@@ -38,6 +38,10 @@ class ChassisPhysics(StrictModel):
     steering_limit: PositiveFloat = 1.5708     # rad
     wheel_time_constant: PositiveFloat = 0.05  # s, first-order lag of wheel speed to v_des
     wheel_radius: PositiveFloat = 0.07         # m
+    # In /controller mode 2: false, the driver executes the host's chassis commands (it only reports the sticks,
+    # the vendor's layer above it drove the base from them); true, it ignores them (a driver that drives the
+    # chassis from the remote itself; the simulated one then holds the base still).
+    remote_ignores_host: bool = False
 
 
 # The driver's groups (its topic suffixes) and the plant's group each stands for.

@@ -186,11 +186,17 @@ def bms(voltage: float, current: float, charge: float, seconds: float) -> Bms:
     return msg
 
 
-def controller_signal(mode: int, seconds: float) -> ControllerSignalStamped:
-    """The remote controller: sticks centred, ``mode`` (:data:`MODE_REMOTE` or :data:`MODE_HOST`)."""
+STICK_FIELDS = ("left_x_axis", "left_y_axis", "right_x_axis", "right_y_axis")  # ControllerSignal's axes
+
+
+def controller_signal(mode: int, sticks: tuple[float, float, float, float], seconds: float) -> ControllerSignalStamped:
+    """The remote controller: ``mode`` (:data:`MODE_REMOTE` or :data:`MODE_HOST`) and the stick axes
+    (:data:`STICK_FIELDS` order)."""
     msg = ControllerSignalStamped()
     msg.header.stamp = stamp(seconds)
     msg.data.mode = int(mode)
+    for name, value in zip(STICK_FIELDS, sticks):
+        setattr(msg.data, name, float(value))
     return msg
 
 

@@ -11,7 +11,10 @@ driver):
 - ``/sim/apply_wrench`` (r1_wbc_msgs/ApplyWrench): push a link for a duration;
 - ``/sim/inject_error`` (r1_wbc_msgs/InjectError): report an error code in a group's status (0 clears);
 - ``/sim/set_feedback`` (r1_wbc_msgs/SetFeedback): stop, resume or delay one feedback topic;
-- ``/sim/remote_control`` (std_srvs/SetBool): ``/controller`` mode 2 (true) or 5 (false).
+- ``/sim/remote_control`` (std_srvs/SetBool): ``/controller`` mode 2 (true) or 5 (false); in mode 2 the host's
+  chassis commands are executed (the driver only reports the sticks) unless ``chassis.remote_ignores_host``;
+- ``/sim/set_sticks`` (r1_wbc_msgs/SetSticks): the stick axes ``/controller`` reports (−1..1; centred at start);
+- ``/sim/set_battery`` (r1_wbc_msgs/SetBattery): the battery's state of charge (%); it drains on from there.
 
 The true base pose is published on ``/sim/base_pose`` (geometry_msgs/PoseStamped, frame ``odom``, reliable, stamped
 on this machine's clock without the driver's offset) and on ``/tf`` as ``odom → sim_true_base_link``, so that RViz
@@ -32,7 +35,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from hdas_msg.msg import Bms, ControllerSignalStamped, FeedbackStatus, MotorControl
-from r1_wbc_msgs.srv import ApplyWrench, InjectError, SetFeedback
+from r1_wbc_msgs.srv import ApplyWrench, InjectError, SetBattery, SetFeedback, SetSticks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -77,6 +80,7 @@ class SimNode(Node):
         self.lock = threading.Lock()
         self.rng = np.random.default_rng(sim_config.seed)
         self.controller_mode = messages.MODE_HOST
+        self.sticks = (0.0, 0.0, 0.0, 0.0)
         self.errors: dict[str, dict[str, int]] = {g: {} for g in DRIVER_GROUPS}  # injected, per driver group
         # Driver groups whose status lists their joints as disabled until their first valid command.
         self.awaiting_command: set[str] = set(DRIVER_GROUPS) if self.options.disabled_until_commanded else set()
@@ -112,6 +116,8 @@ class SimNode(Node):
         self.create_service(InjectError, "/sim/inject_error", self._srv_inject_error)
         self.create_service(SetFeedback, "/sim/set_feedback", self._srv_set_feedback)
         self.create_service(SetBool, "/sim/remote_control", self._srv_remote_control)
+        self.create_service(SetSticks, "/sim/set_sticks", self._srv_set_sticks)
+        self.create_service(SetBattery, "/sim/set_battery", self._srv_set_battery)
 
         self._running = True
         self._thread = threading.Thread(target=self._run, name="r1_sim_physics", daemon=True)
@@ -173,7 +179,7 @@ class SimNode(Node):
             self._commanded(group)
 
     def _on_chassis_command(self, msg: MotorControl) -> None:
-        if self.controller_mode == messages.MODE_REMOTE:
+        if self.controller_mode == messages.MODE_REMOTE and self.sim_config.chassis.remote_ignores_host:
             self._warn_once("chassis_remote", "chassis commands from the host are ignored in remote-control mode")
             return
         try:
@@ -249,11 +255,35 @@ class SimNode(Node):
     def _srv_remote_control(self, request: SetBool.Request, response: SetBool.Response):
         with self.lock:
             self.controller_mode = messages.MODE_REMOTE if request.data else messages.MODE_HOST
-            if request.data:
+            if request.data and self.sim_config.chassis.remote_ignores_host:
                 self.plant.set_chassis_command(ModuleTargets(self.plant.chassis.steering.copy(), np.zeros(3)))
         response.success = True
         response.message = f"/controller mode {self.controller_mode}"
         self.get_logger().info(response.message)
+        return response
+
+    def _srv_set_sticks(self, request: SetSticks.Request, response: SetSticks.Response):
+        sticks = tuple(float(getattr(request, name)) for name in messages.STICK_FIELDS)
+        if not all(math.isfinite(value) for value in sticks):
+            response.success, response.message = False, f"stick axes {sticks} must be finite"
+            return response
+        with self.lock:
+            self.sticks = sticks
+        response.success = True
+        response.message = "/controller sticks " + ", ".join(f"{name} {value:g}" for name, value in
+                                                          zip(messages.STICK_FIELDS, sticks))
+        self.get_logger().info(response.message)
+        return response
+
+    def _srv_set_battery(self, request: SetBattery.Request, response: SetBattery.Response):
+        try:
+            with self.lock:
+                self.plant.set_state_of_charge(request.charge)
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success, response.message = True, f"battery at {request.charge:g} %"
+        self.get_logger().warning(response.message)
         return response
 
     def _status_joints(self, group: str) -> list[str]:
@@ -354,4 +384,4 @@ class SimNode(Node):
             return messages.imu(world_rotation, angular, stamp, "imu_torso_link")
         if key == "bms":
             return messages.bms(plant.battery_voltage(), plant.battery_current(), plant.state_of_charge(), stamp)
-        return messages.controller_signal(self.controller_mode, stamp)
+        return messages.controller_signal(self.controller_mode, self.sticks, stamp)

@@ -21,6 +21,7 @@ off: the plant has no floor or self-collision. Commands and readings are the sim
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -235,6 +236,13 @@ class R1Plant:
         """Battery charge (%), falling with the energy drawn since start."""
         battery = self.config.battery
         return max(0.0, battery.initial_charge - 100.0 * self.energy_used_wh / battery.capacity_wh)
+
+    def set_state_of_charge(self, charge: float) -> None:
+        """Set the battery's charge (%, 0..100; test API); it drains on from there."""
+        if not (math.isfinite(charge) and 0.0 <= charge <= 100.0):
+            raise ValueError(f"state of charge {charge} % outside 0..100 %")
+        battery = self.config.battery
+        self.energy_used_wh = (battery.initial_charge - charge) * battery.capacity_wh / 100.0
 
     def battery_voltage(self) -> float:
         """Open-circuit voltage, linear in the state of charge, less the drop over the internal resistance."""

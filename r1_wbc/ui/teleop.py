@@ -81,11 +81,20 @@ def _group_line(group: Any) -> str:
     return line
 
 
+def _battery_line(battery: Any) -> str:
+    if not math.isfinite(battery.charge):
+        return f"battery: **{battery.level}** (no report)"
+    text = f"battery {battery.charge:.1f} %, {battery.voltage:.1f} V, {battery.current:.1f} A"
+    if battery.level == "ok":
+        return text
+    return f"{text}, **{battery.level}**" + (f": {battery.reason}" if battery.reason else "")
+
+
 def format_status(status: Any | None, age_s: float) -> str:
     """Markdown for the status panel from an ``r1_wbc_msgs/ControllerStatus`` (read by its fields, so any object
     with them will do; None: none received yet), received ``age_s`` (s) ago: the age (stale after
-    :data:`STALE_S`), the loop's rate and late share, the e-stop, each group, the latest rejected command and the
-    output guard's corrections."""
+    :data:`STALE_S`), the loop's rate and late share, the e-stop, the battery, the remote's mode, each group, the
+    latest rejected command and the output guard's corrections."""
     if status is None:
         return "*no status from the controller yet*"
     lines = [f"status {age_s:.1f} s old" + (" (**stale**: is the controller running?)" if age_s > STALE_S else "")]
@@ -96,6 +105,11 @@ def format_status(status: Any | None, age_s: float) -> str:
     lines.append(f"loop {loop.rate_hz:.1f} Hz of {loop.target_rate_hz:g}, "
                  + (f"**{late}**" if loop.late_share > LATE_SHARE else late))
     lines.append(f"**e-stop: {status.estop}**" if status.estop else "e-stop released")
+    lines.append(_battery_line(status.battery))
+    chassis = status.chassis
+    remote = {0: "no /controller report yet", 2: "mode 2 (remote controller)", 5: "mode 5 (host)"}.get(
+        chassis.remote_mode, f"mode {chassis.remote_mode}")
+    lines.append(f"remote: {remote}; base driven by {chassis.driven_by}")
     lines.append("\n".join(_group_line(group) for group in status.groups))
     lines.append(f"rejected: {status.rejected_count} since start, latest {_code(status.rejected[-1])}"
                  if status.rejected else "no rejected command")

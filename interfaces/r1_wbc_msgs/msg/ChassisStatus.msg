@@ -1,6 +1,8 @@
 # The swerve base as the controller drives it (part of ControllerStatus). Twists in base_link: linear m/s,
 # angular rad/s.
-string mode                       # driving, stopped, braking, remote
+string mode                       # driving, stopped, braking, remote (mode 2, not commanded)
+uint8 remote_mode                 # /controller mode last heard: 2 remote controller, 5 host, 0 none yet
+string driven_by                  # host, remote sticks, or remote, not commanded
 geometry_msgs/Twist target        # the requested twist, after clamping to the limits
 geometry_msgs/Twist commanded     # the twist this tick's module set points deliver (their forward kinematics)
 geometry_msgs/Twist measured      # from the measured modules (least squares)

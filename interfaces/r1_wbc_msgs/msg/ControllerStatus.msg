@@ -9,6 +9,7 @@ string[] missing                  # feedback groups not heard from yet
 GroupStatus[] groups              # torso, left_arm, right_arm, left_gripper, right_gripper, chassis
 ChassisStatus chassis
 LoopStatus loop
+BatteryStatus battery
 string estop                      # the engaged emergency stop and who engaged it ("" released)
 uint64 guard_checked              # commands the output guard checked, since start
 uint64 guard_corrected            # commands it had to correct (each correction is also logged)

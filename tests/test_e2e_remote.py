@@ -1,0 +1,190 @@
+"""The robot's own remote and battery over real ROS 2 against the simulated R1: stick driving in mode 2, the silent
+remote, host twists in mode 2 and back in mode 5, and a critical battery during a hand move and a base drive.
+
+The truth is the simulator's base pose (``/sim/base_pose``) and the commands as the driver receives them; the sticks
+and the battery are set through the simulator's test API (``/sim/set_sticks``, ``/sim/set_battery``), so the
+controller hears them on ``/controller`` and ``/hdas/bms`` as it would from the driver.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from harness import Stack, stamp_seconds
+from r1_wbc_msgs.srv import SetBattery, SetSticks
+from std_srvs.srv import SetBool
+from test_e2e_base import BaseWatch, drive, stop
+
+from r1_wbc.robot.config import load_config
+
+CONFIG = load_config()
+REMOTE = CONFIG.remote
+TIMEOUT = CONFIG.chassis.command_timeout
+ALLOWANCE = 1.05  # on a_max·period, for the float32 of the wire
+
+
+@pytest.fixture(scope="module")
+def remote(tmp_path_factory):
+    # The battery reported at 10 Hz (the driver's rate is undocumented; the simulator's default is 1 Hz), so that a
+    # change reaches the controller while a motion is still under way.
+    with Stack(tmp_path_factory.mktemp("remote"), sim_overrides={"publish": {"bms_rate_hz": 10.0}}) as stack:
+        watch = BaseWatch(stack)
+        stack.wait_for_commands()
+        stack.wait_until(lambda: watch.truth and watch.odom, 10.0, "base poses and odometry")
+        yield stack, watch
+
+
+def sticks(stack: Stack, left_x: float = 0.0, left_y: float = 0.0, right_x: float = 0.0,
+           right_y: float = 0.0) -> None:
+    request = SetSticks.Request(left_x_axis=left_x, left_y_axis=left_y, right_x_axis=right_x, right_y_axis=right_y)
+    assert stack.call(SetSticks, "/sim/set_sticks", request).success
+
+
+def remote_mode(stack: Stack, active: bool) -> None:
+    assert stack.call(SetBool, "/sim/remote_control", SetBool.Request(data=active)).success
+    expected = "remote sticks" if active else "host"
+    stack.wait_until(lambda: stack.controller_status.chassis.driven_by == expected, 5.0, f"driven by {expected}")
+
+
+def battery(stack: Stack, charge: float) -> None:
+    assert stack.call(SetBattery, "/sim/set_battery", SetBattery.Request(charge=charge)).success
+
+
+def stream_twists(stack: Stack, twist: tuple[float, float, float], seconds: float) -> threading.Thread:
+    thread = threading.Thread(target=drive, args=(stack, twist, seconds), daemon=True)
+    thread.start()
+    return thread
+
+
+def test_the_sticks_drive_the_base_in_mode_2_and_host_twists_do_not(remote):
+    stack, watch = remote
+    stop(stack, watch)
+    remote_mode(stack, True)
+    assert stack.controller_status.chassis.remote_mode == 2
+    # Full forward on the translation stick, while a host streams a sideways twist that must be ignored.
+    sticks(stack, left_y=1.0)
+    host = stream_twists(stack, (0.0, 0.5, 0.0), 3.0)
+    time.sleep(2.5)
+    measured = watch.true_twist(1.0)
+    host.join()
+    assert measured[0] == pytest.approx(REMOTE.vx.full_scale, rel=0.03), measured
+    assert abs(measured[1]) < 0.01 and abs(measured[2]) < 0.01, f"host twist or yaw leaked in: {measured}"
+    assert "host twist ignored" in stack.last_rejection()
+    # The yaw stick alone: right stick to the left (negative x, sign −1) turns counter-clockwise at full scale.
+    sticks(stack, right_x=-1.0)
+    time.sleep(2.5)
+    measured = watch.true_twist(1.0)
+    assert measured[2] == pytest.approx(REMOTE.omega.full_scale, rel=0.03), measured
+    assert np.hypot(measured[0], measured[1]) < 0.01, measured
+    sticks(stack)
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.3)).max() < 1e-3, 5.0, "the base to stop at centred sticks")
+
+
+def test_a_silent_remote_stops_the_base_within_the_twist_timeout(remote):
+    stack, watch = remote
+    remote_mode(stack, True)
+    sticks(stack, left_y=1.0)
+    stack.wait_until(lambda: watch.true_twist(0.5)[0] > 0.9 * REMOTE.vx.full_scale, 5.0, "the base driving")
+    stack.set_feedback("controller", enabled=False)
+    with watch.lock:
+        silent_at = watch.truth[-1][0]  # the stamp of the latest true pose when /controller fell silent
+    try:
+        stack.wait_until(lambda: np.abs(watch.true_twist(0.2)).max() < 5e-3, 5.0, "the base to stop")
+        # The ramp starts at the timeout and stops 0.4 m/s at 2.5 m/s² (0.16 s, plus its jerk phases).
+        after = _rest_time(watch, silent_at) - silent_at
+        assert after <= TIMEOUT + 0.5, f"at rest {after:.2f} s after the remote fell silent (timeout {TIMEOUT} s)"
+    finally:
+        stack.set_feedback("controller", enabled=True)
+    stack.wait_until(lambda: watch.true_twist(0.5)[0] > 0.9 * REMOTE.vx.full_scale, 5.0,
+                     "the sticks driving again once /controller is back")
+    sticks(stack)
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.3)).max() < 1e-3, 5.0, "the base to stop")
+
+
+def _rest_time(watch: BaseWatch, since: float) -> float:
+    """The stamp (s) of the first true pose after ``since`` from which the base moved less than 0.5 mm in 0.1 s."""
+    with watch.lock:
+        samples = np.array([p for p in watch.truth if p[0] >= since])
+    t, x, y = samples[:, 0], samples[:, 1], samples[:, 2]
+    for i in range(len(t)):
+        later = np.searchsorted(t, t[i] + 0.1)
+        if later < len(t) and np.hypot(x[later] - x[i], y[later] - y[i]) < 5e-4:
+            return float(t[i])
+    raise AssertionError("the base did not come to rest")
+
+
+def test_back_in_mode_5_host_twists_drive_again(remote):
+    stack, watch = remote
+    remote_mode(stack, True)
+    remote_mode(stack, False)
+    assert stack.controller_status.chassis.remote_mode == 5
+    drive(stack, (0.3, 0.0, 0.0), 2.5)
+    assert watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03)
+    stop(stack, watch)
+
+
+def _steps(commands: list, stamps: np.ndarray, limit: np.ndarray) -> float:
+    """The largest ``|Δv_des| / (a_max·Δt)`` over consecutive commands (Δt from their stamps: the ticks' periods)."""
+    velocity = np.array([list(msg.v_des) for msg in commands])
+    periods = np.maximum(np.diff(stamps), 1e-4)[:, None]
+    return float((np.abs(np.diff(velocity, axis=0)) / (limit * periods)).max())
+
+
+def test_a_critical_battery_stops_a_hand_move_and_a_base_drive_smoothly(remote):
+    stack, watch = remote
+    stop(stack, watch)
+    battery(stack, 80.0)
+    stack.wait_until(lambda: stack.controller_status.battery.level == "ok", 5.0, "the battery ok")
+    base = stream_twists(stack, (0.5, 0.0, 0.0), 8.0)
+    stack.wait_until(lambda: watch.true_twist(0.3)[0] > 0.45, 5.0, "the base driving")
+    target = _position_target(stack.hand_position("left_arm") + [0.25, 0.0, 0.0])
+    stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", target)
+    stack.wait_until(lambda: np.abs(stack.command_arrays("left_arm", "v_des")[-1]).max() > 0.2, 5.0,
+                     "the hand move under way")
+    with stack.lock:
+        arm_mark, chassis_mark = len(stack.commands["left_arm"]), len(watch.commands)
+    battery(stack, 8.0)
+    stack.wait_until(lambda: stack.group("left_arm").safety_state == "stopped", 5.0, "the battery stop")
+    status = stack.controller_status
+    assert status.battery.critical and "battery critical" in status.battery.reason
+    stack.wait_until(lambda: np.abs(watch.true_twist(0.3)).max() < 1e-3, 5.0, "the base to stop")
+    stack.wait_until(lambda: not np.any(stack.command_arrays("left_arm", "v_des")[-1]), 5.0, "the arm to stop")
+    with stack.lock:
+        arm = [msg for _t, msg in stack.commands["left_arm"][arm_mark:]]
+    chassis = [msg for _t, msg in list(watch.commands)[chassis_mark:]]
+    arm_limit = np.array(CONFIG.left_arm.acceleration)
+    arm_steps = _steps(arm, np.array([stamp_seconds(m) for m in arm]), arm_limit)
+    assert arm_steps <= ALLOWANCE, f"left arm v_des stepped {arm_steps:.2f} × a_max·period"
+    wheel_steps = _steps(chassis, np.array([stamp_seconds(m) for m in chassis]),
+                         np.full(3, CONFIG.chassis.acceleration_x))
+    assert wheel_steps <= ALLOWANCE, f"wheel speeds stepped {wheel_steps:.2f} × a_max·period"
+    base.join()
+    # New targets are refused with the reason, also just above the critical level (the latch holds)...
+    battery(stack, 15.0)
+    stack.wait_until(lambda: stack.controller_status.battery.charge > 14.0, 5.0, "the 15 % report")
+    stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", target)
+    stack.wait_until(lambda: "battery critical" in stack.last_rejection(), 5.0, "the pose target refused")
+    drive(stack, (0.3, 0.0, 0.0), 1.0)
+    assert "battery critical" in stack.last_rejection()
+    assert np.abs(watch.true_twist(0.5)).max() < 1e-3
+    # ...and accepted above the warning level again.
+    battery(stack, 30.0)
+    stack.wait_until(lambda: stack.group("left_arm").safety_state == "ok", 5.0, "the battery stop released")
+    drive(stack, (0.3, 0.0, 0.0), 2.5)
+    assert watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03)
+    stop(stack, watch)
+    stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", target)
+    stack.wait_until(lambda: stack.group("left_arm").has_target, 5.0, "the pose target accepted")
+
+
+def _position_target(position: np.ndarray) -> PoseStamped:
+    """A position-only hand target (the all-zero quaternion) in base_link, unstamped (a zero stamp counts as now)."""
+    message = PoseStamped()
+    message.header.frame_id = "base_link"
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = (float(v) for v in position)
+    message.pose.orientation.w = 0.0
+    return message
