@@ -47,6 +47,10 @@ class Client:
         self.stack = stack
         self.publisher = stack.node.create_publisher(msg_type, topic, qos)
         stack.wait_until(lambda: self.publisher.get_subscription_count() > 0, 10.0, f"the controller on {topic}")
+        # The writer has matched the controller's reader; the reader matches the writer on its own discovery, and
+        # a best-effort reader drops what an unmatched writer sends (a one-shot target lost, seen under load).
+        # The harness's publishers give discovery the same half second (Stack.publish).
+        time.sleep(0.5)
 
     def send(self, msg) -> None:
         self.publisher.publish(msg)

@@ -200,6 +200,11 @@ def test_every_link_on_tf_is_forward_kinematics_of_the_fed_back_joints(stack):
         tf = [msg for _t, msg in tools.tf]
         fed_back = {group: {tuple(p[:len(GROUP_JOINTS[group])]) for _s, p in stack.stamped[group]}
                     for group in MOTOR_GROUPS}
+        # A /joint_states message is compared exactly where this observer has the feedback around it: after the
+        # first feedback it received (its subscriptions may match the simulator's publishers after the controller's
+        # do) and before the latest (its executor lags behind the stack's messages).
+        heard = (max(min(s for s, _p in stack.stamped[group]) for group in MOTOR_GROUPS) + 0.05,
+                 min(max(s for s, _p in stack.stamped[group]) for group in MOTOR_GROUPS) - 0.05)
     samples = {group: np.array(sorted(values)) for group, values in fed_back.items()}
     static = {t.child_frame_id: (t.header.frame_id, _matrix(t.transform)) for t in tools.static[0].transforms}
     checked = odometry = matched = compared = 0
@@ -220,8 +225,9 @@ def test_every_link_on_tf_is_forward_kinematics_of_the_fed_back_joints(stack):
         assert set(names) == MOVING and len(positions) == len(names)
         for group in MOTOR_GROUPS:  # /joint_states carries the driver's feedback as it came
             values = tuple(positions[names.index(joint)] for joint in GROUP_JOINTS[group])
-            matched += values in fed_back[group]
-            compared += 1
+            if heard[0] < stamp_seconds(state) < heard[1]:
+                matched += values in fed_back[group]
+                compared += 1
             nearest = float(np.abs(samples[group] - values).max(axis=1).min())
             assert nearest < 1e-3, f"{group}: {values} is {nearest:.2e} rad from every fed-back position"
         edges = dict(static)
@@ -235,9 +241,9 @@ def test_every_link_on_tf_is_forward_kinematics_of_the_fed_back_joints(stack):
             assert np.abs(poses[link][:3, :3] - reference[link][:3, :3]).max() < 1e-6, link
         checked += 1
     assert checked >= 20, f"only {checked} /tf messages had a /joint_states message of the same stamp"
-    # Exactly a fed-back sample, but where this observer missed that sample (its queue overflows under load): then
-    # within a milliradian of one it received.
-    assert matched >= 0.9 * compared, f"only {matched} of {compared} joint groups were exactly a fed-back sample"
+    # Exactly a fed-back sample (but the few this observer dropped: best effort, on a loaded machine).
+    assert compared >= 30 and matched >= 0.98 * compared, \
+        f"only {matched} of {compared} joint groups were exactly a fed-back sample"
     assert odometry >= checked - 5, "odom -> base_link missing from /tf"
     assert sim_truth, "no odom -> sim_true_base_link from the simulator"
 
