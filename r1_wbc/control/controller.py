@@ -236,8 +236,8 @@ class WholeBodyController:
         if command.enabled:
             self.modes[arm] = Mode.FREE_DRIVE
             self.stops[arm].active = False
-        else:
-            self.hold_measured(arm, state)
+        else:  # p_des was the measured pose: it stays no further outside the range than the last one sent
+            self.hold_measured(arm, state, sent=self.q_c[arm])
         return f"{arm}: {previous.value} -> {self.modes[arm].value}"
 
     def _set_stroke_target(self, command: StrokeTarget, directives: Mapping[str, Directive]) -> str:
@@ -383,15 +383,21 @@ class WholeBodyController:
         self.a_c[group][:] = 0.0
         self.modes[group] = Mode.HOLD
 
-    def hold_measured(self, group: str, state: RobotState, clip: bool = False) -> None:
+    def hold_measured(self, group: str, state: RobotState, clip: bool = False, sent: np.ndarray | None = None) -> None:
         """Hold ``group`` at its measured pose, as at start. A joint outside its operational range returns inside
         along a jerk-limited move (``p_des`` starts where the joint is: no jump), unless ``clip`` (the set point
-        of disabled motors, which follows the measured pose clipped into the range)."""
+        of disabled motors, which follows the measured pose clipped into the range). ``sent``: the ``p_des`` last
+        sent, where the group was commanded until now: the start lies no further outside the range than it (the
+        joint may have drifted on since, by micro-radians: kp times that is nothing, and the output guard allows
+        a p_des outside the range only as far out as the previous one)."""
         limits = self.config.group(group)
         measured = state.position(group)
         inside = np.clip(measured, limits.position_lower, limits.position_upper)
-        self._hold(group, inside if clip else measured)
-        if not clip and not np.array_equal(inside, measured):
+        start = measured
+        if sent is not None:
+            start = np.clip(measured, np.minimum(limits.position_lower, sent), np.maximum(limits.position_upper, sent))
+        self._hold(group, inside if clip else start)
+        if not clip and not np.array_equal(inside, start):
             self._replan(group, inside)
 
     def _safe_hold(self, group: str) -> None:

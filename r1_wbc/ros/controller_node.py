@@ -138,7 +138,7 @@ class ControllerNode(Node):
         self._commanding: set[str] = set(MOTOR_TOPICS)  # written by the loop: groups it has commands for
         self._seen_foreign: dict[str, int] = {group: 0 for group in MOTOR_TOPICS}  # consecutive checks
         self._graph_checked = False
-        self._created = time.monotonic()
+        self._graph_since: float | None = None  # the first look at the ROS graph (discovery runs from then on)
         self.started_at = time.time()  # s, wall clock: which of two r1_wbc controllers came first
         self._others: dict[str, tuple[float, float]] = {}  # other controllers: id → (started_at, last status seen)
         self._acknowledge = False  # set by a reset: the graph timer takes over from the publishers there then
@@ -400,13 +400,16 @@ class ControllerNode(Node):
         name: its entries count if it started before this one (its status says when) or while no status of it has
         arrived; a younger one yields to us on its own. Any other publisher counts once it has been seen on
         :data:`FOREIGN_CHECKS` consecutive checks (a stalled process's discovery can list an entry twice for a
-        moment). No publisher is created while any
-        other one is listed, nor in the first ``publish.graph_settle_time`` (discovery shows an older controller)."""
+        moment). No publisher is created while any other one is listed, nor in the first
+        ``publish.graph_settle_time`` from the first look (discovery shows an older controller)."""
         me = (self.get_name(), self.get_namespace())
         now = time.monotonic()
         alive = [started for started, seen in list(self._others.values()) if now - seen < STATUS_ALIVE]
         older = any(started < self.started_at for started in alive)
-        settled = now - self._created >= self.config.publish.graph_settle_time
+        # Counted from the first look, not from the node's construction: under load the construction takes seconds
+        # in which discovery has barely run (a second controller then created its publishers beside the first's).
+        self._graph_since = now if self._graph_since is None else self._graph_since
+        settled = now - self._graph_since >= self.config.publish.graph_settle_time
         foreign = {}
         acknowledge, self._acknowledge = self._acknowledge, False
         for group, key in MOTOR_TOPICS.items():
