@@ -11,7 +11,7 @@ configured maximum (a zero stamp counts as "now", since much existing code leave
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -137,7 +137,7 @@ class RemoteSignal:
     units; :mod:`r1_wbc.base.remote`)."""
 
     mode: int
-    axes: Mapping[str, float] = field(default_factory=dict)
+    axes: Mapping[str, float]
 
     @property
     def active(self) -> bool:

@@ -126,7 +126,7 @@ class StickAxis(StrictModel):
     goes the wrong way: the driver document gives neither the axes' signs nor their ranges) and the speed at full
     deflection (m/s or rad/s)."""
 
-    axis: Literal["left_x_axis", "left_y_axis", "right_x_axis", "right_y_axis"]
+    axis: Literal[STICK_AXES]
     sign: Literal[-1, 1] = 1
     full_scale: bounded(ge=0.0, le=3.0)
 

@@ -68,7 +68,7 @@ from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
 from r1_wbc.control.state import BatteryReading, RobotState
-from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.config import STICK_AXES, R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
@@ -336,8 +336,7 @@ class ControllerNode(Node):
 
     def _on_controller(self, msg: ControllerSignalStamped) -> None:
         data = msg.data
-        self._queue(RemoteSignal(data.mode, {"left_x_axis": data.left_x_axis, "left_y_axis": data.left_y_axis,
-                                             "right_x_axis": data.right_x_axis, "right_y_axis": data.right_y_axis}))
+        self._queue(RemoteSignal(data.mode, {name: getattr(data, name) for name in STICK_AXES}))
 
     def _on_bms(self, msg: Bms) -> None:
         self._battery = BatteryReading(msg.voltage, msg.current, msg.capital, time.monotonic())

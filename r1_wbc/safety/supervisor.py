@@ -238,7 +238,8 @@ class Supervisor:
             latched = [why for why in (self.estop, safety.fault) if why]
             for why in latched:
                 reasons[why] = SafeState.DAMPED
-            if battery and group not in GRIPPERS:
+            battery_stop = bool(battery) and group not in GRIPPERS
+            if battery_stop:
                 reasons[battery] = SafeState.STOPPED
             if lost:
                 reasons["feedback lost: " + ", ".join(lost)] = SafeState.HOLD if group in GRIPPERS else \
@@ -260,8 +261,7 @@ class Supervisor:
                 events.append(Event(Level.WARNING if new != SafeState.OK else Level.INFO, group,
                                     f"{safety.state.value} -> {new.value} ({'; '.join(reasons) or 'released'})"))
             safety.state, safety.reasons = new, reasons
-            stopping = bool(latched) or (bool(battery) and battery in reasons)
-            directives[group] = self._directive(safety, bool(latched), stopping, brake)
+            directives[group] = self._directive(safety, bool(latched), bool(latched) or battery_stop, brake)
         return Decision(directives, tuple(events))
 
     def _release_when_quiet(self, group: str, safety: GroupSafety, now: float) -> list[Event]:
