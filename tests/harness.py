@@ -267,22 +267,25 @@ class Stack:
         with self.lock:
             return self.controller_status.estop if self.controller_status is not None else ""
 
-    def hand_heights(self, arm: str, since_stamp: float) -> np.ndarray:
-        """Heights (m, base_link) of the arm's gripper link over the fed-back history stamped after ``since_stamp``,
-        in stamp order (delayed messages included), each with the torso sample nearest in stamp."""
+    def hand_track(self, arm: str, since_stamp: float) -> tuple[np.ndarray, np.ndarray]:
+        """Stamps (s) and positions (m, base_link) of the arm's gripper link over the fed-back history stamped after
+        ``since_stamp``, in stamp order (delayed messages included), each with the torso sample nearest in stamp
+        (a torso that moves moves the hand too)."""
         with self.lock:
-            arm_history = sorted(self.stamped[arm])
-            torso = sorted(self.stamped["torso"])
+            arm_history = sorted(sample for sample in self.stamped[arm] if sample[0] > since_stamp)
+            torso = sorted(sample for sample in self.stamped["torso"] if sample[0] > since_stamp - 0.1)
         torso_stamps = np.array([t for t, _p in torso])
         other = "right_arm" if arm == "left_arm" else "left_arm"
-        heights = []
+        positions = []
         for stamp, position in arm_history:
-            if stamp <= since_stamp:
-                continue
             nearest = torso[int(np.argmin(np.abs(torso_stamps - stamp)))][1]
             q = self.robot.configuration({"torso": nearest, arm: position[:6], other: self.positions(other)})
-            heights.append(self.robot.frame_pose(q, GRIPPER_FRAMES[arm]).translation[2])
-        return np.array(heights)
+            positions.append(self.robot.frame_pose(q, GRIPPER_FRAMES[arm]).translation)
+        return np.array([t for t, _p in arm_history]), np.array(positions).reshape(-1, 3)
+
+    def hand_heights(self, arm: str, since_stamp: float) -> np.ndarray:
+        """Heights (m, base_link) of the arm's gripper link after ``since_stamp`` (:meth:`hand_track`)."""
+        return self.hand_track(arm, since_stamp)[1][:, 2]
 
 
 def assert_commands_within_limits(stack: Stack, config) -> None:

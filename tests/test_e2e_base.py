@@ -94,14 +94,16 @@ def base(tmp_path_factory):
         yield stack, watch
 
 
-def drive(stack: Stack, twist: tuple[float, float, float], seconds: float, topic: str = "/cmd_vel") -> None:
-    """Stream ``twist`` at 20 Hz for ``seconds`` (Twist on ``/cmd_vel``, TwistStamped on the vendor's topic)."""
+def drive(stack: Stack, twist: tuple[float, float, float], seconds: float, topic: str = "/cmd_vel",
+          until: threading.Event | None = None) -> None:
+    """Stream ``twist`` at 20 Hz for ``seconds`` or until ``until`` is set (Twist on ``/cmd_vel``, TwistStamped on
+    the vendor's topic)."""
     stamped = topic != "/cmd_vel"
     msg = TwistStamped() if stamped else Twist()
     body = msg.twist if stamped else msg
     body.linear.x, body.linear.y, body.angular.z = twist
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and not (until and until.is_set()):
         stack.publish(type(msg), topic, msg)
         time.sleep(0.05)
 

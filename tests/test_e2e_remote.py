@@ -54,8 +54,9 @@ def battery(stack: Stack, charge: float) -> None:
     assert stack.call(SetBattery, "/sim/set_battery", SetBattery.Request(charge=charge)).success
 
 
-def stream_twists(stack: Stack, twist: tuple[float, float, float], seconds: float) -> threading.Thread:
-    thread = threading.Thread(target=drive, args=(stack, twist, seconds), daemon=True)
+def stream_twists(stack: Stack, twist: tuple[float, float, float], seconds: float,
+                  until: threading.Event | None = None) -> threading.Thread:
+    thread = threading.Thread(target=drive, args=(stack, twist, seconds, "/cmd_vel", until), daemon=True)
     thread.start()
     return thread
 
@@ -122,8 +123,16 @@ def test_back_in_mode_5_host_twists_drive_again(remote):
     remote_mode(stack, True)
     remote_mode(stack, False)
     assert stack.controller_status.chassis.remote_mode == 5
-    drive(stack, (0.3, 0.0, 0.0), 2.5)
-    assert watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03)
+    # Synchronised on the true speed, not on a fixed drive time: a stall of this machine pauses the base (stale
+    # feedback) and it ramps up again (the CI run measured 0.14 m/s over the last second of 2.5 s).
+    reached = threading.Event()
+    host = stream_twists(stack, (0.3, 0.0, 0.0), 8.0, reached)
+    try:
+        stack.wait_until(lambda: watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03), 7.0,
+                         "the base at the host's 0.3 m/s for a second")
+    finally:
+        reached.set()
+        host.join()
     stop(stack, watch)
 
 
@@ -174,8 +183,16 @@ def test_a_critical_battery_stops_a_hand_move_and_a_base_drive_smoothly(remote):
     # ...and accepted above the warning level again.
     battery(stack, 30.0)
     stack.wait_until(lambda: stack.group("left_arm").safety_state == "ok", 5.0, "the battery stop released")
-    drive(stack, (0.3, 0.0, 0.0), 2.5)
-    assert watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03)
+    # Synchronised on the true speed, not on a fixed drive time: a stall of this machine pauses the base (stale
+    # feedback) and it ramps up again (the CI run measured 0.14 m/s over the last second of 2.5 s).
+    reached = threading.Event()
+    host = stream_twists(stack, (0.3, 0.0, 0.0), 8.0, reached)
+    try:
+        stack.wait_until(lambda: watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03), 7.0,
+                         "the base at the host's 0.3 m/s for a second")
+    finally:
+        reached.set()
+        host.join()
     stop(stack, watch)
     stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", target)
     stack.wait_until(lambda: stack.group("left_arm").has_target, 5.0, "the pose target accepted")

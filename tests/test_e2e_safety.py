@@ -22,7 +22,7 @@ from std_srvs.srv import SetBool
 from test_e2e_base import BaseWatch
 
 from r1_wbc.robot.config import load_config, merge
-from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS
+from r1_wbc.robot.model import MOTOR_GROUPS
 from r1_wbc.safety.guard import GroupBounds, motor_violations
 from r1_wbc.safety.supervisor import SUPERVISED
 
@@ -181,7 +181,9 @@ def test_a_stopped_command_stream_stops_the_hand_and_ramps_the_base_down(stack):
     topic = "/motion_target/target_pose_arm_left"
     stack.publish(PoseStamped, topic, _hand_target(stack, "left_arm", (0.0, 0.0, 0.0)))  # one target: no stream
     drive_until_moving(stack, twist)
-    target = _hand_target(stack, "left_arm", (0.1, 0.0, -0.2))
+    # Forward, outward and up, in free space: the hand's way down (0.1, 0, -0.2) ran into the collision margin of the
+    # gripper and base_link, where the IK chatters (issue 14), which is not what this test is about.
+    target = _hand_target(stack, "left_arm", (0.35, 0.25, 0.25))
     start = stack.hand_position("left_arm")
     for _ in range(5):  # a stream at 20 Hz of a far target
         stack.publish(PoseStamped, topic, target)
@@ -195,7 +197,8 @@ def test_a_stopped_command_stream_stops_the_hand_and_ramps_the_base_down(stack):
                      CONFIG.chassis.command_timeout + 0.4 / CONFIG.chassis.acceleration_x + 0.3 + ALLOWANCE,
                      "the base to ramp to zero once its twists stop")
     # The hand braked when its stream stopped, well short of the target it would otherwise have reached.
-    stack.wait_until(lambda: hand_speed(stack, "left_arm") < 5e-3, 2.0 + ALLOWANCE, "the hand at rest")
+    stack.wait_until(lambda: stack.modes()["left_arm"] == "hold" and hand_speed(stack, "left_arm") < 5e-3,
+                     2.0 + ALLOWANCE, "the hand at rest, its arm holding")
     goal = np.array([target.pose.position.x, target.pose.position.y, target.pose.position.z])
     travelled = np.linalg.norm(stack.hand_position("left_arm") - start)
     assert travelled > 0.005, f"the hand moved only {travelled * 1e3:.1f} mm"
@@ -236,16 +239,12 @@ def drive_until_moving(stack: Stack, twist: Twist, timeout: float = 10.0) -> Non
 
 
 def hand_speed(stack: Stack, arm: str, window: float = 0.3) -> float:
-    """Speed (m/s) of the arm's gripper link over the last ``window`` s of its feedback (torso as it is now)."""
+    """Speed (m/s) of the arm's gripper link over the last ``window`` s of its feedback (torso included)."""
     with stack.lock:
-        history = list(stack.stamped[arm])
-    latest_stamp, latest = history[-1]
-    older = next(p for t, p in reversed(history) if t <= latest_stamp - window)
-    other = "right_arm" if arm == "left_arm" else "left_arm"
-    hands = [stack.robot.frame_pose(stack.robot.configuration({"torso": stack.positions("torso"), arm: q[:6],
-                                                                other: stack.positions(other)}),
-                                    GRIPPER_FRAMES[arm]).translation for q in (older, latest)]
-    return float(np.linalg.norm(hands[1] - hands[0]) / window)
+        latest = max(t for t, _p in stack.stamped[arm][-50:])
+    stamps, positions = stack.hand_track(arm, latest - 2 * window)
+    older = max(int(np.searchsorted(stamps, stamps[-1] - window, side="right")) - 1, 0)
+    return float(np.linalg.norm(positions[-1] - positions[older]) / window)
 
 
 def hold_where_they_are(stack: Stack) -> None:
