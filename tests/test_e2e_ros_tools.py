@@ -273,10 +273,13 @@ def test_joint_states_carry_every_joint_at_their_rate(stack):
     stack.wait_until(lambda: time.monotonic() - since > 4.0, 8, "four seconds of /joint_states")
     with stack.lock:
         window = tools.joint_states[start[0]:]
-        tf = [t for t, msg in tools.tf[start[1]:] if msg.transforms[0].child_frame_id == "base_link"]
-    times = np.array([t for t, _msg in window])
-    rate = (len(times) - 1) / (times[-1] - times[0])
-    tf_rate = (len(tf) - 1) / (tf[-1] - tf[0])
+        tf = [stamp_seconds(msg.transforms[0]) for _t, msg in tools.tf[start[1]:]
+              if msg.transforms[0].child_frame_id == "base_link"]
+    # Rates by the messages' stamps (each carries the feedback it was published with), not by their arrival: after
+    # a stall of this observer the messages queued meanwhile arrive together (138 Hz by arrival, fresh-clone run).
+    stamps = np.array([stamp_seconds(msg) for _t, msg in window])
+    rate = (len(stamps) - 1) / (stamps.max() - stamps.min())
+    tf_rate = (len(tf) - 1) / (max(tf) - min(tf))
     # A shared 2-core machine runs sim, controller and test: within a factor a stall cannot break but a wrong rate
     # (or every other message lost) would.
     assert 0.6 * JOINT_STATES_RATE <= rate <= 1.3 * JOINT_STATES_RATE, rate
