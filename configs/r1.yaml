@@ -78,6 +78,9 @@ chassis:
                               # and the wheel angles in /joint_states (speed / radius)
   tip_over_safety_factor: 1.5 # the centre of mass's acceleration stays below g*d/h / this (d: its distance to the
                               # nearest side of the wheel triangle, h: its height; from the measured pose), 1..5
+  torque_share: 0.9           # of each torso/arm joint's torque limit that gravity and the base's acceleration may
+                              # ask for together (the rest is for the joints' own motion): bounds the base's
+                              # acceleration in the current pose, (0, 1]
   command_timeout: 0.5        # s without a twist before the base ramps to zero
 
 ik:                           # whole-body QP IK (placo), weights are dimensionless

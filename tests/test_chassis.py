@@ -11,10 +11,13 @@ import pytest
 from rig import CONFIG, ROBOT, Rig, ready
 
 from r1_wbc.base.chassis import ChassisController
+from r1_wbc.base.stability import torque_margin
 from r1_wbc.base.swerve import R1_MODULE_POSITIONS
-from r1_wbc.control.commands import BaseTwist, EmergencyStop
+from r1_wbc.control.commands import BaseTwist, EmergencyStop, joint_target
+from r1_wbc.control.dynamics import RigidBodyDynamics
 from r1_wbc.control.state import ChassisFeedback
 from r1_wbc.robot.config import load_config
+from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS
 
 G = 9.81
 FLOOR = 0.12375 - 0.09525 - CONFIG.chassis.wheel_radius  # m: the wheel centres' height in base_link, less a radius
@@ -212,3 +215,72 @@ def test_the_feedforward_carries_the_base_s_acceleration_so_held_arms_stay_put()
     assert felt > 0.5, f"the base must accelerate noticeably (felt {felt:.2f} m/s²)"
     assert with_term < without_term / 3.0, (with_term, without_term)
     assert difference < 0.3, f"feedforward and MuJoCo's bias forces differ by {difference:.3f} Nm"
+
+
+BENT = [0.865, -1.694, -1.325, -0.055]  # torso bent forward further than the ready pose (where the IK put it)
+
+
+def _motor_torque_limits(config) -> np.ndarray:
+    """The torque limits (Nm) in Pinocchio's velocity layout, inf for joints without a motor group."""
+    limits = np.full(ROBOT.model.nv, np.inf)
+    for group in MOTOR_GROUPS:
+        limits[ROBOT.v_index[group]] = config.group(group).array("torque")
+    return limits
+
+
+def test_the_torque_margin_is_the_largest_base_acceleration_every_joint_bears():
+    """At a bent torso pose with 2 kg in each hand: in every horizontal direction at the margin's acceleration, the
+    static torques under the felt gravity g − a (Pinocchio's own gravity on a model copy, an independent path)
+    stay within the share of each joint's limit; 2 % beyond it, in the direction that loads the joint that sets the
+    margin most, that joint exceeds its share."""
+    config = load_config(model=ROBOT, overrides={"payloads": {arm: {"mass": 2.0, "com": [0.0, 0.0, 0.05]}
+                                                              for arm in ("left_arm", "right_arm")}})
+    dynamics = RigidBodyDynamics.from_config(ROBOT, config)
+    q = ROBOT.configuration({**{g: np.array(v) for g, v in config.ready_pose.items()}, "torso": np.array(BENT)})
+    share = config.chassis.torque_share
+    margin = torque_margin(dynamics, q, share)
+    assert 0.1 < margin.acceleration < 2.0 and margin.joint, margin
+    model = dynamics.model.copy()  # the payloads in its inertias
+    data = model.createData()
+    gravity = model.gravity.linear.copy()
+
+    def torques(acceleration: np.ndarray) -> np.ndarray:
+        model.gravity.linear = gravity - acceleration
+        return pin.computeGeneralizedGravity(model, data, q)
+
+    allowed = share * _motor_torque_limits(config)
+    for angle in np.linspace(0.0, 2.0 * math.pi, 72, endpoint=False):
+        direction = np.array([math.cos(angle), math.sin(angle), 0.0])
+        assert np.all(np.abs(torques(margin.acceleration * direction)) <= allowed + 1e-9), angle
+    i = ROBOT.model.joints[ROBOT.model.getJointId(margin.joint)].idx_v
+    still = torques(np.zeros(3))[i]
+    load = np.array([torques(np.eye(3)[0])[i] - still, torques(np.eye(3)[1])[i] - still, 0.0])
+    worst = np.sign(still) * load / np.linalg.norm(load)
+    assert abs(torques(1.02 * margin.acceleration * worst)[i]) > allowed[i]
+
+
+def test_a_base_stop_carrying_loads_asks_no_joint_beyond_its_torque_share():
+    """1.8 kg in each hand (the plant feels their weight), the torso bent: driving at 0.6 m/s and stopping, the
+    feedforward (gravity and the base's acceleration) asks no torso or arm joint for more than
+    ``chassis.torque_share`` of its limit (a 3 % allowance for the joints' own small motions); the tip-over margin
+    alone let the base start and stop at 1.4 m/s², which asked arm joint 1 for more. The chassis names the torque
+    margin as what holds it back."""
+    mass = 1.8
+    config = load_config(model=ROBOT, overrides={"payloads": {arm: {"mass": mass, "com": [0.0, 0.0, 0.0]}
+                                                              for arm in ("left_arm", "right_arm")}})
+    rig = Rig(config)
+    for link in ("left_gripper_link", "right_gripper_link"):
+        rig.plant.apply_wrench(link, np.array([0.0, 0.0, -mass * G]), np.zeros(3), 100.0)
+    rig.tick(20)
+    assert rig.command(joint_target(config, "torso", [], BENT, [])).accepted
+    rig.tick(round(4.0 / rig.period))
+    start = {g: len(rig.sent[g]) for g in MOTOR_GROUPS}
+    samples = drive(rig, (0.6, 0.0, 0.0), 2.0) + drive(rig, (0.0, 0.0, 0.0), 2.0)
+    assert np.abs(samples[-1]["true"]).max() < 1e-6
+    assert any("torque margin" in s["limited_by"] for s in samples), {s["limited_by"] for s in samples}
+    for group in MOTOR_GROUPS:
+        ratio = np.abs([c.t_ff for c in rig.sent[group][start[group]:]]) / config.group(group).array("torque")
+        assert ratio.max() <= config.chassis.torque_share + 0.03, \
+            f"{GROUP_JOINTS[group][int(ratio.max(axis=0).argmax())]} at {ratio.max():.3f} of its torque limit"
+    assert not any("beyond the torque limit" in text for text in rig.event_texts())
+    assert not rig.violations, rig.violations[:5]

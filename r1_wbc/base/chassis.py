@@ -16,6 +16,12 @@ direction and the wheels their angles) → swerve inverse kinematics within the 
   that the centre of mass's acceleration on the way, its change of speed together with the largest ``c``, stays
   within ``a_max`` (:meth:`ChassisController._ramp_acceleration`). :attr:`ChassisController.limited_by` says when
   the margin is what holds the base back.
+- **Torque margin**: the motors bound the acceleration too (:func:`~r1_wbc.base.stability.torque_margin`): an
+  accelerating base loads the upper body like a tilted gravity, and no torso or arm joint may be asked for more
+  than ``chassis.torque_share`` of its torque limit by gravity and the base's acceleration together. The ramp and
+  the held twists use the smaller of the two margins (the torque margin bounds the acceleration of ``base_link``,
+  taken here as that of the centre of mass, which it equals while the base does not turn); :attr:`limited_by`
+  names the one that holds the base back.
 - **Timeout**: no twist for ``chassis.command_timeout`` (0.5 s): the ramp goes to zero along the same profile,
   and the wheels keep their angles.
 - **Brake**: while braking is requested and the base is at rest, the modules turn radially (each wheel pointing
@@ -43,10 +49,11 @@ import math
 import numpy as np
 
 from r1_wbc.base.odometry import Odometry
-from r1_wbc.base.stability import TipOver, TipOverMargin, centripetal_acceleration
+from r1_wbc.base.stability import TipOver, TipOverMargin, TorqueMargin, centripetal_acceleration, torque_margin
 from r1_wbc.base.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
 from r1_wbc.control.commands import CommandError
 from r1_wbc.control.directives import RUN, Action, Directive
+from r1_wbc.control.dynamics import RigidBodyDynamics
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback
 from r1_wbc.control.trajectory import ON_LINE, VelocityRamp
 from r1_wbc.robot.config import ChassisConfig, R1Config
@@ -63,7 +70,10 @@ TIP_OVER = "tip-over margin"
 class ChassisController:
     """Base velocity commands to swerve module set points; one :meth:`step` per control tick."""
 
-    def __init__(self, config: R1Config, robot: RobotModel | None = None) -> None:
+    def __init__(self, config: R1Config, robot: RobotModel | None = None,
+                 dynamics: RigidBodyDynamics | None = None) -> None:
+        """``dynamics``: the rigid-body model whose payloads and torque limits the torque margin uses (the
+        controller's, so that a payload change reaches it; none: one of the configured robot)."""
         chassis = config.chassis
         robot = robot if robot is not None else RobotModel()
         self.config = chassis
@@ -76,9 +86,11 @@ class ChassisController:
         self.ramp = VelocityRamp(3, self.max_acceleration,
                                  [chassis.jerk_linear, chassis.jerk_linear, chassis.jerk_angular])
         self.tip_over = TipOver(robot, chassis.wheel_radius, chassis.tip_over_safety_factor, config.payloads)
-        # Until a measured configuration arrives, the margin of the ready pose.
-        self.margin: TipOverMargin = self.tip_over.margin(
-            robot.configuration({group: np.asarray(pose) for group, pose in config.ready_pose.items()}))
+        self.dynamics = dynamics if dynamics is not None else RigidBodyDynamics.from_config(robot, config)
+        # Until a measured configuration arrives, the margins of the ready pose.
+        ready = robot.configuration({group: np.asarray(pose) for group, pose in config.ready_pose.items()})
+        self.margin: TipOverMargin = self.tip_over.margin(ready)
+        self.torque: TorqueMargin = torque_margin(self.dynamics, ready, chassis.torque_share)
         self.target = np.zeros(3)   # the requested twist within the configured limits
         self.goal = np.zeros(3)     # the twist the ramp heads for: the target within the tip-over margin
         self.delivered = np.zeros(3)
@@ -178,10 +190,21 @@ class ChassisController:
             self.target = np.zeros(3)
             self.acceleration_limits = self.max_acceleration.copy()
 
+    @property
+    def allowed_acceleration(self) -> float:
+        """The acceleration (m/s²) the current pose stands: the smaller of the tip-over and the torque margin."""
+        return min(self.margin.acceleration, self.torque.acceleration)
+
+    @property
+    def _margin_in_words(self) -> str:
+        if self.torque.acceleration < self.margin.acceleration:
+            return f"torque margin ({self.torque.joint}) {self.torque.acceleration:.2f} m/s²"
+        return f"{TIP_OVER} {self.margin.acceleration:.2f} m/s²"
+
     def _within_margin(self, twist: np.ndarray) -> tuple[np.ndarray, bool]:
-        """``twist`` scaled (as a whole) so that holding it uses at most :data:`CENTRIPETAL_SHARE` of the tip-over
-        margin, ``c(s·t) = s²·c(t)``; and whether it had to be."""
-        allowed = CENTRIPETAL_SHARE * self.margin.acceleration
+        """``twist`` scaled (as a whole) so that holding it uses at most :data:`CENTRIPETAL_SHARE` of the allowed
+        acceleration, ``c(s·t) = s²·c(t)``; and whether it had to be."""
+        allowed = CENTRIPETAL_SHARE * self.allowed_acceleration
         turning = centripetal_acceleration(twist, self.margin.lever)
         if turning <= allowed:
             return twist, False
@@ -209,7 +232,7 @@ class ChassisController:
         changing = delta > 1e-12
         if not changing.any():
             return limits, False
-        lever, allowed = self.margin.lever, self.margin.acceleration
+        lever, allowed = self.margin.lever, self.allowed_acceleration
         in_phase = self.ramp.on_line(goal)
         if in_phase:
             peak = float((limits[changing] / delta[changing]).min()) * (math.hypot(delta[0], delta[1])
@@ -237,6 +260,7 @@ class ChassisController:
         self._obey(directive)
         if configuration is not None:
             self.margin = self.tip_over.margin(configuration)
+            self.torque = torque_margin(self.dynamics, configuration, self.config.torque_share)
         if (self.remote and not self.follows_sticks) or directive.action == Action.YIELD:
             self.angles, self.steering_targets = measured.steering.copy(), None
             self.delivered = np.zeros(3)
@@ -252,7 +276,7 @@ class ChassisController:
         self.ramp.set_target(self.goal)
         self.ramp.set_max_acceleration(limits)
         velocity, _acceleration = self.ramp.step(period)
-        self.limited_by = f"{TIP_OVER} {self.margin.acceleration:.2f} m/s²" if turning or slowed else ""
+        self.limited_by = self._margin_in_words if turning or slowed else ""
         at_rest = bool((np.abs(velocity) < AT_REST).all() and not self.goal.any())
         if at_rest and (self.brake or not velocity.any()):
             self.delivered, self.steering_targets = np.zeros(3), None

@@ -14,6 +14,18 @@ the hands included. At the ready pose it is 0.61 m above the floor and 0.136 m b
 While the base holds a twist ``(v, ω)`` (base frame), the centre of mass at ``r`` (its horizontal position in
 ``base_link``) moves at ``v + ω × r`` and accelerates at ``ω × (v + ω × r)``, bounded by
 :func:`centripetal_acceleration`.
+
+The motors bound the acceleration too (:func:`torque_margin`): an accelerating base loads the upper body like a
+tilted gravity, ``g' = g − a``. The static joint torques are linear in it, ``τ(a) = τ_g + a_x·T_x + a_y·T_y`` with
+``T_x = τ(e_x) − τ_g`` (per unit of base acceleration along x, from the rigid-body model with the payloads), so
+``|τ_i(a)| ≤ |τ_g,i| + |a|·|(T_x,i, T_y,i)|`` in every direction, and each torso and arm joint keeps within the
+share ``s`` of its torque limit ``τ_max,i`` for
+
+    |a| ≤ min_i (s·τ_max,i − |τ_g,i|) / |(T_x,i, T_y,i)|                          (m/s², 0 where gravity alone
+                                                                                  exceeds the share)
+
+With the torso bent forward at the ready pose, torso joint 1 carries about 45 Nm of its 100 and each m/s² adds about
+23 Nm: the base's configured 2.5 m/s² would ask it for about 103 Nm, beyond what it has.
 """
 
 from __future__ import annotations
@@ -24,8 +36,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from r1_wbc.control.dynamics import RigidBodyDynamics
 from r1_wbc.robot.config import PayloadConfig
-from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, RobotModel
+from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+
+UNIT_X = np.array([1.0, 0.0, 0.0])
+UNIT_Y = np.array([0.0, 1.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -43,6 +59,38 @@ class TipOverMargin:
     def lever(self) -> float:
         """Horizontal distance of the centre of mass from the ``base_link`` origin (m)."""
         return float(np.hypot(self.com[0], self.com[1]))
+
+
+@dataclass(frozen=True)
+class TorqueMargin:
+    """The horizontal base acceleration (m/s², any direction) within which gravity and the base's inertial load
+    together ask no torso or arm joint for more than its share of its torque limit (:func:`torque_margin`), and the
+    ``joint`` that sets it."""
+
+    acceleration: float
+    joint: str
+
+
+def torque_margin(dynamics: RigidBodyDynamics, q: np.ndarray, share: float) -> TorqueMargin:
+    """``min_i (share·τ_max,i − |τ_g,i|) / |(T_x,i, T_y,i)|`` over the torso and arm joints at configuration ``q``
+    (Pinocchio layout; the module docstring derives it), with the torque limits of ``dynamics``. A joint that the
+    base's acceleration does not load (``|(T_x, T_y)|`` below 1e-9 Nm per m/s²) sets no bound."""
+    gravity = dynamics.static_torques(q)
+    along_x = dynamics.static_torques(q, UNIT_X) - gravity
+    along_y = dynamics.static_torques(q, UNIT_Y) - gravity
+    best, joint = float("inf"), ""
+    for group in MOTOR_GROUPS:
+        index = dynamics.robot.v_index[group]
+        load = np.hypot(along_x[index], along_y[index])
+        room = np.maximum(share * dynamics.torque_limits[group] - np.abs(gravity[index]), 0.0)
+        loaded = load > 1e-9
+        if not loaded.any():
+            continue
+        allowed = np.where(loaded, room / np.where(loaded, load, 1.0), np.inf)
+        i = int(np.argmin(allowed))
+        if allowed[i] < best:
+            best, joint = float(allowed[i]), GROUP_JOINTS[group][i]
+    return TorqueMargin(best, joint)
 
 
 def centripetal_acceleration(twist: np.ndarray, lever: float) -> float:

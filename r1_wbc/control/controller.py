@@ -106,11 +106,7 @@ class WholeBodyController:
         self.robot = robot
         self.config = config
         self.nominal_period = 1.0 / config.control_rate_hz
-        self.dynamics = RigidBodyDynamics(robot, {g: config.group(g).array("torque") for g in MOTOR_GROUPS},
-                                          {g: config.group(g).array("rotor_inertia") for g in MOTOR_GROUPS
-                                           if config.group(g).rotor_inertia})
-        for arm, payload in config.payloads.items():
-            self.dynamics.set_payload(arm, Payload(payload.mass, tuple(payload.com)))
+        self.dynamics = RigidBodyDynamics.from_config(robot, config)
         self.ik = WholeBodyIK(robot, config, self.nominal_period)
         cartesian = config.cartesian
         self.smoothers = {arm: PoseSmoother((cartesian.linear_velocity, cartesian.linear_acceleration,

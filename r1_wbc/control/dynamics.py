@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 
 
@@ -52,6 +53,17 @@ class RigidBodyDynamics:
         self._base_inertias = {arm: self.model.inertias[self._gripper_joint(arm)].copy() for arm in GRIPPER_FRAMES}
         self.payloads = {arm: Payload() for arm in GRIPPER_FRAMES}
         self.torque_limits = {g: np.asarray(torque_limits[g], dtype=float) for g in MOTOR_GROUPS}
+        self._rest = np.zeros(self.model.nv)  # v = a = 0: the static torques
+
+    @classmethod
+    def from_config(cls, robot: RobotModel, config: R1Config) -> RigidBodyDynamics:
+        """The configured robot's: its torque limits, rotor inertias and the payloads its hands hold at start."""
+        dynamics = cls(robot, {g: config.group(g).array("torque") for g in MOTOR_GROUPS},
+                       {g: config.group(g).array("rotor_inertia") for g in MOTOR_GROUPS
+                        if config.group(g).rotor_inertia})
+        for arm, payload in config.payloads.items():
+            dynamics.set_payload(arm, Payload(payload.mass, tuple(payload.com)))
+        return dynamics
 
     def _gripper_joint(self, arm: str) -> int:
         return self.model.frames[self.model.getFrameId(GRIPPER_FRAMES[arm])].parentJoint
@@ -83,6 +95,11 @@ class RigidBodyDynamics:
             return pin.rnea(self.model, self.data, q, v, a)
         finally:
             self.model.gravity.linear = gravity
+
+    def static_torques(self, q: np.ndarray, base_acceleration: np.ndarray | None = None) -> np.ndarray:
+        """g'(q) (Nm): the torques that hold ``q`` still in ``base_link`` while its origin accelerates at
+        ``base_acceleration`` (m/s², base_link; none: at rest), :meth:`inverse_dynamics` at ``v = a = 0``."""
+        return self.inverse_dynamics(q, self._rest, self._rest, base_acceleration)
 
     def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, tuple[float, float]]]:
         """Split a full torque vector into motor groups (driver order), clamped to the torque limits; also returns

@@ -100,7 +100,9 @@ class ChassisConfig(StrictModel):
     of the steering range a module at that edge may be wanted (it drives with the cosine of that error) before it
     turns to the other realisation; ``tip_over_safety_factor``: the centre of mass's acceleration is kept below
     ``g·d/h`` divided by this (``d``: distance of the centre of mass to the nearest edge of the wheel triangle,
-    ``h``: its height above the floor; :mod:`r1_wbc.base.stability`)."""
+    ``h``: its height above the floor; :mod:`r1_wbc.base.stability`); ``torque_share``: the share of each torso and
+    arm joint's torque limit that gravity and the base's acceleration may ask for together (the rest is for the
+    joints' own motion), which bounds the base's acceleration in the current pose."""
 
     max_linear_speed: bounded(gt=0.0, le=1.5) = 1.5
     max_angular_speed: bounded(gt=0.0, le=3.0) = 3.0
@@ -115,6 +117,7 @@ class ChassisConfig(StrictModel):
     steering_edge_tolerance: bounded(ge=0.0, le=0.7854) = 0.35
     wheel_radius: bounded(ge=0.02, le=0.3) = 0.07  # m: wheel contacts; /joint_states wheel angles
     tip_over_safety_factor: bounded(ge=1.0, le=5.0) = 1.5
+    torque_share: bounded(gt=0.0, le=1.0) = 0.9
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
 
 

@@ -66,7 +66,7 @@ class SupervisedTick:
         self.robot = robot
         self.config = config
         self.controller = WholeBodyController(robot, config)
-        self.chassis = ChassisController(config, robot)
+        self.chassis = ChassisController(config, robot, self.controller.dynamics)
         self.supervisor = Supervisor(config)
         self.guard = OutputGuard(config)
         self.directives: dict[str, Directive] = {}
