@@ -165,6 +165,26 @@ def test_a_short_feedback_gap_pauses_a_joint_move_which_then_reaches_its_target(
     assert rig.core.guard.corrected == 0
 
 
+def test_a_feedback_gap_pauses_a_hand_motion_which_then_reaches_its_target():
+    """Every group paused for 0.35 s (longer than the IK's settling time) during a hand reach: the reach goes on
+    when feedback returns. (A pause with every IK group frozen counted as settled: the groups went to hold and the
+    hand stayed 230 mm short, without a word; seen in the demo on a loaded machine.)"""
+    rig = ready()
+    start = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation
+    target = start + np.array([0.25, 0.0, 0.1])
+    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
+    rig.tick(40)
+    rig.silent = {"torso", "left_arm", "right_arm"}
+    rig.tick(round(0.35 / DT))
+    assert rig.safe("left_arm") == SafeState.HOLD and rig.controller.modes["left_arm"] == Mode.IK
+    rig.silent = set()
+    rig.tick(round(3.0 / DT))
+    hand = ROBOT.frame_pose(ROBOT.configuration({g: rig.sent[g][-1].p_des for g in MOTOR_GROUPS}),
+                            "left_gripper_link").translation
+    assert np.linalg.norm(hand - target) < 2e-3, f"the hand stopped {np.linalg.norm(hand - target) * 1e3:.0f} mm short"
+    assert not rig.violations, rig.violations[:5]
+
+
 def test_a_stall_of_the_loop_itself_is_not_taken_for_lost_feedback():
     """After a stall of the process, the loop's first ticks run before the executor has delivered the feedback
     that waited meanwhile: that is not the driver's silence."""

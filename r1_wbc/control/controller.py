@@ -712,7 +712,10 @@ class WholeBodyController:
         settled = True
         owed = self._ik_owed
         for group in MOTOR_GROUPS:
-            if self.modes[group] != Mode.IK or group in self.frozen:
+            if self.modes[group] != Mode.IK:
+                continue
+            if group in self.frozen:  # a paused motion has not settled (it resumes when the pause ends)
+                settled = False
                 continue
             # The parabola through the IK's last three states, evaluated the time owed after the last one (its
             # acceleration within the joint limits: where a constraint turns the IK sharply, no overshoot).
