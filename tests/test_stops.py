@@ -158,6 +158,35 @@ def test_a_hand_motion_under_the_ik_is_acceleration_and_jerk_limited():
     assert_smooth(rig, start, "hand motion")
 
 
+def _reversals(rig: Rig, group: str, start: int) -> int:
+    """How often the per-tick change of ``group``'s v_des reverses its sign between consecutive ticks, counting
+    changes above a fifth of ``a_max·period`` only (a chattering IK reverses it every tick or two)."""
+    velocity = np.array([command.v_des for command in rig.sent[group][start:]])
+    change = np.diff(velocity, axis=0)
+    big = np.sign(change) * (np.abs(change) > 0.2 * rig.config.group(group).array("acceleration") * DT)
+    return int(np.sum(big[1:] * big[:-1] < 0))
+
+
+@pytest.mark.xfail(strict=True, reason="issue 14: the IK chatters at a collision margin")
+def test_a_hand_pressed_against_the_base_does_not_chatter():
+    """A position-only target 0.2 m below the left hand, which the gripper meets the base's collision margin on the
+    way to: the IK holds the hand at the margin and slides along it, but its steps do not flip between two
+    solutions. Today they do: placo linearises each pair at coal's witness points, and the gripper's cylinder lying
+    parallel to the base's box has a segment of closest points, so the witness point jumps between its ends from one
+    step to the next (the torso's v_des change reversed 182 times in 4 s, t_ff stepped by up to 72 Nm; over ROS the
+    torso oscillated by 0.05 rad). Two spheres in place of the cylinder took the torso's reversals to 4."""
+    rig = ready()
+    start = marks(rig)
+    target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [0.1, 0.0, -0.2]
+    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
+    rig.tick(round(4.0 / DT))
+    status = rig.controller.ik.status()
+    assert "base_link" in status.hands["left_arm"].reason, "the gripper must be held at the base's margin"
+    for group in ("torso", "left_arm"):
+        reversals = _reversals(rig, group, start[group])
+        assert reversals <= 10, f"{group}: the IK's steps reversed {reversals} times in 4 s"
+
+
 NARROW_J1 = {"left_arm": {"position_upper": [1.4, *CONFIG.left_arm.position_upper[1:]]},
              "ready_pose": {"left_arm": [1.3, *CONFIG.ready_pose["left_arm"][1:]]}}  # the arm stands at 1.56 rad
 
