@@ -11,7 +11,7 @@ import pytest
 from rig import CONFIG, ROBOT, Rig, ready
 
 from r1_wbc.base.chassis import ChassisController
-from r1_wbc.base.stability import torque_margin
+from r1_wbc.base.stability import TorqueLimits
 from r1_wbc.base.swerve import R1_MODULE_POSITIONS
 from r1_wbc.control.commands import BaseTwist, EmergencyStop, joint_target
 from r1_wbc.control.dynamics import RigidBodyDynamics
@@ -238,7 +238,7 @@ def test_the_torque_margin_is_the_largest_base_acceleration_every_joint_bears():
     dynamics = RigidBodyDynamics.from_config(ROBOT, config)
     q = ROBOT.configuration({**{g: np.array(v) for g, v in config.ready_pose.items()}, "torso": np.array(BENT)})
     share = config.chassis.torque_share
-    margin = torque_margin(dynamics, q, share)
+    margin = TorqueLimits(dynamics, share).margin(q)
     assert 0.1 < margin.acceleration < 2.0 and margin.joint, margin
     model = dynamics.model.copy()  # the payloads in its inertias
     data = model.createData()

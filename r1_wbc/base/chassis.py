@@ -16,7 +16,7 @@ direction and the wheels their angles) → swerve inverse kinematics within the 
   that the centre of mass's acceleration on the way, its change of speed together with the largest ``c``, stays
   within ``a_max`` (:meth:`ChassisController._ramp_acceleration`). :attr:`ChassisController.limited_by` says when
   the margin is what holds the base back.
-- **Torque margin**: the motors bound the acceleration too (:func:`~r1_wbc.base.stability.torque_margin`): an
+- **Torque margin**: the motors bound the acceleration too (:class:`~r1_wbc.base.stability.TorqueLimits`): an
   accelerating base loads the upper body like a tilted gravity, and no torso or arm joint may be asked for more
   than ``chassis.torque_share`` of its torque limit by gravity and the base's acceleration together. The ramp and
   the held twists use the smaller of the two margins (the torque margin bounds the acceleration of ``base_link``,
@@ -49,7 +49,7 @@ import math
 import numpy as np
 
 from r1_wbc.base.odometry import Odometry
-from r1_wbc.base.stability import TipOver, TipOverMargin, TorqueMargin, centripetal_acceleration, torque_margin
+from r1_wbc.base.stability import TipOver, TipOverMargin, TorqueLimits, TorqueMargin, centripetal_acceleration
 from r1_wbc.base.swerve import ChassisSpeeds, SteeringLimits, SwerveKinematics, SwerveModuleState, fold
 from r1_wbc.control.commands import CommandError
 from r1_wbc.control.directives import RUN, Action, Directive
@@ -86,11 +86,12 @@ class ChassisController:
         self.ramp = VelocityRamp(3, self.max_acceleration,
                                  [chassis.jerk_linear, chassis.jerk_linear, chassis.jerk_angular])
         self.tip_over = TipOver(robot, chassis.wheel_radius, chassis.tip_over_safety_factor, config.payloads)
-        self.dynamics = dynamics if dynamics is not None else RigidBodyDynamics.from_config(robot, config)
+        self.torque_limits = TorqueLimits(dynamics if dynamics is not None else
+                                          RigidBodyDynamics.from_config(robot, config), chassis.torque_share)
         # Until a measured configuration arrives, the margins of the ready pose.
         ready = robot.configuration({group: np.asarray(pose) for group, pose in config.ready_pose.items()})
         self.margin: TipOverMargin = self.tip_over.margin(ready)
-        self.torque: TorqueMargin = torque_margin(self.dynamics, ready, chassis.torque_share)
+        self.torque: TorqueMargin = self.torque_limits.margin(ready)
         self.target = np.zeros(3)   # the requested twist within the configured limits
         self.goal = np.zeros(3)     # the twist the ramp heads for: the target within the tip-over margin
         self.delivered = np.zeros(3)
@@ -260,7 +261,7 @@ class ChassisController:
         self._obey(directive)
         if configuration is not None:
             self.margin = self.tip_over.margin(configuration)
-            self.torque = torque_margin(self.dynamics, configuration, self.config.torque_share)
+            self.torque = self.torque_limits.margin(configuration)
         if (self.remote and not self.follows_sticks) or directive.action == Action.YIELD:
             self.angles, self.steering_targets = measured.steering.copy(), None
             self.delivered = np.zeros(3)

@@ -15,7 +15,7 @@ While the base holds a twist ``(v, ω)`` (base frame), the centre of mass at ``r
 ``base_link``) moves at ``v + ω × r`` and accelerates at ``ω × (v + ω × r)``, bounded by
 :func:`centripetal_acceleration`.
 
-The motors bound the acceleration too (:func:`torque_margin`): an accelerating base loads the upper body like a
+The motors bound the acceleration too (:class:`TorqueLimits`): an accelerating base loads the upper body like a
 tilted gravity, ``g' = g − a``. The static joint torques are linear in it, ``τ(a) = τ_g + a_x·T_x + a_y·T_y`` with
 ``T_x = τ(e_x) − τ_g`` (per unit of base acceleration along x, from the rigid-body model with the payloads), so
 ``|τ_i(a)| ≤ |τ_g,i| + |a|·|(T_x,i, T_y,i)|`` in every direction, and each torso and arm joint keeps within the
@@ -64,33 +64,39 @@ class TipOverMargin:
 @dataclass(frozen=True)
 class TorqueMargin:
     """The horizontal base acceleration (m/s², any direction) within which gravity and the base's inertial load
-    together ask no torso or arm joint for more than its share of its torque limit (:func:`torque_margin`), and the
+    together ask no torso or arm joint for more than its share of its torque limit (:class:`TorqueLimits`), and the
     ``joint`` that sets it."""
 
     acceleration: float
     joint: str
 
 
-def torque_margin(dynamics: RigidBodyDynamics, q: np.ndarray, share: float) -> TorqueMargin:
-    """``min_i (share·τ_max,i − |τ_g,i|) / |(T_x,i, T_y,i)|`` over the torso and arm joints at configuration ``q``
-    (Pinocchio layout; the module docstring derives it), with the torque limits of ``dynamics``. A joint that the
-    base's acceleration does not load (``|(T_x, T_y)|`` below 1e-9 Nm per m/s²) sets no bound."""
-    gravity = dynamics.static_torques(q)
-    along_x = dynamics.static_torques(q, UNIT_X) - gravity
-    along_y = dynamics.static_torques(q, UNIT_Y) - gravity
-    best, joint = float("inf"), ""
-    for group in MOTOR_GROUPS:
-        index = dynamics.robot.v_index[group]
-        load = np.hypot(along_x[index], along_y[index])
-        room = np.maximum(share * dynamics.torque_limits[group] - np.abs(gravity[index]), 0.0)
-        loaded = load > 1e-9
-        if not loaded.any():
-            continue
-        allowed = np.where(loaded, room / np.where(loaded, load, 1.0), np.inf)
+class TorqueLimits:
+    """The torque margin of the R1's poses (:meth:`margin`): ``min_i (share·τ_max,i − |τ_g,i|) / |(T_x,i, T_y,i)|``
+    over the torso and arm joints (the module docstring derives it), with the payloads and torque limits of
+    ``dynamics`` (read at each call: a payload change applies at once). A joint that the base's acceleration does not
+    load (``|(T_x, T_y)|`` below 1e-9 Nm per m/s²) sets no bound."""
+
+    def __init__(self, dynamics: RigidBodyDynamics, share: float) -> None:
+        if not 0.0 < share <= 1.0:
+            raise ValueError(f"torque share {share} must be in (0, 1]")
+        self.dynamics = dynamics
+        self.share = float(share)
+        self.index = np.concatenate([dynamics.robot.v_index[group] for group in MOTOR_GROUPS])
+        self.joints = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
+
+    def margin(self, q: np.ndarray) -> TorqueMargin:
+        """The margin at configuration ``q`` (Pinocchio layout)."""
+        dynamics, index = self.dynamics, self.index
+        gravity = dynamics.static_torques(q)[index]
+        along_x = dynamics.static_torques(q, UNIT_X)[index] - gravity
+        along_y = dynamics.static_torques(q, UNIT_Y)[index] - gravity
+        limits = np.concatenate([dynamics.torque_limits[group] for group in MOTOR_GROUPS])
+        load = np.hypot(along_x, along_y)
+        room = np.maximum(self.share * limits - np.abs(gravity), 0.0)
+        allowed = np.divide(room, load, out=np.full(load.shape, np.inf), where=load > 1e-9)
         i = int(np.argmin(allowed))
-        if allowed[i] < best:
-            best, joint = float(allowed[i]), GROUP_JOINTS[group][i]
-    return TorqueMargin(best, joint)
+        return TorqueMargin(float(allowed[i]), self.joints[i] if np.isfinite(allowed[i]) else "")
 
 
 def centripetal_acceleration(twist: np.ndarray, lever: float) -> float:
