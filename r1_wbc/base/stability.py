@@ -24,8 +24,9 @@ share ``s`` of its torque limit ``τ_max,i`` for
     |a| ≤ min_i (s·τ_max,i − |τ_g,i|) / |(T_x,i, T_y,i)|                          (m/s², 0 where gravity alone
                                                                                   exceeds the share)
 
-With the torso bent forward at the ready pose, torso joint 1 carries about 45 Nm of its 100 and each m/s² adds about
-23 Nm: the base's configured 2.5 m/s² would ask it for about 103 Nm, beyond what it has.
+At the ready pose torso joint 1 carries 45 Nm of its 100 and each m/s² of base acceleration adds 19.5 Nm: 2.32 m/s²
+at a share of 0.9, above the tip-over margin. With 1.8 kg in each hand and the torso bent further forward, arm
+joint 1 (20 Nm) sets it at 0.79 m/s², below the tip-over margin of that pose (1.40 m/s²).
 """
 
 from __future__ import annotations
