@@ -61,6 +61,20 @@ def stream_twists(stack: Stack, twist: tuple[float, float, float], seconds: floa
     return thread
 
 
+def host_drives(stack: Stack, watch: BaseWatch, vx: float) -> None:
+    """Stream (vx, 0, 0) on /cmd_vel until the true speed has been within 3 % of ``vx`` for a second (7 s at most):
+    synchronised on the speed, not on a fixed drive time (a stall of this machine pauses the base on stale feedback
+    and it ramps up again: a CI run measured 0.14 m/s over the last second of 2.5 s)."""
+    reached = threading.Event()
+    host = stream_twists(stack, (vx, 0.0, 0.0), 8.0, reached)
+    try:
+        stack.wait_until(lambda: watch.true_twist(1.0)[0] == pytest.approx(vx, rel=0.03), 7.0,
+                         f"the base at the host's {vx} m/s for a second")
+    finally:
+        reached.set()
+        host.join()
+
+
 def test_the_sticks_drive_the_base_in_mode_2_and_host_twists_do_not(remote):
     stack, watch = remote
     stop(stack, watch)
@@ -123,16 +137,7 @@ def test_back_in_mode_5_host_twists_drive_again(remote):
     remote_mode(stack, True)
     remote_mode(stack, False)
     assert stack.controller_status.chassis.remote_mode == 5
-    # Synchronised on the true speed, not on a fixed drive time: a stall of this machine pauses the base (stale
-    # feedback) and it ramps up again (the CI run measured 0.14 m/s over the last second of 2.5 s).
-    reached = threading.Event()
-    host = stream_twists(stack, (0.3, 0.0, 0.0), 8.0, reached)
-    try:
-        stack.wait_until(lambda: watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03), 7.0,
-                         "the base at the host's 0.3 m/s for a second")
-    finally:
-        reached.set()
-        host.join()
+    host_drives(stack, watch, 0.3)
     stop(stack, watch)
 
 
@@ -183,16 +188,7 @@ def test_a_critical_battery_stops_a_hand_move_and_a_base_drive_smoothly(remote):
     # ...and accepted above the warning level again.
     battery(stack, 30.0)
     stack.wait_until(lambda: stack.group("left_arm").safety_state == "ok", 5.0, "the battery stop released")
-    # Synchronised on the true speed, not on a fixed drive time: a stall of this machine pauses the base (stale
-    # feedback) and it ramps up again (the CI run measured 0.14 m/s over the last second of 2.5 s).
-    reached = threading.Event()
-    host = stream_twists(stack, (0.3, 0.0, 0.0), 8.0, reached)
-    try:
-        stack.wait_until(lambda: watch.true_twist(1.0)[0] == pytest.approx(0.3, rel=0.03), 7.0,
-                         "the base at the host's 0.3 m/s for a second")
-    finally:
-        reached.set()
-        host.join()
+    host_drives(stack, watch, 0.3)
     stop(stack, watch)
     stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", target)
     stack.wait_until(lambda: stack.group("left_arm").has_target, 5.0, "the pose target accepted")
