@@ -261,7 +261,8 @@ class ChassisController:
         self._obey(directive)
         if configuration is not None:
             self.margin = self.tip_over.margin(configuration)
-            self.torque = self.torque_limits.margin(configuration)
+            if self.target.any() or self.ramp.velocity.any():  # it bounds motion only (three RNEA calls a tick)
+                self.torque = self.torque_limits.margin(configuration)
         if (self.remote and not self.follows_sticks) or directive.action == Action.YIELD:
             self.angles, self.steering_targets = measured.steering.copy(), None
             self.delivered = np.zeros(3)
