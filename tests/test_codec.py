@@ -10,8 +10,10 @@ from hdas_msg.msg import MotorControl
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
+from tf2_msgs.msg import TFMessage
 
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
 from r1_wbc.ros import codec
@@ -151,3 +153,42 @@ def test_serialize_motor_command_refuses_non_finite_values():
     command = MotorCommand(np.zeros(3), np.zeros(3), np.ones(3), np.ones(3), np.array([0.0, math.nan, 0.0]))
     with pytest.raises(codec.CodecError, match=r"MotorCommand.t_ff holds non-finite values"):
         codec.serialize_motor_command(command, 1.0)
+
+
+@settings(max_examples=100)
+@given(st.integers(0, 6).flatmap(lambda n: st.tuples(st.lists(names, min_size=n, max_size=n),
+                                                     *(st.lists(st.floats(allow_nan=False), min_size=n, max_size=n)
+                                                       for _ in range(3)))),
+       st.floats(0.0, 2e9))
+def test_joint_state_writer_writes_what_rclpy_reads(arrays, stamp):
+    joint_names, position, velocity, effort = arrays
+    ours = codec.JointStateWriter(joint_names).serialize(stamp, position, velocity, effort)
+    expected = JointState(name=joint_names, position=position, velocity=velocity, effort=effort)
+    expected.header.stamp = codec.seconds_to_stamp(stamp)
+    assert deserialize_message(ours, JointState) == expected
+    assert codec.parse_joint_state(ours).stamp == pytest.approx(codec.stamp_to_seconds(expected.header.stamp))
+
+
+@settings(max_examples=100)
+@given(st.lists(st.tuples(names, names, st.tuples(*[st.floats(-1e3, 1e3)] * 3),
+                          st.tuples(*[st.floats(-1.0, 1.0)] * 4)), max_size=5), st.floats(0.0, 2e9))
+def test_transforms_writer_writes_what_rclpy_reads(frames, stamp):
+    ours = codec.TransformsWriter([(parent, child) for parent, child, _, _ in frames]).serialize(
+        stamp, [t for *_, t, _ in frames], [r for *_, r in frames])
+    expected = TFMessage()
+    for parent, child, (x, y, z), (qx, qy, qz, qw) in frames:
+        transform = TransformStamped(child_frame_id=child)
+        transform.header.frame_id, transform.header.stamp = parent, codec.seconds_to_stamp(stamp)
+        transform.transform.translation.x, transform.transform.translation.y, transform.transform.translation.z = \
+            x, y, z
+        rotation = transform.transform.rotation
+        rotation.x, rotation.y, rotation.z, rotation.w = qx, qy, qz, qw
+        expected.transforms.append(transform)
+    assert deserialize_message(ours, TFMessage) == expected
+
+
+def test_the_writers_refuse_values_of_the_wrong_size():
+    with pytest.raises(codec.CodecError, match="JointState: 2 values for 3 joints"):
+        codec.JointStateWriter(["a", "b", "c"]).serialize(1.0, [0.0, 0.0], [0.0] * 3, [0.0] * 3)
+    with pytest.raises(codec.CodecError, match="TFMessage: 1 translations and 2 rotations for 2 frames"):
+        codec.TransformsWriter([("a", "b"), ("b", "c")]).serialize(1.0, [(0, 0, 0)], [(0, 0, 0, 1)] * 2)

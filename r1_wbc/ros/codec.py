@@ -126,6 +126,83 @@ def serialize_motor_command(command: MotorCommand, stamp: float, name: str = "")
     return b"".join(parts)
 
 
+class JointStateWriter:
+    """Serialized ``sensor_msgs/JointState`` messages of fixed joint ``names`` (and header ``frame_id``), written
+    without building the message: the bytes up to the position array never change but for the stamp, and the
+    three arrays of ``len(names)`` float64 lie at fixed offsets (CDR, little-endian)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = "") -> None:
+        self.size = len(names)
+        parts = [struct.pack("<iI", 0, 0)]
+        frame, offset = _cdr_string(frame_id, 8)
+        parts.append(frame)
+        pad = _align(offset, 4) - offset
+        parts.append(b"\x00" * pad + struct.pack("<I", self.size))
+        offset += pad + 4
+        for name in names:
+            text, offset = _cdr_string(name, offset)
+            parts.append(text)
+        head = b"".join(parts)
+        arrays = []
+        for _ in range(3):
+            pad = _align(offset, 4) - offset
+            arrays.append(b"\x00" * pad + struct.pack("<I", self.size))
+            offset += pad + 4
+            if self.size:
+                pad = _align(offset, 8) - offset
+                arrays[-1] += b"\x00" * pad
+                offset += pad
+            arrays.append(None)
+            offset += 8 * self.size
+        self._head, self._counts = CDR_LE + b"\x00\x00" + head[8:], arrays[0::2]
+
+    def serialize(self, stamp: float, position: np.ndarray, velocity: np.ndarray, effort: np.ndarray) -> bytes:
+        """The message stamped ``stamp`` (s) with these arrays (``len(names)`` values each, written as float64)."""
+        sec, nanosec = _split_stamp(stamp)
+        parts = [self._head[:4], struct.pack("<iI", sec, nanosec), self._head[4:]]
+        for count, values in zip(self._counts, (position, velocity, effort)):
+            values = np.asarray(values, "<f8")
+            if values.shape != (self.size,):
+                raise CodecError(f"JointState: {values.size} values for {self.size} joints")
+            parts += [count, values.tobytes()]
+        return b"".join(parts)
+
+
+class TransformsWriter:
+    """Serialized ``tf2_msgs/TFMessage`` messages of fixed ``(parent, child)`` frame pairs, one stamp for all,
+    written without building the message: each ``TransformStamped``'s stamp and its seven float64 (translation
+    x, y, z; rotation x, y, z, w) lie at offsets fixed by the frame names (CDR, little-endian)."""
+
+    def __init__(self, pairs: Sequence[tuple[str, str]]) -> None:
+        template = bytearray(struct.pack("<I", len(pairs)))
+        self._stamps, self._values = [], []
+        for parent, child in pairs:
+            template += b"\x00" * (_align(len(template), 4) - len(template))
+            self._stamps.append(4 + len(template))
+            template += struct.pack("<iI", 0, 0)
+            for name in (parent, child):
+                text, _ = _cdr_string(name, len(template))
+                template += text
+            template += b"\x00" * (_align(len(template), 8) - len(template))
+            self._values.append(4 + len(template))
+            template += struct.pack("<7d", 0, 0, 0, 0, 0, 0, 1)
+        self._template = bytes(CDR_LE + b"\x00\x00" + template)
+
+    def serialize(self, stamp: float, translations: Sequence[Sequence[float]],
+                  rotations: Sequence[Sequence[float]]) -> bytes:
+        """The message stamped ``stamp`` (s): translation (m) and rotation (quaternion x, y, z, w) per pair."""
+        if len(translations) != len(self._values) or len(rotations) != len(self._values):
+            raise CodecError(f"TFMessage: {len(translations)} translations and {len(rotations)} rotations for "
+                             f"{len(self._values)} frames")
+        sec, nanosec = _split_stamp(stamp)
+        buffer = bytearray(self._template)
+        for at_stamp, at_values, (x, y, z), (qx, qy, qz, qw) in zip(self._stamps, self._values, translations,
+                                                                     rotations):
+            struct.pack_into("<iI", buffer, at_stamp, sec, nanosec)
+            struct.pack_into("<7d", buffer, at_values, x, y, z, qx, qy, qz, qw)
+        return bytes(buffer)
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 

@@ -23,12 +23,10 @@ so that the loop pays for none of it.
 from __future__ import annotations
 
 import math
-from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -38,7 +36,7 @@ from tf2_msgs.msg import TFMessage
 from r1_wbc.base.odometry import Odometry
 from r1_wbc.control.state import ChassisFeedback, JointFeedback, RobotState
 from r1_wbc.robot.config import PublishConfig, R1Config
-from r1_wbc.robot.kinematic_tree import KinematicTree, LinkTransforms
+from r1_wbc.robot.kinematic_tree import KinematicTree
 from r1_wbc.robot.model import BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
 
@@ -59,21 +57,6 @@ class Snapshot:
     stroke_mm: dict[str, float]
     chassis: ChassisFeedback | None
     odometry: tuple[float, float, float] | None
-
-
-def _transform(parent: str, child: str) -> TransformStamped:
-    message = TransformStamped()
-    message.header.frame_id, message.child_frame_id = parent, child
-    return message
-
-
-def _fill(messages: list[TransformStamped], transforms: LinkTransforms, stamp) -> None:
-    for message, translation, rotation in zip(messages, transforms.translations.tolist(),
-                                              transforms.rotations.tolist()):
-        message.header.stamp = stamp
-        t, r = message.transform.translation, message.transform.rotation
-        t.x, t.y, t.z = translation
-        r.x, r.y, r.z, r.w = rotation
 
 
 class RobotStatePublisher:
@@ -97,13 +80,16 @@ class RobotStatePublisher:
         self.tf_pub = node.create_publisher(TFMessage, TF, TF_QOS)
         self.static_pub = node.create_publisher(TFMessage, TF_STATIC, LATCHED)
         self.description_pub = node.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
-        self._joint_state = JointState(name=list(names))
-        self._odom = _transform(ODOM_FRAME, BASE_FRAME)
-        self._links = [_transform(joint.parent, joint.child) for joint in self.tree.moving]
+        # The two 100 and 50 Hz messages are written straight to their serialized form (rclpy's message objects
+        # cost the executor thread most of its time here); /tf with odometry and without (before its first pose).
+        self._joint_state = codec.JointStateWriter(names)
+        links = [(joint.parent, joint.child) for joint in self.tree.moving]
+        self._links = codec.TransformsWriter(links)
+        self._links_and_odom = codec.TransformsWriter([(ODOM_FRAME, BASE_FRAME), *links])
         fixed = self.tree.fixed_transforms()
-        static = [_transform(parent, child) for parent, child in zip(fixed.parents, fixed.children)]
-        _fill(static, fixed, node.get_clock().now().to_msg())
-        self.static_pub.publish(TFMessage(transforms=static))
+        static = codec.TransformsWriter(list(zip(fixed.parents, fixed.children)))
+        self.static_pub.publish(static.serialize(node.get_clock().now().nanoseconds * 1e-9,
+                                                 fixed.translations.tolist(), fixed.rotations.tolist()))
         self.description_pub.publish(String(data=Path(robot.urdf_path).read_text()))
         self._timer = node.create_timer(1.0 / config.publish.joint_states_rate_hz, self._publish)
 
@@ -162,22 +148,17 @@ class RobotStatePublisher:
             return
         self._sent = snapshot
         position, velocity, effort = self.joint_values(snapshot)
-        stamp = codec.seconds_to_stamp(snapshot.stamp)
-        message = self._joint_state
-        message.header.stamp = stamp
-        message.position, message.velocity, message.effort = array("d", position), array("d", velocity), \
-            array("d", effort)
-        self.joint_state_pub.publish(message)
+        self.joint_state_pub.publish(self._joint_state.serialize(snapshot.stamp, position, velocity, effort))
         self._tf_credit += self._applied.tf_rate_hz / self._applied.joint_states_rate_hz
         if self._tf_credit < 1.0:
             return
         self._tf_credit -= 1.0
-        _fill(self._links, self.tree.moving_transforms(position), stamp)
-        transforms = self._links
-        if snapshot.odometry is not None:
-            x, y, yaw = snapshot.odometry
-            self._odom.header.stamp = stamp
-            self._odom.transform.translation.x, self._odom.transform.translation.y = x, y
-            self._odom.transform.rotation.z, self._odom.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            transforms = [self._odom, *self._links]
-        self.tf_pub.publish(TFMessage(transforms=transforms))
+        links = self.tree.moving_transforms(position)
+        translations, rotations = links.translations.tolist(), links.rotations.tolist()
+        if snapshot.odometry is None:
+            self.tf_pub.publish(self._links.serialize(snapshot.stamp, translations, rotations))
+            return
+        x, y, yaw = snapshot.odometry
+        self.tf_pub.publish(self._links_and_odom.serialize(snapshot.stamp, [(x, y, 0.0), *translations],
+                                                           [(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)),
+                                                            *rotations]))
