@@ -38,6 +38,7 @@ from r1_wbc.ros import codec  # noqa: E402
 from r1_wbc.safety.guard import GroupBounds, motor_violations  # noqa: E402
 
 CONFIG = load_config()
+MEMORY_PERIOD = 10.0  # s between samples of the controller's resident memory
 JOINT_TOPICS = {"torso": "/motion_target/target_joint_state_torso",
                 "left_arm": "/motion_target/target_joint_state_arm_left",
                 "right_arm": "/motion_target/target_joint_state_arm_right"}
@@ -112,6 +113,10 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=600.0, help="seconds of random commands (default 600)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--interval", type=float, default=0.5, help="mean seconds between commands (default 0.5)")
+    parser.add_argument("--warmup", type=float, default=300.0,
+                        help="seconds before the memory slope is measured (default 300; at most a third of the run)")
+    parser.add_argument("--no-commands", action="store_true",
+                        help="send nothing: the controller holds (tells its own memory use from the commands')")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     sent: dict[str, int] = {}
@@ -122,12 +127,19 @@ def main() -> int:
         time.sleep(5.0)  # past start-up allocations
         rss_start = controller.memory_info().rss
         start = time.monotonic()
+        memory: list[tuple[float, float]] = []  # (s since start, RSS MiB), every MEMORY_PERIOD
         while time.monotonic() - start < args.duration:
+            if not memory or time.monotonic() - start - memory[-1][0] >= MEMORY_PERIOD:
+                memory.append((time.monotonic() - start, controller.memory_info().rss / 2**20))
+            if args.no_commands:
+                time.sleep(1.0)
+                continue
             what = random_command(stack, rng)
             sent[what] = sent.get(what, 0) + 1
             time.sleep(float(rng.exponential(args.interval)))
         elapsed = time.monotonic() - start
         rss_end = controller.memory_info().rss
+        memory.append((elapsed, rss_end / 2**20))
         time.sleep(0.5)
         status = stack.controller_status
         log = stack.log("controller")
@@ -146,6 +158,11 @@ def main() -> int:
         print(f"output guard: {status.guard_corrected} of {status.guard_checked} commands corrected")
     print(f"controller memory: {rss_start / 2**20:.1f} -> {rss_end / 2**20:.1f} MiB "
           f"({(rss_end - rss_start) / 2**20:+.1f} MiB, {(rss_end - rss_start) / 2**20 / (elapsed / 60):+.2f} MiB/min)")
+    warmup = min(args.warmup, elapsed / 3.0)
+    times, rss = (np.array(column) for column in zip(*[(t, m) for t, m in memory if t >= warmup]))
+    slope = np.polyfit(times / 60.0, rss, 1)[0] if len(times) > 2 else float("nan")
+    print(f"controller memory after {warmup:.0f} s of warm-up: {rss[0]:.1f} -> {rss[-1]:.1f} MiB, slope "
+          f"{slope:+.3f} MiB/min (least squares over {len(times)} samples, one per {MEMORY_PERIOD:g} s)")
     print(f"safety events logged by the controller: {len(events)}"
           + (f" (e.g. {events[0].split('safety: ', 1)[1]})" if events else ""))
     return 1 if violations else 0
