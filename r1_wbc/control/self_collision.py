@@ -7,7 +7,7 @@ The primitives are the URDF's collision geometry and the pairs are the ones the 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,21 +21,28 @@ MAX_JOINT_STEP = 0.02  # rad: a move is checked at samples no joint moves more t
 class SelfCollisions:
     """The smallest distance (m) between the listed pairs of collision primitives at a configuration."""
 
-    def __init__(self, robot: RobotModel, pairs: Path) -> None:
+    def __init__(self, robot: RobotModel, pairs: Path | Sequence[tuple[str, str]]) -> None:
+        """``pairs``: link names, or a JSON file of them (``[[link_a, link_b], ...]``)."""
         self.robot = robot
         self.geometry = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.COLLISION)
-        for a, b in json.loads(pairs.read_text()):
+        for a, b in (json.loads(pairs.read_text()) if isinstance(pairs, Path) else pairs):
             self.geometry.addCollisionPair(pin.CollisionPair(self.geometry.getGeometryId(f"{a}_0"),
                                                              self.geometry.getGeometryId(f"{b}_0")))
         self.data = pin.GeometryData(self.geometry)
         self.model_data = robot.model.createData()
+        names = [self.geometry.geometryObjects[i].name.removesuffix("_0") for i in range(self.geometry.ngeoms)]
+        self.pairs: list[tuple[str, str]] = [(names[pair.first], names[pair.second])
+                                             for pair in self.geometry.collisionPairs]  # in distances() order
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """The distance (m; negative: penetration) of each of :attr:`pairs` at ``q``."""
+        pin.computeDistances(self.robot.model, self.model_data, self.geometry, self.data, q)
+        return np.array([result.min_distance for result in self.data.distanceResults])
 
     def closest(self, q: np.ndarray) -> tuple[float, str]:
         """The smallest distance (m) between listed primitives at ``q`` (negative: penetration), and the pair."""
-        pin.computeDistances(self.robot.model, self.model_data, self.geometry, self.data, q)
-        distances = np.array([result.min_distance for result in self.data.distanceResults])
-        pair = self.geometry.collisionPairs[int(np.argmin(distances))]
-        first, second = (self.geometry.geometryObjects[i].name.removesuffix("_0") for i in (pair.first, pair.second))
+        distances = self.distances(q)
+        first, second = self.pairs[int(np.argmin(distances))]
         return float(distances.min()), f"{first}/{second}"
 
     def check_move(self, q: np.ndarray, set_positions: Callable[[np.ndarray, float], None], duration: float,

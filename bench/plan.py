@@ -1,0 +1,144 @@
+"""Goal configurations for hand targets: the live IK alone against the goal solver, per solver.
+
+Run: ``.venv/bin/python bench/plan.py [--targets 40] [--seed 0] [--no-compile]``.
+
+The targets are the gripper poses (full poses, in ``base_link``) of random *holdable* configurations
+(:class:`r1_wbc.planning.sampling.HoldableSampler`: static loads within 65 % of the torso's and 85 % of the arms'
+torque limits, the centre of mass within 10 cm of the ready pose's, 3 cm clear of self-collision), half of them
+drawn as they come and half hard: a hand behind the ready pose's by 25 cm, the hands crossed (the left one right
+of the right one), a hand 30 cm below the ready pose's, or an arm joint within 0.15 rad of its range's end.
+Targets alternate between one hand and both; every one starts from the ready pose.
+
+- **live IK alone**: the controller's QP IK (:class:`r1_wbc.control.ik.WholeBodyIK`, placo) stepped at the
+  control rate from the ready pose for up to 8 s of ticks, as the controller would follow a target sent once;
+  reached when within 3 mm and 1.5° (in-process: no trajectory smoothing, no torque refusal).
+- **goal solver**: :class:`r1_wbc.planning.goal.GoalSolver` with each solver (SQP with DAQP, SQP with OSQP,
+  IPOPT); reached means a configuration within 3 mm and 1.5° that coal finds clear by the margin, inside the joint
+  ranges and the torque shares. Each solver solves one target first (its build, and the compiled constraints
+  loaded or built), then the timed set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from r1_wbc.control.ik import WholeBodyIK
+from r1_wbc.planning.goal import GoalSolver, HandTarget
+from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
+from r1_wbc.robot.config import load_config
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
+
+REACH, TURN = 0.003, np.radians(1.5)
+IK_SECONDS = 8.0
+KINDS = ("any", "behind", "crossed", "low", "near a limit")
+
+
+def hard_predicate(kind: str, robot: RobotModel, config, ready: dict[str, pin.SE3]):
+    """``accept(q)`` of the ``kind`` of hard target (see the module docstring)."""
+    frames = GRIPPER_FRAMES
+
+    def hands(q):
+        return robot.frame_poses(q, list(frames.values()))
+
+    if kind == "behind":
+        return lambda q: any(hands(q)[frames[a]].translation[0] < ready[a].translation[0] - 0.25 for a in ARMS)
+    if kind == "crossed":
+        return lambda q: (lambda p: p[frames["left_arm"]].translation[1] < p[frames["right_arm"]].translation[1])(
+            hands(q))
+    if kind == "low":
+        return lambda q: any(hands(q)[frames[a]].translation[2] < ready[a].translation[2] - 0.30 for a in ARMS)
+    if kind == "near a limit":
+        def near(q):
+            for arm in ARMS:
+                section, positions = config.group(arm), robot.get_group(q, arm)
+                if np.any(np.minimum(positions - section.array("position_lower"),
+                                     section.array("position_upper") - positions) < 0.15):
+                    return True
+            return False
+        return near
+    return None
+
+
+def target_set(robot: RobotModel, config, sampler: HoldableSampler, count: int, seed: int):
+    rng = np.random.default_rng(seed)
+    start = ready_configuration(robot, config)
+    ready = {arm: robot.frame_pose(start, GRIPPER_FRAMES[arm]) for arm in ARMS}
+    cases = []
+    for k in range(count):
+        kind = "any" if k % 2 == 0 else KINDS[1 + (k // 2) % 4]
+        q = sampler.draw(rng, start, hard_predicate(kind, robot, config, ready))
+        poses = robot.frame_poses(q, list(GRIPPER_FRAMES.values()))
+        arms = ARMS if k % 4 in (1, 2) else (ARMS[k % 2],)
+        targets = [HandTarget(arm, poses[GRIPPER_FRAMES[arm]].translation, poses[GRIPPER_FRAMES[arm]].rotation)
+                   for arm in arms]
+        cases.append((kind, targets))
+    return start, cases
+
+
+def live_ik(robot: RobotModel, config, start: np.ndarray, targets: list[HandTarget]) -> tuple[bool, float]:
+    """Whether the live IK reaches ``targets`` within :data:`IK_SECONDS` of ticks, and the compute time (s)."""
+    dt = 1.0 / config.control_rate_hz
+    ik = WholeBodyIK(robot, config, dt)
+    ik.reset({group: robot.get_group(start, group) for group in MOTOR_GROUPS})
+    for target in targets:
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = target.rotation, target.position
+        ik.set_hand_target(target.arm, pose)
+    began = time.perf_counter()
+    for _ in range(int(IK_SECONDS / dt)):
+        ik.step()
+        errors = [ik.hand_error(target.arm) for target in targets]
+        if all(p <= REACH and o <= TURN for p, o in errors):
+            return True, time.perf_counter() - began
+    return False, time.perf_counter() - began
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--targets", type=int, default=40, help="targets in the set (default 40)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the target set (default 0)")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="evaluate the constraints in CasADi's virtual machine (no C compiler needed)")
+    parser.add_argument("--solvers", nargs="+", default=["sqp/daqp", "sqp/osqp", "ipopt"],
+                        help="solver/qp solver pairs to measure (default: sqp/daqp sqp/osqp ipopt)")
+    args = parser.parse_args()
+    robot, config = RobotModel(), load_config()
+    reference = GoalSolver(robot, config)
+    sampler = HoldableSampler(robot, config, reference.exact)
+    start, cases = target_set(robot, config, sampler, args.targets, args.seed)
+    kinds = {kind: sum(1 for k, _ in cases if k == kind) for kind in KINDS}
+    print(f"plan bench: {len(cases)} targets (seed {args.seed}; "
+          + ", ".join(f"{kind} {n}" for kind, n in kinds.items()) + f"); reached = within {REACH * 1e3:g} mm and "
+          f"{np.degrees(TURN):g}°, clear of self-collision, inside the ranges and torque shares")
+    rows = []
+    outcomes = [live_ik(robot, config, start, targets) for _, targets in cases]
+    rows.append(("live IK alone", [o[0] for o in outcomes], None, [kind for kind, _ in cases]))
+    for name in args.solvers:
+        solver_name, _, qp_solver = name.partition("/")
+        solver = GoalSolver(robot, config, solver=solver_name, qp_solver=qp_solver or "daqp")
+        if not args.no_compile and solver_name == "sqp":
+            solver.compile()
+        solver.solve(start, cases[0][1])  # build and warm up
+        goals = [solver.solve(start, targets) for _, targets in cases]
+        rows.append((name, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
+                     [kind for kind, _ in cases]))
+    print(f"{'method':<16} {'reached':>9} " + " ".join(f"{kind:>12}" for kind in KINDS)
+          + f" {'p50_ms':>8} {'p90_ms':>8} {'p99_ms':>8} {'max_ms':>8}")
+    for name, reached, times, labels in rows:
+        per_kind = [f"{sum(r for r, k in zip(reached, labels) if k == kind)}/{kinds[kind]}" for kind in KINDS]
+        timing = (" ".join(f"{v:8.1f}" for v in np.percentile(times * 1e3, [50, 90, 99, 100]))
+                  if times is not None else " ".join(f"{'-':>8}" for _ in range(4)))
+        print(f"{name:<16} {sum(reached):>4}/{len(reached):<4} " + " ".join(f"{p:>12}" for p in per_kind)
+              + f" {timing}")
+    print("times: planning only, per target over all its starts (the live IK's row has none: it runs at the control "
+          "rate); constraints " + ("in CasADi's virtual machine" if args.no_compile else "compiled (bench compiles "
+                                   "them once per machine, then loads them from the cache)"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

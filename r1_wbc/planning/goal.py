@@ -1,0 +1,364 @@
+"""Whole-body goal configurations for hand targets: a nonlinear program over the torso and both arms.
+
+For hand targets ``(p*_h, R*_h)`` in ``base_link`` (a full pose, or a position only), the solver finds the torso and
+arm joints ``x`` (16 rad, the model's order) that minimise
+
+    Σ_h  w_p·‖p_h(x) − p*_h‖² + w_R·(3 − tr(R*_hᵀ·R_h(x)))  +  w_c·‖x − x_ready‖² + w_n·‖x − x_now‖²
+
+(``3 − tr(R*ᵀR) = 2·(1 − cos θ) ≈ θ²`` for the angle ``θ`` between the orientations), subject to
+
+- the configured operational joint ranges (``position_lower`` .. ``position_upper`` of each group);
+- static torques within the live IK's shares of the configured torque limits: ``|g_j(x)| ≤ s·τ_max,j`` with
+  ``s = ik.torso_static_torque_share`` or ``ik.arm_static_torque_share``, hand payloads included;
+- self-collision clearances of the IK's listed pairs, and of the two arms against each other, above
+  ``ik.collision_margin`` (smooth covers: :mod:`r1_wbc.planning.clearance`).
+
+The kinematics and gravity are CasADi expressions generated from our URDF (:mod:`r1_wbc.planning.symbolic`).
+The pose error is a cost, not a constraint, so that an unreachable target still gives the nearest configuration and
+its residual. The solver is IPOPT (interior point) or a Gauss–Newton SQP whose QPs go to OSQP through qpsolvers
+(:mod:`r1_wbc.planning.sqp`); each starts from the current
+configuration, then the ready pose, then random configurations, and keeps the best solution that reaches the targets
+(``reach_tolerance`` m and ``orientation_tolerance`` rad) and is clear of self-collision by coal's exact distances.
+A failure is an answer that says why: the residual of the best solution, self-collision at every solution, or the
+time budget spent.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from r1_wbc.control.self_collision import SelfCollisions
+from r1_wbc.planning.clearance import Clearances
+from r1_wbc.planning.compiled import compile_function
+from r1_wbc.planning.sampling import HoldableSampler
+from r1_wbc.planning.sqp import GaussNewtonSQP
+from r1_wbc.planning.symbolic import PointMass, SymbolicModel
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, MOTOR_GROUPS, REPO_ROOT, RobotModel
+
+SOLVERS = ("ipopt", "sqp")
+POSITION_WEIGHT = 1e4     # per m²: 1 mm of error costs 0.01
+ORIENTATION_WEIGHT = 1e2  # per rad² (small angles): 1° costs 0.03
+COMFORT_WEIGHT = 1e-3     # per rad² from the ready pose
+NEAR_WEIGHT = 1e-3        # per rad² from the current configuration
+RANGE_INSET = 1e-3        # rad kept inside the operational ranges (the guard clips at them)
+ARM_LINKS = ("arm_link3", "arm_link4", "arm_link5", "gripper_link")  # checked against the other arm's
+
+
+@dataclass(frozen=True)
+class HandTarget:
+    """A target of ``arm``'s gripper link in ``base_link``: ``position`` (m) and ``rotation`` (3 × 3; None: the
+    position only)."""
+
+    arm: str
+    position: np.ndarray
+    rotation: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.arm not in ARMS:
+            raise ValueError(f"arm {self.arm!r}: expected one of {', '.join(ARMS)}")
+        position = np.asarray(self.position, float)
+        if position.shape != (3,) or not np.isfinite(position).all():
+            raise ValueError(f"{self.arm} target position must be 3 finite values (m), got {self.position!r}")
+        object.__setattr__(self, "position", position)
+        if self.rotation is not None:
+            rotation = np.asarray(self.rotation, float)
+            if rotation.shape != (3, 3) or not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6):
+                raise ValueError(f"{self.arm} target rotation must be a 3 × 3 rotation matrix")
+            object.__setattr__(self, "rotation", rotation)
+
+
+@dataclass(frozen=True)
+class Goal:
+    """The solver's answer. ``q``: the best configuration found (the model's ``nq``; None if no solve converged to
+    anything); ``reached``: it reaches every target and is clear of self-collision; per arm the position error (m)
+    and orientation error (rad); ``clearance``: coal's smallest distance (m) between the checked pairs and that
+    pair; ``torque_share``: the largest static torque as a share of its joint's limit; ``message``: what happened,
+    in words; ``solve_time`` (s) over ``attempts`` starts."""
+
+    reached: bool
+    q: np.ndarray | None
+    position_error: dict[str, float]
+    orientation_error: dict[str, float]
+    clearance: float
+    clearance_pair: str
+    torque_share: float
+    message: str
+    solver: str
+    solve_time: float
+    attempts: int
+    cost: float = field(default=float("inf"))
+
+
+@dataclass
+class _Program:
+    """One problem (per set of target arms and kinds): ``solve(x0, q_now, parameters) → (x, cost)``."""
+
+    solve: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, float]]
+
+
+class GoalSolver:
+    """Goal configurations of the torso and arms for hand targets (see the module docstring).
+
+    ``solver``: ``"ipopt"`` or ``"sqp"`` (:class:`r1_wbc.planning.sqp.GaussNewtonSQP`, OSQP for its QPs).
+    ``time_budget`` (s) bounds one :meth:`solve` over all its starts; ``seeds`` is the number of starts after the
+    current and ready configurations, taken from a bank of ``bank_size`` random holdable configurations (drawn
+    once, ``rng_seed``) as those whose hands lie nearest the targets."""
+
+    def __init__(self, robot: RobotModel, config: R1Config, solver: str = "sqp", time_budget: float = 2.0,
+                 seeds: int = 6, bank_size: int = 400, reach_tolerance: float = 0.003,
+                 orientation_tolerance: float = np.radians(1.5), rng_seed: int = 0, qp_solver: str = "daqp") -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver {solver!r}: expected one of {', '.join(SOLVERS)}")
+        self.robot, self.config, self.solver_name, self.qp_solver = robot, config, solver, qp_solver
+        self.time_budget, self.seeds = time_budget, seeds
+        self.reach_tolerance, self.orientation_tolerance = reach_tolerance, orientation_tolerance
+        model = robot.model
+        self.index = np.concatenate([robot.q_index[group] for group in MOTOR_GROUPS])
+        self.lower = np.concatenate([config.group(g).array("position_lower") for g in MOTOR_GROUPS]) + RANGE_INSET
+        self.upper = np.concatenate([config.group(g).array("position_upper") for g in MOTOR_GROUPS]) - RANGE_INSET
+        shares = {"torso": config.ik.torso_static_torque_share}
+        shares.update({arm: config.ik.arm_static_torque_share for arm in ARMS})
+        self.torque_index = np.concatenate([robot.v_index[group] for group in MOTOR_GROUPS])
+        self.torque_limit = np.concatenate([config.group(g).array("torque") for g in MOTOR_GROUPS])
+        self.torque_bound = np.concatenate([shares[g] * config.group(g).array("torque") for g in MOTOR_GROUPS])
+        self.ready = np.concatenate([np.asarray(config.ready_pose[g], float) for g in MOTOR_GROUPS])
+        payloads = [PointMass(GRIPPER_FRAMES[arm], p.mass, tuple(p.com)) for arm, p in config.payloads.items()]
+        self.symbolic = SymbolicModel(robot, payloads)
+        pairs_file = Path(config.ik.collision_pairs)
+        pairs_file = pairs_file if pairs_file.is_absolute() else REPO_ROOT / pairs_file
+        listed = [tuple(pair) for pair in json.loads(pairs_file.read_text())]
+        between_arms = [(f"left_{a}", f"right_{b}") for a in ARM_LINKS for b in ARM_LINKS]
+        self.exact = SelfCollisions(robot, listed + between_arms)
+        self.pairs = self.exact.pairs
+        self.clearances = Clearances(robot, self.pairs)
+        self.margin = config.ik.collision_margin
+        self._programs: dict[tuple, _Program] = {}
+        self.constraints, self.lbg, self.ubg = self._build_constraints()
+        self.sqp = GaussNewtonSQP(qp_solver=qp_solver)
+        self._frames = {arm: GRIPPER_FRAMES[arm] for arm in ARMS}
+        self._data = model.createData()
+        self._bank_size, self._rng_seed = bank_size, rng_seed
+        self._bank: tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]] | None = None
+
+    # --- building ----------------------------------------------------------------------------------------------
+
+    def _configuration(self, x: ca.SX, q_fixed: ca.SX) -> ca.SX:
+        """The model configuration: ``q_fixed`` with the torso and arm joints replaced by ``x``."""
+        q = ca.SX(q_fixed)
+        for k, i in enumerate(self.index):
+            q[int(i)] = x[k]
+        return q
+
+    def _build_constraints(self) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+        """``constraints(x, q_fixed) → (g, ∂g/∂x)``: the static torques of the torso and arms, then the
+        clearance of each pair; and the bounds of ``g``. The same for every target."""
+        x, q_fixed = ca.SX.sym("x", len(self.index)), ca.SX.sym("q", self.robot.model.nq)
+        placements = self.symbolic.joint_placements(self._configuration(x, q_fixed))
+        torques = self.symbolic.gravity(self._configuration(x, q_fixed), placements)
+        clearances = self.clearances.expressions(placements)
+        g = ca.vertcat(torques[[int(i) for i in self.torque_index]], clearances)
+        lbg = np.concatenate([-self.torque_bound, np.full(clearances.shape[0], self.margin)])
+        ubg = np.concatenate([self.torque_bound, np.full(clearances.shape[0], np.inf)])
+        return ca.Function("goal_constraints", [x, q_fixed], [g, ca.jacobian(g, x)]), lbg, ubg
+
+    def compile(self) -> None:
+        """Swap in the constraints compiled to machine code (:mod:`r1_wbc.planning.compiled`: tens of seconds the
+        first time on a machine, then loaded from its cache); the SQP's iterations get several times faster."""
+        self.constraints = compile_function(self.constraints)
+
+    def _program(self, signature: tuple[tuple[str, bool], ...]) -> _Program:
+        """The problem for targets of these ``(arm, with orientation)``, built once."""
+        if signature in self._programs:
+            return self._programs[signature]
+        model = self.robot.model
+        x = ca.SX.sym("x", len(self.index))
+        q_fixed = ca.SX.sym("q", model.nq)  # the joints that do not move (wheels, steering, fingers) and x's slots
+        targets = ca.SX.sym("targets", 12 * len(signature))
+        x_now = ca.SX.sym("x_now", len(self.index))
+        q = self._configuration(x, q_fixed)
+        placements = self.symbolic.joint_placements(q)
+        residuals = [np.sqrt(COMFORT_WEIGHT) * (x - self.ready), np.sqrt(NEAR_WEIGHT) * (x - x_now)]
+        for k, (arm, oriented) in enumerate(signature):
+            rotation, position = self.symbolic.frame_pose(q, self._frames[arm], placements)
+            residuals.append(np.sqrt(POSITION_WEIGHT) * (position - targets[12 * k: 12 * k + 3]))
+            if oriented:  # ‖R − R*‖²_F = 2·(3 − tr(R*ᵀR))
+                goal_rotation = ca.reshape(targets[12 * k + 3: 12 * k + 12], 3, 3)
+                residuals.append(np.sqrt(ORIENTATION_WEIGHT / 2.0) * ca.vec(rotation - goal_rotation))
+        residual = ca.vertcat(*residuals)
+        lbg, ubg = self.lbg, self.ubg
+        if self.solver_name == "ipopt":
+            options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 200,
+                       "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-3, "ipopt.acceptable_iter": 5,
+                       "ipopt.mu_strategy": "adaptive", "ipopt.max_cpu_time": self.time_budget,
+                       "ipopt.hessian_approximation": "limited-memory"}
+            g = self.constraints_expression(x, q_fixed, placements)
+            problem = {"x": x, "p": ca.vertcat(q_fixed, targets, x_now), "f": ca.sumsqr(residual), "g": g}
+            nlp = ca.nlpsol("goal", "ipopt", problem, options)
+
+            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+                result = nlp(x0=x0, p=np.concatenate([q_now, p]), lbx=self.lower, ubx=self.upper, lbg=lbg, ubg=ubg)
+                return np.asarray(result["x"], float).ravel(), float(result["f"])
+        else:
+            residual_function = ca.Function("goal_residual", [x, ca.vertcat(q_fixed, targets, x_now)],
+                                            [residual, ca.jacobian(residual, x)])
+
+            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+                parameters = np.concatenate([q_now, p])
+
+                def linearise(x_k: np.ndarray) -> tuple[np.ndarray, ...]:
+                    r, jacobian = residual_function(x_k, parameters)
+                    g, constraint_jacobian = self.constraints(x_k, q_now)
+                    return (np.asarray(r, float).ravel(), np.asarray(jacobian, float), np.asarray(g, float).ravel(),
+                            np.asarray(constraint_jacobian, float))
+
+                result = self.sqp.solve(linearise, x0, self.lower, self.upper, lbg, ubg)
+                return result.x, result.cost
+        program = _Program(solve)
+        self._programs[signature] = program
+        return program
+
+    def constraints_expression(self, x: ca.SX, q_fixed: ca.SX, placements: list) -> ca.SX:
+        """``g`` of :meth:`_build_constraints` as an expression (for IPOPT, which differentiates it again)."""
+        torques = self.symbolic.gravity(self._configuration(x, q_fixed), placements)
+        return ca.vertcat(torques[[int(i) for i in self.torque_index]], self.clearances.expressions(placements))
+
+    # --- solving -----------------------------------------------------------------------------------------------
+
+    def solve(self, q_now: np.ndarray, targets: Sequence[HandTarget]) -> Goal:
+        """The best goal configuration for ``targets`` from the configuration ``q_now`` (the model's ``nq``)."""
+        if not targets:
+            raise ValueError("no hand target given")
+        arms = [t.arm for t in targets]
+        if len(set(arms)) != len(arms):
+            raise ValueError(f"two targets for one arm: {', '.join(arms)}")
+        q_now = np.asarray(q_now, float)
+        if q_now.shape != (self.robot.model.nq,) or not np.isfinite(q_now).all():
+            raise ValueError(f"q_now must be {self.robot.model.nq} finite values")
+        targets = sorted(targets, key=lambda t: ARMS.index(t.arm))
+        signature = tuple((t.arm, t.rotation is not None) for t in targets)
+        goal_values = np.concatenate([np.concatenate([t.position, (t.rotation if t.rotation is not None
+                                                                   else np.eye(3)).ravel(order="F")])
+                                      for t in targets])
+        x_now = np.clip(q_now[self.index], self.lower, self.upper)
+        parameters = np.concatenate([goal_values, x_now])
+        start = time.perf_counter()
+        best: Goal | None = None
+        attempts = 0
+        starts = [x_now] + ([self.ready] if np.abs(self.ready - x_now).max() > 1e-3 else [])
+        starts += self._nearest_seeds(targets)
+        for x0 in starts:
+            if time.perf_counter() - start > self.time_budget:
+                break
+            attempts += 1
+            candidate = self._descend(q_now, x0, signature, parameters, targets)
+            if best is None or _better(candidate, best):
+                best = candidate
+            if best.reached:
+                break
+        elapsed = time.perf_counter() - start
+        assert best is not None
+        message = best.message if best.reached or attempts == len(starts) else \
+            f"timed out after {elapsed * 1e3:.0f} ms ({attempts} starts); best: {best.message}"
+        return Goal(best.reached, best.q, best.position_error, best.orientation_error, best.clearance,
+                    best.clearance_pair, best.torque_share, message, self.solver_name, elapsed, attempts, best.cost)
+
+    def _descend(self, q_now: np.ndarray, x0: np.ndarray, signature: tuple[tuple[str, bool], ...],
+                 parameters: np.ndarray, targets: Sequence[HandTarget]) -> Goal:
+        """One start: the program solved from ``x0`` and its solution judged."""
+        x, cost = self._program(signature).solve(x0, q_now, parameters)
+        return self._judge(q_now, np.clip(x, self.lower, self.upper), targets, cost)
+
+    def _seed_bank(self) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Random configurations within the torque shares and the margin (``x`` rows), and each arm's gripper
+        positions and rotations there; drawn at the first call."""
+        if self._bank is None:
+            sampler = HoldableSampler(self.robot, self.config, self.exact, self.config.ik.torso_static_torque_share,
+                                      self.config.ik.arm_static_torque_share, com_radius=np.inf,
+                                      clearance=self.margin)
+            rng = np.random.default_rng(self._rng_seed)
+            base = self.robot.neutral()
+            rows = [sampler.draw(rng, base) for _ in range(self._bank_size)]
+            poses = [self.robot.frame_poses(q, list(self._frames.values())) for q in rows]
+            positions = {arm: np.array([p[frame].translation for p in poses]) for arm, frame in self._frames.items()}
+            rotations = {arm: np.array([p[frame].rotation for p in poses]) for arm, frame in self._frames.items()}
+            self._bank = (np.array([q[self.index] for q in rows]), positions, rotations)
+        return self._bank
+
+    def _nearest_seeds(self, targets: Sequence[HandTarget]) -> list[np.ndarray]:
+        """The :attr:`seeds` bank configurations whose hands lie nearest ``targets``: position distance (m) plus
+        0.1 m per radian of orientation, summed over the targets."""
+        if self.seeds == 0:
+            return []
+        rows, positions, rotations = self._seed_bank()
+        score = np.zeros(len(rows))
+        for target in targets:
+            score += np.linalg.norm(positions[target.arm] - target.position, axis=1)
+            if target.rotation is not None:
+                cosine = (np.einsum("nij,ij->n", rotations[target.arm], target.rotation) - 1.0) / 2.0
+                score += 0.1 * np.arccos(np.clip(cosine, -1.0, 1.0))
+        return [rows[i] for i in np.argsort(score)[:self.seeds]]
+
+    def _judge(self, q_now: np.ndarray, x: np.ndarray, targets: Sequence[HandTarget], cost: float) -> Goal:
+        """The errors, exact clearance and torque share of the configuration with ``x``, and the verdict."""
+        q = q_now.copy()
+        q[self.index] = x
+        model, data = self.robot.model, self._data
+        pin.framesForwardKinematics(model, data, q)
+        base = data.oMf[model.getFrameId(BASE_FRAME)]
+        position_error, orientation_error = {}, {}
+        for target in targets:
+            pose = base.actInv(data.oMf[model.getFrameId(self._frames[target.arm])])
+            position_error[target.arm] = float(np.linalg.norm(pose.translation - target.position))
+            orientation_error[target.arm] = (float(np.linalg.norm(pin.log3(target.rotation.T @ pose.rotation)))
+                                             if target.rotation is not None else 0.0)
+        clearance, pair = self.exact.closest(q)
+        torques = self._static_torques(q)
+        torque_share = float(np.max(np.abs(torques) / self.torque_limit))
+        far = {arm: e for arm, e in position_error.items() if e > self.reach_tolerance}
+        turned = {arm: e for arm, e in orientation_error.items() if e > self.orientation_tolerance}
+        if far or turned:
+            words = [f"{arm} unreachable by {e * 1e3:.0f} mm" for arm, e in far.items()]
+            words += [f"{arm} orientation off by {np.degrees(e):.1f}°" for arm, e in turned.items()]
+            message = "; ".join(words)
+        elif clearance < self.margin - 1e-3:
+            message = f"self-collision: {pair} at {clearance * 1e3:.0f} mm (margin {self.margin * 1e3:.0f} mm)"
+        elif np.any(np.abs(torques) > self.torque_bound + 1e-6):
+            message = f"beyond the static torque share: {torque_share:.0%} of a limit"
+        else:
+            message = "reached"
+        return Goal(message == "reached", q, position_error, orientation_error, clearance, pair, torque_share,
+                    message, self.solver_name, 0.0, 1, cost)
+
+    def _static_torques(self, q: np.ndarray) -> np.ndarray:
+        gravity = self._gravity_function()(q)
+        return np.asarray(gravity, float).ravel()[self.torque_index]
+
+    def _gravity_function(self) -> ca.Function:
+        if not hasattr(self, "_gravity"):
+            q = ca.SX.sym("q", self.robot.model.nq)
+            self._gravity = ca.Function("gravity", [q], [self.symbolic.gravity(q)])
+        return self._gravity
+
+
+def _better(candidate: Goal, best: Goal) -> bool:
+    """Reached beats not reached; then the smaller largest position error; then the lower cost."""
+    if candidate.reached != best.reached:
+        return candidate.reached
+    if candidate.reached:
+        return candidate.cost < best.cost
+    return max(candidate.position_error.values()) < max(best.position_error.values()) - 1e-6
+
+
+def goal_targets(poses: Mapping[str, pin.SE3], position_only: bool = False) -> list[HandTarget]:
+    """Hand targets from gripper poses in ``base_link`` (``{arm: SE3}``)."""
+    return [HandTarget(arm, pose.translation.copy(), None if position_only else pose.rotation.copy())
+            for arm, pose in poses.items()]
