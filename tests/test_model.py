@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import psutil
 import pinocchio as pin
 import pytest
 import yaml
 
-from r1_wbc.robot.model import DEFAULT_URDF, GRIPPER_FRAMES, GROUP_JOINTS, REPO_ROOT, ModelError, RobotModel
+from r1_wbc.robot.model import (DEFAULT_URDF, GRIPPER_FRAMES, GROUP_JOINTS, REPO_ROOT, ModelError, RobotModel,
+                                matrix_quaternion)
 
 FIGURES = yaml.safe_load((REPO_ROOT / "urdf" / "model_figures.yaml").read_text())
 JOINTS = {j["name"]: j for j in FIGURES["joints"]}
@@ -160,3 +162,21 @@ def test_a_urdf_without_the_r1_joints_is_refused(tmp_path):
 def test_a_missing_urdf_is_named(tmp_path):
     with pytest.raises(ModelError, match="URDF not found"):
         RobotModel(tmp_path / "nope.urdf")
+
+
+def test_matrix_quaternion_is_pinocchios_rotation_with_w_positive_and_keeps_no_memory():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        rotation = pin.SE3.Random().rotation if rng.random() < 0.9 else np.diag([1.0, -1.0, -1.0])  # (w = 0)
+        x, y, z, w = matrix_quaternion(rotation)
+        assert w >= 0.0 and abs(x * x + y * y + z * z + w * w - 1.0) < 1e-12
+        np.testing.assert_allclose(pin.Quaternion(w, x, y, z).toRotationMatrix(), rotation, atol=1e-12)
+    # pin.Quaternion(matrix) leaks 80 bytes a call (15 MiB here); the helper must not
+    process = psutil.Process()
+    rotation = pin.SE3.Random().rotation
+    for _ in range(20_000):
+        matrix_quaternion(rotation)
+    before = process.memory_info().rss
+    for _ in range(200_000):
+        matrix_quaternion(rotation)
+    assert process.memory_info().rss - before < 3 * 2**20

@@ -41,6 +41,17 @@ GRIPPER_FRAMES: Mapping[str, str] = MappingProxyType({"left_arm": "left_gripper_
 COMMAND_FRAMES: tuple[str, ...] = (BASE_FRAME, TORSO_FRAME, *GRIPPER_FRAMES.values())
 
 
+def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """The unit quaternion ``(x, y, z, w)`` of a rotation matrix (``w ≥ 0``).
+
+    Through ``pin.SE3ToXYZQUAT``, not ``pin.Quaternion(matrix)``: that constructor leaks 80 bytes a call (pinocchio
+    3.8.0 with eigenpy 3.12.0 from PyPI: 15 MiB per 200,000 calls), which the controller's 150 hand poses a second
+    made 0.7 MiB a minute."""
+    x, y, z, w = pin.SE3ToXYZQUAT(pin.SE3(np.asarray(rotation, dtype=float), np.zeros(3)))[3:]
+    sign = -1.0 if w < 0.0 else 1.0
+    return sign * float(x), sign * float(y), sign * float(z), sign * float(w)
+
+
 class ModelError(ValueError):
     """The URDF cannot serve as an R1 model (missing joint or frame, unreadable file)."""
 

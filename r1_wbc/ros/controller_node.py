@@ -44,7 +44,6 @@ from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 
 import numpy as np
-import pinocchio as pin
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -70,7 +69,7 @@ from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
 from r1_wbc.control.state import BatteryReading, RobotState
 from r1_wbc.robot.config import STICK_AXES, R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel, matrix_quaternion
 from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
 from r1_wbc.ros.robot_state import RobotStatePublisher
@@ -691,7 +690,6 @@ def _pose_stamped(pose: np.ndarray, frame: str, stamp: float) -> PoseStamped:
     msg.header.stamp = codec.seconds_to_stamp(stamp)
     msg.header.frame_id = frame
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in pose[:3, 3])
-    quaternion = pin.Quaternion(pose[:3, :3])
-    msg.pose.orientation.x, msg.pose.orientation.y = quaternion.x, quaternion.y
-    msg.pose.orientation.z, msg.pose.orientation.w = quaternion.z, quaternion.w
+    orientation = msg.pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = matrix_quaternion(pose[:3, :3])
     return msg

@@ -10,7 +10,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, Twist
 from r1_wbc_msgs.msg import BatteryStatus, ChassisStatus, ControllerStatus, GroupStatus, LoopStatus
@@ -19,7 +18,7 @@ from r1_wbc.control.commands import in_base
 from r1_wbc.control.controller import GRIPPERS
 from r1_wbc.control.loop import LoopReport
 from r1_wbc.control.state import RobotState
-from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS
+from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, matrix_quaternion
 from r1_wbc.ros.codec import seconds_to_stamp
 from r1_wbc.safety.supervisor import CHASSIS, SUPERVISED, SafeState
 from r1_wbc.safety.tick import SupervisedTick
@@ -33,9 +32,8 @@ BATTERY_LEVELS = {"ok": DiagnosticStatus.OK, "critical": DiagnosticStatus.ERROR}
 def _pose(matrix: np.ndarray) -> Pose:
     pose = Pose()
     pose.position.x, pose.position.y, pose.position.z = (float(v) for v in matrix[:3, 3])
-    quaternion = pin.Quaternion(matrix[:3, :3])
-    pose.orientation.x, pose.orientation.y = quaternion.x, quaternion.y
-    pose.orientation.z, pose.orientation.w = quaternion.z, quaternion.w
+    orientation = pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = matrix_quaternion(matrix[:3, :3])
     return pose
 
 

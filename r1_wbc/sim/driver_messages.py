@@ -155,8 +155,9 @@ def status(group: str, errors: Mapping[str, int], seconds: float) -> FeedbackSta
 
 
 def quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix, with w ≥ 0."""
-    x, y, z, w = pin.Quaternion(np.asarray(rotation, dtype=float)).coeffs()
+    """(x, y, z, w) of a rotation matrix, with w ≥ 0 (``pin.Quaternion(matrix)`` leaks 80 bytes a call in
+    pinocchio 3.8.0: ``SE3ToXYZQUAT`` does not)."""
+    x, y, z, w = pin.SE3ToXYZQUAT(pin.SE3(np.asarray(rotation, dtype=float), np.zeros(3)))[3:]
     sign = -1.0 if w < 0.0 else 1.0
     return sign * float(x), sign * float(y), sign * float(z), sign * float(w)
 

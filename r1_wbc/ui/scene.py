@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 import viser
 
-from r1_wbc.robot.model import BASE_FRAME, ModelError, RobotModel
+from r1_wbc.robot.model import BASE_FRAME, ModelError, RobotModel, matrix_quaternion
 
 ROBOT_NODE = "/robot"
 
@@ -73,8 +73,8 @@ def _rgb(rgba: tuple[float, ...]) -> tuple[int, int, int]:
 
 def rpy_to_wxyz(rpy: tuple[float, float, float]) -> tuple[float, float, float, float]:
     """URDF roll, pitch, yaw (rad, fixed axes x-y-z) → unit quaternion (w, x, y, z)."""
-    x, y, z, w = pin.Quaternion(pin.rpy.rpyToMatrix(*rpy)).coeffs()
-    return float(w), float(x), float(y), float(z)
+    x, y, z, w = matrix_quaternion(pin.rpy.rpyToMatrix(*rpy))
+    return w, x, y, z
 
 
 def read_visuals(urdf_path: Path | str) -> UrdfVisuals:
@@ -134,7 +134,7 @@ def read_visuals(urdf_path: Path | str) -> UrdfVisuals:
 def se3_to_wxyz_position(pose: pin.SE3) -> tuple[np.ndarray, np.ndarray]:
     """A Pinocchio pose → (quaternion w, x, y, z; translation in m), as viser takes them, rounded to
     :data:`POSE_DECIMALS` so that a robot at rest sends the page nothing (the page redraws only on change)."""
-    x, y, z, w = pin.Quaternion(pose.rotation).coeffs()
+    x, y, z, w = matrix_quaternion(pose.rotation)
     return np.round([w, x, y, z], POSE_DECIMALS), np.round(pose.translation, POSE_DECIMALS)
 
 
