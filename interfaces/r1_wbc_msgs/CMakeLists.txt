@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SetFeedback.srv"
   "srv/SetSticks.srv"
   "srv/SetBattery.srv"
+  "srv/CheckReach.srv"
   DEPENDENCIES geometry_msgs std_msgs
 )
 

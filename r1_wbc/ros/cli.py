@@ -108,6 +108,18 @@ def _run(args: argparse.Namespace) -> int:
     return spin_node(make, events_executor=True)
 
 
+def _planner(args: argparse.Namespace) -> int:
+    """Serve whole-body goal configurations (``/r1_wbc/check_reach``) from the controller's ``/joint_states``."""
+    model, config = load_robot(args.urdf, args.config)
+
+    def make():
+        from r1_wbc.ros.planner_node import PlannerNode
+
+        return PlannerNode(model, config, compile_constraints=not args.no_compile)
+
+    return spin_node(make)
+
+
 def _record(args: argparse.Namespace) -> int:
     """Record every topic on the graph (or ``--topics``) to an MCAP file until Ctrl-C or ``--duration``."""
     from r1_wbc.ros.recorder import RecorderNode
@@ -171,7 +183,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--sim-config", type=Path, default=DEFAULT_SIM_CONFIG,
                      help="simulator config (default: %(default)s)")
     run = sub.add_parser("run", help="run the controller against the driver on the ROS graph (Ctrl-C stops it)")
-    for command, func in ((sim, _sim), (run, _run)):
+    planner = sub.add_parser("planner", help="serve /r1_wbc/check_reach: can the hands reach these poses? (Ctrl-C "
+                             "stops it)")
+    planner.add_argument("--no-compile", action="store_true",
+                         help="do not compile the solver's constraints to machine code (needs no C compiler; slower)")
+    for command, func in ((sim, _sim), (run, _run), (planner, _planner)):
         command.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="robot URDF (default: %(default)s)")
         command.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                              help="config file (default: %(default)s)")

@@ -1,0 +1,119 @@
+"""The planner on ROS 2: ``r1-wbc planner``, whole-body goal configurations as a service, outside the control loop.
+
+A process of its own, so that a search of tens to hundreds of milliseconds never takes the controller's CPU or
+its GIL. It keeps the latest ``/joint_states`` (the controller publishes every joint of the model there) as the
+current configuration, and answers ``/r1_wbc/check_reach`` (r1_wbc_msgs/CheckReach): whether the hands can reach
+the given poses from where the base is, with the residual, the configuration and what stands in the way
+(:class:`r1_wbc.planning.goal.GoalSolver`). Nothing moves. At start it loads (or, the first time on a machine,
+compiles in a background thread, about 30 s) the solver's constraints as machine code; until then it answers with
+CasADi's virtual machine, a few times slower.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pinocchio as pin
+from geometry_msgs.msg import PoseStamped
+from r1_wbc_msgs.srv import CheckReach
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from r1_wbc.planning.goal import GoalSolver, HandTarget
+from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.model import BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+
+SIDES = {"left": "left_arm", "right": "right_arm"}
+FRAMES = (BASE_FRAME, TORSO_FRAME)
+
+
+class PlannerNode(Node):
+    """Serves ``/r1_wbc/check_reach`` from the latest ``/joint_states`` (see the module docstring)."""
+
+    def __init__(self, robot: RobotModel, config: R1Config, compile_constraints: bool = True) -> None:
+        super().__init__("r1_wbc_planner")
+        self.robot = robot
+        self.solver = GoalSolver(robot, config)
+        self._q: np.ndarray | None = None
+        self._names = {name: i for i, name in enumerate(robot.model.names)}
+        self.create_subscription(JointState, "/joint_states", self._on_joint_states, 10)
+        # One executor thread: a search holds /joint_states back, and is made from the configuration at its start.
+        self.create_service(CheckReach, "/r1_wbc/check_reach", self._check_reach)
+        if compile_constraints:
+            threading.Thread(target=self._compile, name="r1_wbc_planner_compile", daemon=True).start()
+
+    def _compile(self) -> None:
+        try:
+            self.solver.compile()
+            self.get_logger().info("goal solver constraints compiled (machine code)")
+        except Exception as exc:  # a missing C compiler: the virtual machine answers, slower
+            self.get_logger().warning(f"goal solver constraints not compiled ({exc}); using CasADi's virtual machine")
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        q = self.robot.neutral() if self._q is None else self._q.copy()
+        model = self.robot.model
+        for name, position in zip(msg.name, msg.position):
+            joint = self._names.get(name)
+            if joint is None or not np.isfinite(position):
+                continue
+            index = model.joints[joint].idx_q
+            if model.joints[joint].nq == 2:  # a continuous joint: (cos, sin)
+                q[index], q[index + 1] = np.cos(position), np.sin(position)
+            else:
+                q[index] = position
+        self._q = q
+
+    def _target(self, arm: str, pose: PoseStamped, q: np.ndarray) -> HandTarget:
+        """``pose`` as a target in base_link (a torso_link4 pose is taken at the current configuration)."""
+        frame = pose.header.frame_id.lstrip("/")
+        if frame not in FRAMES:
+            raise ValueError(f"{arm} target in frame {frame!r}: expected one of {', '.join(FRAMES)}")
+        p, o = pose.pose.position, pose.pose.orientation
+        quaternion = np.array([o.x, o.y, o.z, o.w], float)
+        position = np.array([p.x, p.y, p.z], float)
+        if not (np.isfinite(position).all() and np.isfinite(quaternion).all()):
+            raise ValueError(f"{arm} target has non-finite values")
+        norm = float(np.linalg.norm(quaternion))
+        if norm != 0.0 and abs(norm - 1.0) > 1e-3:
+            raise ValueError(f"{arm} target orientation is not a unit quaternion (norm {norm:.4f}; all zeros: "
+                             "position only)")
+        rotation = pin.Quaternion(*(quaternion[[3, 0, 1, 2]] / norm)).toRotationMatrix() if norm else None
+        if frame == TORSO_FRAME:
+            torso = self.robot.frame_pose(q, TORSO_FRAME)
+            position = torso.act(position)
+            rotation = torso.rotation @ rotation if rotation is not None else None
+        return HandTarget(arm, position, rotation)
+
+    def _check_reach(self, request: CheckReach.Request, response: CheckReach.Response) -> CheckReach.Response:
+        q = self._q
+        if q is None:
+            response.message = "no /joint_states yet: is the controller running?"
+            return response
+        try:
+            targets = [self._target(arm, getattr(request, side), q) for side, arm in SIDES.items()
+                       if getattr(request, side).header.frame_id]
+            if not targets:
+                raise ValueError("no target: give a pose (with its frame_id) for left, right or both")
+            if not (np.isfinite(request.time_budget) and 0.0 <= request.time_budget <= 30.0):
+                raise ValueError(f"time_budget {request.time_budget} s: expected 0 (the default) to 30 s")
+        except ValueError as exc:
+            response.message = f"refused: {exc}"
+            return response
+        budget, self.solver.time_budget = self.solver.time_budget, request.time_budget or self.solver.time_budget
+        try:
+            goal = self.solver.solve(q, targets)
+        finally:
+            self.solver.time_budget = budget
+        response.reachable, response.message = goal.reached, goal.message
+        response.arms = [t.arm for t in targets]
+        response.position_error = [goal.position_error[t.arm] for t in targets]
+        response.orientation_error = [goal.orientation_error[t.arm] for t in targets]
+        if goal.q is not None:
+            response.joint_names = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
+            response.positions = [float(v) for group in MOTOR_GROUPS for v in self.robot.get_group(goal.q, group)]
+        response.clearance, response.torque_share = goal.clearance, goal.torque_share
+        response.solve_time = goal.solve_time
+        self.get_logger().info(f"check_reach {', '.join(response.arms)}: {goal.message} "
+                               f"({goal.solve_time * 1e3:.0f} ms, {goal.attempts} starts)")
+        return response
