@@ -12,6 +12,7 @@ import threading
 import time
 
 import numpy as np
+import yaml
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
 from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
@@ -349,3 +350,46 @@ def test_a_restarted_controller_enters_hold_from_the_measured_pose_without_a_jum
         assert jump < 0.5, f"{group}: t_ff jumped {jump:.2f} Nm at the restart"
     time.sleep(1.0)
     assert_no_drop(stack, since)
+
+
+def test_a_restarted_driver_is_held_through_and_its_measured_pose_held_after(stack):
+    """The simulated R1 killed and started again under the running controller (a driver restart on a robot): while
+    nothing reports, the controller holds and then damps with gravity kept, commanding all along; from the new
+    driver's first feedback it holds the measured pose again without a jump, and the stack returns to ok. The new
+    driver reports the arms 0.1 rad away from where the old one left them (an arm that sagged while its driver was
+    down): the controller must hold that pose, not pull back to its old set points."""
+    moved = {g: np.array(CONFIG.ready_pose[g]) + (0.0 if g == "torso" else 0.1) for g in MOTOR_GROUPS}
+    moved["left_arm"][1] = moved["right_arm"][1] = CONFIG.ready_pose["left_arm"][1]  # J2 as it was (range edge)
+    restarted = yaml.safe_load(stack.sim_config_path.read_text())
+    restarted["initial_pose"] = {g: [float(v) for v in pose] for g, pose in moved.items()}
+    restarted_path = stack.tmp_path / "sim_restarted.yaml"
+    restarted_path.write_text(yaml.safe_dump(restarted))
+    stack.kill_process("sim")
+    gone = time.monotonic()
+    wait_state(stack, MOTOR_GROUPS, "damped_hold", SAFETY.feedback_timeout + SAFETY.feedback_lost_timeout,
+               "the damped hold without a driver")
+    assert "feedback" in reason(stack, "torso")
+    assert np.any(np.array(list(our_commands(stack, "left_arm")[-1].t_ff)) != 0.0), "gravity must be kept"
+    counts = {g: len(our_commands(stack, g)) for g in MOTOR_GROUPS}
+    with stack.lock:
+        heard = {g: len(stack.feedback[g]) for g in MOTOR_GROUPS}
+    stack.start_process("sim", "sim", "--config", str(stack.config_path), "--sim-config", str(restarted_path))
+    stack.wait_until(lambda: all(len(stack.feedback[g]) > heard[g] for g in MOTOR_GROUPS), 60.0,
+                     "the restarted driver's feedback")
+    with stack.lock:
+        measured = {g: stack.feedback[g][heard[g]][1][:len(moved[g])].copy() for g in MOTOR_GROUPS}
+    returned = time.time()
+    for group in MOTOR_GROUPS:
+        np.testing.assert_allclose(measured[group], moved[group], atol=0.02)  # the new driver's pose
+    wait_state(stack, MOTOR_GROUPS, "ok", 2.0, "the stack to resume on the new driver's feedback")
+    assert time.monotonic() - gone > SAFETY.feedback_lost_timeout
+    # held where the new driver measured the robot, not pulled back to the old set points: p_des moves there along
+    # a jerk-limited move (continuous) while the gains ramp back up
+    stack.wait_until(lambda: all(np.abs(np.array(list(our_commands(stack, g)[-1].p_des)) - measured[g]).max() < 0.02
+                                 for g in MOTOR_GROUPS), 5.0, "p_des at the new driver's measured pose")
+    for group in MOTOR_GROUPS:
+        stamps = np.array([stamp_seconds(m) for m in our_commands(stack, group)[counts[group]:]])
+        assert np.diff(stamps).max() < 0.25, f"{group}: the commands stopped for {np.diff(stamps).max():.2f} s"
+    wait_kp(stack, MOTOR_GROUPS, 1.0)
+    assert_invariants(stack)
+    assert_no_drop(stack, returned)  # (from the new driver's first feedback: its pose differs by design)

@@ -26,9 +26,10 @@ velocity changes by at most ``a_max·period`` per tick and the acceleration by a
 One direction of control: user commands arrive through :meth:`apply`, the safety supervisor's verdict through the
 ``directives`` of :meth:`step` (:mod:`r1_wbc.control.directives`), which the controller obeys: a paused group comes
 to rest along its stop and resumes re-planned from where it is; a stopped one ends its motion the same way, and moves
-``p_des``
-to the measured pose when released; a yielded one sends nothing and holds the measured pose when it comes back; a
-damped one ramps its kp down; a brake ends the motion along its jerk-limited stop. Results are values:
+``p_des`` to the measured pose when released, as does one paused in the damped hold of lost feedback when the
+feedback returns (seconds without it, a driver restart: the group may have sagged, and nothing pulls it back); a
+yielded one sends nothing and holds the measured pose when it comes back; a damped one ramps its kp down; a brake
+ends the motion along its jerk-limited stop. Results are values:
 :class:`ControlOutput` carries the commands and the events of the tick.
 
 ``period`` is the real time since the previous tick (s): plans advance by it, so a late tick catches up; it is capped
@@ -155,6 +156,7 @@ class WholeBodyController:
         # What the supervisor's directives have done to each group (the controller's own bookkeeping).
         self.frozen: set[str] = set()        # paused: standing still, motion kept
         self.stopped: set[str] = set()       # stopped by a latched reason: motion ended, re-hold on release
+        self.lost: set[str] = set()          # paused in the damped hold of lost feedback: re-hold when it returns
         self.actions: dict[str, Action] = {g: Action.RUN for g in (*MOTOR_GROUPS, *GRIPPERS)}
         self.started = False
         self._zeros = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
@@ -506,8 +508,10 @@ class WholeBodyController:
             self._safe_hold(group)
             self.hold_measured(group, state, clip=True)
             self.stopped.discard(group)
+            self.lost.discard(group)
             return
         if previous == Action.YIELD:  # back from another node's commands: start over from the measured pose
+            self.lost.discard(group)
             self.hold_measured(group, state)
             self.gain_scale[group] = self.config.safety.damped_kp_scale if directive.damped else 1.0
             self.stopped.discard(group)
@@ -518,10 +522,13 @@ class WholeBodyController:
                 self._safe_hold(group)
                 self.stopped.add(group)
         elif action == Action.PAUSE:
+            if directive.damped:  # feedback lost (seconds, a driver restart): the group may sag meanwhile
+                self.lost.add(group)
             if group not in self.stopped and group not in self.frozen:
                 self._freeze(group)
-        elif group in self.stopped:
+        elif group in self.stopped or group in self.lost:  # its motion ends: hold where it is measured now
             self.stopped.discard(group)
+            self.lost.discard(group)
             self._rehold(group, state)
         elif group in self.frozen:
             self._unfreeze(group)

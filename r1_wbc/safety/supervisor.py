@@ -19,7 +19,9 @@ per group what the controller and the chassis may do this tick (:mod:`r1_wbc.con
   until the charge is back above the warning level.
 
 Transient reasons (feedback) pause the group's motion, which resumes when they go; a target sent meanwhile is kept
-and starts then. Latched reasons and yielding end the motion and refuse new targets with the reason. A driver fault
+and starts then. Feedback lost beyond ``feedback_lost_timeout`` (a driver restart) ends the motion instead: when
+the feedback returns, the group holds where it is measured then (it may have sagged in the damped hold), its
+``p_des`` moved there along a jerk-limited move. Latched reasons and yielding end the motion and refuse new targets with the reason. A driver fault
 that the driver no longer reports is released by :meth:`Supervisor.reset`, or (``safety.fault_release: quiet``)
 once the driver has reported no fault for ``fault_quiet_time``.
 
