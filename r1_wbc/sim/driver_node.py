@@ -55,6 +55,11 @@ from r1_wbc.sim.plant import R1Plant
 
 DISABLED = 1  # FeedbackStatusDetail.error_code: "disabled"
 QUEUE_DEPTH = 10
+# A real driver reports the present. The simulation catches up a short lag by stepping the physics faster; beyond
+# MAX_LAG (a stalled machine) it drops the lost time, keeping CATCH_UP of it (s). (It used to keep 200 ms: a sim
+# that could just keep up then stamped everything 0.2 s late for good, and latency checks of 0.3 s tripped.)
+MAX_LAG = 0.05
+CATCH_UP = 0.005
 BASE_POSE = "base_pose"  # /sim/base_pose, scheduled beside the feedback keys
 RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 MESSAGE_TYPES = {"imu_chassis": Imu, "imu_torso": Imu, "bms": Bms, "controller": ControllerSignalStamped}
@@ -314,11 +319,11 @@ class SimNode(Node):
         while self._running and rclpy.ok(context=self.context):
             due = int((time.monotonic() - start) / dt)
             behind = due - steps
-            if behind > int(0.2 / dt):  # more than 200 ms behind (a stalled machine): drop the lost time
+            if behind > int(MAX_LAG / dt):  # a stalled machine: drop the lost time, as a driver measures the present
                 self.get_logger().warning(f"simulation {behind * dt * 1e3:.0f} ms behind real time; skipping ahead",
                                           throttle_duration_sec=5.0)
-                start += (behind - int(0.2 / dt)) * dt
-                behind = int(0.2 / dt)
+                start += (behind - int(CATCH_UP / dt)) * dt
+                behind = int(CATCH_UP / dt)
             with self.lock:
                 self.plant.step(max(behind, 0))
                 steps += max(behind, 0)
