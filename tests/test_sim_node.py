@@ -244,11 +244,12 @@ class TestTheDriverProcess:
         time.sleep(1.0)
         assert rec.count_since(topic, since) == 0
         assert rec.count_since("/hdas/feedback_arm_right", since) > 0
+        requested = time.monotonic()  # (before the call: its answer may take a while to come back under load)
         stack.call(SetFeedback, "/sim/set_feedback", SetFeedback.Request(topic="feedback_arm_left", enabled=True,
                                                                          delay=0.3))
-        resumed = time.monotonic()
-        stack.wait_until(lambda: rec.count_since(topic, resumed) > 0, 5.0, "the resumed topic")
-        assert rec.messages[topic][-1][0] - resumed >= 0.25  # the first message comes after the added delay
+        stack.wait_until(lambda: rec.count_since(topic, requested) > 0, 5.0, "the resumed topic")
+        first = min(t for t, _msg in rec.messages[topic] if t >= requested)
+        assert first - requested >= 0.3  # the first message comes after the added delay
         stack.call(SetFeedback, "/sim/set_feedback", SetFeedback.Request(topic="feedback_arm_left", enabled=True))
         refused = stack.call(SetFeedback, "/sim/set_feedback", SetFeedback.Request(topic="nope", enabled=True))
         assert not refused.success and "unknown topic key 'nope'" in refused.message
