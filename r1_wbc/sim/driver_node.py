@@ -55,10 +55,10 @@ from r1_wbc.sim.plant import R1Plant
 
 DISABLED = 1  # FeedbackStatusDetail.error_code: "disabled"
 QUEUE_DEPTH = 10
-# A real driver reports the present. The simulation catches up a short lag by stepping the physics faster; beyond
-# MAX_LAG (a stalled machine) it drops the lost time, keeping CATCH_UP of it (s). (It used to keep 200 ms: a sim
-# that could just keep up then stamped everything 0.2 s late for good, and latency checks of 0.3 s tripped.)
-MAX_LAG = 0.05
+# A real driver reports the present. The simulation catches up a lag of up to MAX_LAG by stepping the physics
+# faster (publishing what it owes); beyond it (a stalled machine) it drops the lost time down to CATCH_UP (s). (It
+# used to drop it down to 200 ms: a sim that could then only just keep up stamped everything 0.2 s late for good.)
+MAX_LAG = 0.2
 CATCH_UP = 0.005
 BASE_POSE = "base_pose"  # /sim/base_pose, scheduled beside the feedback keys
 RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
