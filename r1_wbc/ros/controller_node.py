@@ -2,12 +2,11 @@
 
 A thin adapter around :class:`r1_wbc.safety.tick.SupervisedTick`. Two threads:
 
-- the **executor** (rclpy's ``EventsExecutor``, driven by ``r1_wbc.ros.runtime.spin_node``) runs the callbacks of
-  user commands, services and timers, and the callbacks only *store*: validated user commands in a queue;
+- the **executor** (rclpy's ``EventsExecutor``, driven by ``r1_wbc.ros.runtime.spin_node``) runs the callbacks, and
+  they only *store*: the latest serialized feedback message of each driver topic with its arrival time, and
+  validated user commands in a queue;
 - the **control loop** (:class:`r1_wbc.control.loop.DeadlineLoop`) ticks at absolute deadlines of
-  ``1/control_rate_hz``: it *takes* the driver's feedback, the latest serialized message of each topic with its
-  arrival time (:class:`FeedbackTaker`: subscriptions of a second node that no executor spins, so that the 500 Hz
-  feedback wakes no thread; only what the tick uses is read), applies the queued commands, runs
+  ``1/control_rate_hz``: it decodes the feedback that arrived since the last tick, applies the queued commands, runs
   the supervised tick for the real elapsed period and publishes the motor commands, then the rate-limited outputs
   (gripper strokes, hand poses, odometry, status, diagnostics).
 
@@ -115,54 +114,6 @@ class Every:
         return True
 
 
-class FeedbackTaker:
-    """The driver's feedback, taken by the control loop instead of delivered by the executor.
-
-    The subscriptions belong to a second node (``<name>_feedback``) that no executor spins: a message wakes no
-    thread, and the loop takes, at each tick, what arrived since the last one (rclpy's ``Subscription.handle.
-    take_message``, which the executors call too). A ``latest_only`` topic (a state the driver republishes at
-    500 Hz) keeps only its newest message in the DDS history (depth 1), so that the 2–3 messages a 200 Hz tick
-    misses cost no take; the others (status reports) keep the configured depth and are taken in order. The arrival
-    time is the middleware's reception stamp (wall clock; the take's time where the RMW gives none), mapped to the
-    monotonic clock at the take, so a message taken up to a tick after it arrived is not taken for a fresher one."""
-
-    def __init__(self, node: Node, qos: QoSProfile) -> None:
-        self.node = Node(f"{node.get_name()}_feedback", namespace=node.get_namespace(), context=node.context)
-        self.qos = qos
-        self.latest = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, durability=qos.durability,
-                                 reliability=qos.reliability)
-        self._subscriptions: list[tuple[str, object, bool]] = []
-
-    def add(self, key: str, msg_type: type, topic: str, latest_only: bool = False) -> None:
-        subscription = self.node.create_subscription(msg_type, topic, _never_called, self.latest if latest_only
-                                                     else self.qos, raw=True)
-        self._subscriptions.append((key, subscription, latest_only))
-
-    def take(self) -> list[tuple[str, bytes, float, float]]:
-        """``(key, serialized message, arrival on the monotonic clock (s), arrival on the wall clock (s))`` of each
-        message that arrived since the last call, each topic's in order (a ``latest_only`` topic: its newest)."""
-        taken = []
-        now = time.time()
-        wall_minus_monotonic = now - time.monotonic()
-        for key, subscription, latest_only in self._subscriptions:
-            with subscription.handle:
-                while (message := subscription.handle.take_message(subscription.msg_type, True)) is not None:
-                    data, info = message
-                    received = info.get("received_timestamp", 0) * 1e-9  # 0 where the RMW does not stamp it
-                    wall = received if 0.0 < received <= now else now
-                    taken.append((key, data, wall - wall_minus_monotonic, wall))
-                    if latest_only:
-                        break
-        return taken
-
-    def destroy(self) -> None:
-        self.node.destroy_node()
-
-
-def _never_called(_message: bytes) -> None:
-    """The callback of a subscription that no executor spins (rclpy requires one)."""
-
-
 class ControllerNode(Node):
     """ROS 2 adapter of the supervised whole-body controller; :meth:`start` the loop, :meth:`stop` it."""
 
@@ -174,7 +125,10 @@ class ControllerNode(Node):
         self.core = SupervisedTick(robot, config)
         self.state = RobotState(robot)  # touched by the loop thread only
         # Written by callbacks, taken by the loop (single assignments and deque operations: atomic under the GIL).
+        self._latest: dict[str, tuple[bytes, float, float]] = {}
+        self._latest_chassis: tuple[bytes, float, float] | None = None
         self._battery: BatteryReading | None = None
+        self._taken_chassis: tuple[bytes, float, float] | None = None  # (loop thread) the latest one decoded
         self._inbox: deque[tuple[Command, Future | None]] = deque()
         self._foreign: dict[str, tuple[str, ...]] = {}  # confirmed other publishers per motor topic
         # Motor publishers exist only for the groups we command (written by the graph timer; a yielded group has
@@ -213,11 +167,12 @@ class ControllerNode(Node):
         self._command_qos = QoSProfile(depth=qos.depth, history=HistoryPolicy.KEEP_LAST,
                                        reliability=ReliabilityPolicy.RELIABLE if qos.commands == "reliable"
                                        else ReliabilityPolicy.BEST_EFFORT)
-        self.feedback = FeedbackTaker(self, listen)
-        for key in (*JOINT_FEEDBACK, *GRIPPER_FEEDBACK, "feedback_chassis"):
-            self.feedback.add(key, JointState, topics.name(key), latest_only=True)
+        for key in (*JOINT_FEEDBACK, *GRIPPER_FEEDBACK):
+            self.create_subscription(JointState, topics.name(key), self._store(key), listen, raw=True)
         for key in STATUS_GROUPS:
-            self.feedback.add(f"feedback_status_{key}", FeedbackStatus, topics.name(f"feedback_status_{key}"))
+            self.create_subscription(FeedbackStatus, topics.name(f"feedback_status_{key}"),
+                                     self._store(f"feedback_status_{key}"), listen, raw=True)
+        self.create_subscription(JointState, topics.name("feedback_chassis"), self._store_chassis, listen, raw=True)
 
         self.stroke_pubs = {g: self.create_publisher(Float32, topics.name(k), self._command_qos)
                             for g, k in GRIPPER_COMMANDS.items()}
@@ -290,11 +245,15 @@ class ControllerNode(Node):
         """Stop the control loop after its current tick."""
         self.loop.stop()
 
-    def destroy_node(self) -> None:
-        self.feedback.destroy()
-        super().destroy_node()
-
     # --- callbacks: store, never compute --------------------------------------------------------------
+
+    def _store(self, key: str):
+        def store(data: bytes) -> None:
+            self._latest[key] = (data, time.monotonic(), time.time())
+        return store
+
+    def _store_chassis(self, data: bytes) -> None:
+        self._latest_chassis = (data, time.monotonic(), time.time())
 
     def _queue(self, command: Command, reply: Future | None = None) -> None:
         self._inbox.append((command, reply))
@@ -511,7 +470,11 @@ class ControllerNode(Node):
     def _take_feedback(self) -> None:
         """Decode what arrived since the last tick into the state (stale copies are skipped by stamp)."""
         state, topics = self.state, self.topics
-        for key, data, received, wall in self.feedback.take():
+        for key in list(self._latest):
+            entry = self._latest.pop(key, None)  # atomic: a message stored meanwhile waits for the next tick
+            if entry is None:
+                continue
+            data, received, wall = entry
             try:
                 if key in JOINT_FEEDBACK:
                     group = JOINT_FEEDBACK[key]
@@ -523,14 +486,20 @@ class ControllerNode(Node):
                     fields = codec.parse_joint_state(data)
                     stroke = codec.decode_gripper_feedback(fields, topics.name(key))
                     state.update_stroke(GRIPPER_FEEDBACK[key], stroke, received, self._latency(wall, fields.stamp))
-                elif key == "feedback_chassis":
-                    feedback = codec.decode_chassis_feedback(codec.parse_joint_state(data), topics.name(key))
-                    if state.update_chassis(feedback, received, self._latency(wall, feedback.stamp)):
-                        self.core.chassis.update_odometry(feedback)
                 else:
                     group = STATUS_GROUPS[key.removeprefix("feedback_status_")]
                     state.update_driver_status(group, codec.decode_status(deserialize_message(data, FeedbackStatus),
                                                                           group).errors)
+            except codec.CodecError as exc:
+                self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
+        entry = self._latest_chassis
+        if entry is not None and entry is not self._taken_chassis:
+            self._taken_chassis = entry
+            data, received, wall = entry
+            try:
+                feedback = codec.decode_chassis_feedback(codec.parse_joint_state(data), topics.name("feedback_chassis"))
+                if state.update_chassis(feedback, received, self._latency(wall, feedback.stamp)):
+                    self.core.chassis.update_odometry(feedback)
             except codec.CodecError as exc:
                 self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
         state.battery = self._battery
