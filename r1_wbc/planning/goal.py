@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -162,12 +162,10 @@ class GoalSolver:
         """``constraints(x, q_fixed) → (g, ∂g/∂x)``: the static torques of the torso and arms, then the
         clearance of each pair; and the bounds of ``g``. The same for every target."""
         x, q_fixed = ca.SX.sym("x", len(self.index)), ca.SX.sym("q", self.robot.model.nq)
-        placements = self.symbolic.joint_placements(self._configuration(x, q_fixed))
-        torques = self.symbolic.gravity(self._configuration(x, q_fixed), placements)
-        clearances = self.clearances.expressions(placements)
-        g = ca.vertcat(torques[[int(i) for i in self.torque_index]], clearances)
-        lbg = np.concatenate([-self.torque_bound, np.full(clearances.shape[0], self.margin)])
-        ubg = np.concatenate([self.torque_bound, np.full(clearances.shape[0], np.inf)])
+        g = self.constraints_expression(x, q_fixed, self.symbolic.joint_placements(self._configuration(x, q_fixed)))
+        clearances = g.shape[0] - len(self.torque_index)
+        lbg = np.concatenate([-self.torque_bound, np.full(clearances, self.margin)])
+        ubg = np.concatenate([self.torque_bound, np.full(clearances, np.inf)])
         return ca.Function("goal_constraints", [x, q_fixed], [g, ca.jacobian(g, x)]), lbg, ubg
 
     def compile(self) -> None:
@@ -321,7 +319,7 @@ class GoalSolver:
             orientation_error[target.arm] = (float(np.linalg.norm(pin.log3(target.rotation.T @ pose.rotation)))
                                              if target.rotation is not None else 0.0)
         clearance, pair = self.exact.closest(q)
-        torques = self._static_torques(q)
+        torques = np.asarray(self.constraints(q[self.index], q)[0], float).ravel()[:len(self.torque_index)]
         torque_share = float(np.max(np.abs(torques) / self.torque_limit))
         far = {arm: e for arm, e in position_error.items() if e > self.reach_tolerance}
         turned = {arm: e for arm, e in orientation_error.items() if e > self.orientation_tolerance}
@@ -338,16 +336,6 @@ class GoalSolver:
         return Goal(message == "reached", q, position_error, orientation_error, clearance, pair, torque_share,
                     message, self.solver_name, 0.0, 1, cost)
 
-    def _static_torques(self, q: np.ndarray) -> np.ndarray:
-        gravity = self._gravity_function()(q)
-        return np.asarray(gravity, float).ravel()[self.torque_index]
-
-    def _gravity_function(self) -> ca.Function:
-        if not hasattr(self, "_gravity"):
-            q = ca.SX.sym("q", self.robot.model.nq)
-            self._gravity = ca.Function("gravity", [q], [self.symbolic.gravity(q)])
-        return self._gravity
-
 
 def _better(candidate: Goal, best: Goal) -> bool:
     """Reached beats not reached; then the smaller largest position error; then the lower cost."""
@@ -356,9 +344,3 @@ def _better(candidate: Goal, best: Goal) -> bool:
     if candidate.reached:
         return candidate.cost < best.cost
     return max(candidate.position_error.values()) < max(best.position_error.values()) - 1e-6
-
-
-def goal_targets(poses: Mapping[str, pin.SE3], position_only: bool = False) -> list[HandTarget]:
-    """Hand targets from gripper poses in ``base_link`` (``{arm: SE3}``)."""
-    return [HandTarget(arm, pose.translation.copy(), None if position_only else pose.rotation.copy())
-            for arm, pose in poses.items()]

@@ -22,7 +22,7 @@ gravity against Pinocchio at random configurations.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -137,9 +137,3 @@ class SymbolicModel:
             else:
                 torques[index] = -ca.dot(world_axis, ca.cross(moment[i] - mass[i] * position, g))
         return torques
-
-
-def payload_masses(payloads: Mapping[str, tuple[float, tuple[float, float, float]]],
-                   frames: Mapping[str, str]) -> list[PointMass]:
-    """Point masses of hand payloads ``{arm: (mass kg, com m)}`` at the arms' gripper ``frames``."""
-    return [PointMass(frames[arm], float(mass), tuple(float(c) for c in com)) for arm, (mass, com) in payloads.items()]

@@ -21,9 +21,9 @@ per group what the controller and the chassis may do this tick (:mod:`r1_wbc.con
 Transient reasons (feedback) pause the group's motion, which resumes when they go; a target sent meanwhile is kept
 and starts then. Feedback lost beyond ``feedback_lost_timeout`` (a driver restart) ends the motion instead: when
 the feedback returns, the group holds where it is measured then (it may have sagged in the damped hold), its
-``p_des`` moved there along a jerk-limited move. Latched reasons and yielding end the motion and refuse new targets with the reason. A driver fault
-that the driver no longer reports is released by :meth:`Supervisor.reset`, or (``safety.fault_release: quiet``)
-once the driver has reported no fault for ``fault_quiet_time``.
+``p_des`` moved there along a jerk-limited move. Latched reasons and yielding end the motion and refuse new
+targets with the reason. A driver fault that the driver no longer reports is released by :meth:`Supervisor.reset`,
+or (``safety.fault_release: quiet``) once the driver has reported no fault for ``fault_quiet_time``.
 
 The chassis in hold or damped hold ramps to zero at its maximum deceleration and refuses twists; a gripper in a
 safe state keeps its stroke (and refuses targets when the reason is latched). A target stream (:data:`STREAM_TARGETS`
