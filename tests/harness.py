@@ -29,17 +29,17 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from r1_wbc.robot.config import DEFAULT_CONFIG, merge
+from r1_wbc.robot.config import DEFAULT_CONFIG, SIM_HOST_CONFIG, merge, read_yaml
 from r1_wbc.robot.model import GRIPPER_FRAMES, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
 # The simulated driver on this shared 2-core machine stalls at times (its log: "simulation 930 ms behind real
 # time"; gaps of 0.25-1.5 s under load, and messages stamped up to 0.35 s before they arrive), which the feedback
-# watchdog rightly takes for a lost driver. End-to-end tests run with the watchdog's thresholds raised above such
-# stalls (tests/test_safety.py shows the configured 50 ms, 0.5 s and 0.3 s in closed loop with the plant, where
-# nothing stalls).
-STALL_TOLERANT = {"safety": {"feedback_timeout": 1.0, "feedback_lost_timeout": 3.0, "feedback_max_latency": 0.8}}
+# watchdog rightly takes for a lost driver. End-to-end tests run, as `r1-wbc demo` does, with the watchdog's
+# thresholds of configs/sim_host.yaml, above such stalls (tests/test_safety.py shows the configured 50 ms, 0.5 s and
+# 0.3 s in closed loop with the plant, where nothing stalls).
+STALL_TOLERANT = read_yaml(SIM_HOST_CONFIG)
 FEEDBACK = {"torso": "/hdas/feedback_torso", "left_arm": "/hdas/feedback_arm_left",
             "right_arm": "/hdas/feedback_arm_right"}
 STATUS_ALIVE = 1.0  # s: a controller whose status is older is gone

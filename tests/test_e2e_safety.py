@@ -335,16 +335,22 @@ def test_emergency_stop_ramps_the_base_down_damps_the_arms_and_latches(stack):
 def test_a_restarted_controller_enters_hold_from_the_measured_pose_without_a_jump(stack):
     since = time.time()
     time.sleep(0.5)
-    before = {g: our_commands(stack, g)[-1] for g in MOTOR_GROUPS}
-    counts = {g: len(our_commands(stack, g)) for g in MOTOR_GROUPS}
     stack.kill_process("controller")
     time.sleep(1.0)  # the driver keeps applying the last command
+    # The old controller's commands are told apart by their stamps, not by counting: under load the observer may
+    # still be reading a backlog of them after the kill.
+    restarted = time.time()
     measured = {g: stack.positions(g).copy() for g in MOTOR_GROUPS}
     stack.start_process("controller", "run", "--config", str(stack.config_path))
-    stack.wait_until(lambda: all(len(our_commands(stack, g)) > counts[g] + 10 for g in MOTOR_GROUPS), 60.0,
+
+    def new_commands(group: str) -> list[MotorControl]:
+        return [m for m in our_commands(stack, group) if stamp_seconds(m) > restarted]
+
+    stack.wait_until(lambda: all(len(new_commands(g)) > 10 for g in MOTOR_GROUPS), 60.0,
                      "the restarted controller's commands")
+    before = {g: [m for m in our_commands(stack, g) if stamp_seconds(m) < restarted][-1] for g in MOTOR_GROUPS}
     for group in MOTOR_GROUPS:
-        first = our_commands(stack, group)[counts[group]]
+        first = new_commands(group)[0]
         np.testing.assert_allclose(np.array(list(first.p_des)), measured[group], atol=2e-3)
         jump = np.abs(np.array(list(first.t_ff)) - np.array(list(before[group].t_ff))).max()
         assert jump < 0.5, f"{group}: t_ff jumped {jump:.2f} Nm at the restart"

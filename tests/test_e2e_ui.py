@@ -8,6 +8,7 @@ free-drive from its button, and drive the base only while the base pad is held.
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 import threading
@@ -27,6 +28,10 @@ from r1_wbc.ui.app import HAND_GIZMO_SCALE_M, PAD_HOME, PAD_SCALE_M
 from r1_wbc.ui.scene import CAMERA_FOV_RAD, CAMERA_LOOK_AT, CAMERA_POSITION
 
 CHROMIUM = "/usr/bin/chromium"
+# Playwright's screenshot first waits for document.fonts.ready, which under this machine's load once did not
+# resolve within the 30 s timeout (the page had rendered; it loads no web fonts). Its driver, started by
+# sync_playwright(), reads this switch from the environment (microsoft/playwright PR 28226).
+os.environ.setdefault("PW_TEST_SCREENSHOT_NO_FONTS_READY", "1")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  # WebGL without a GPU: ANGLE on SwiftShader (Chromium asks for the "unsafe" opt-in since 2024).

@@ -17,6 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "r1.yaml"
+# Safety timing for a simulated R1 on the controller's own computer, merged over a config (``r1-wbc demo``).
+SIM_HOST_CONFIG = REPO_ROOT / "configs" / "sim_host.yaml"
 
 
 SchemaT = TypeVar("SchemaT", bound=BaseModel)

@@ -10,11 +10,18 @@ import sys
 import time
 from pathlib import Path
 
-from r1_wbc.robot.config import DEFAULT_CONFIG, DRIVER_TOPICS, ConfigError, load_config
+from r1_wbc.robot.config import DEFAULT_CONFIG, DRIVER_TOPICS, SIM_HOST_CONFIG, ConfigError, load_config, read_yaml
 from r1_wbc.robot.model import DEFAULT_URDF, ModelError, RobotModel
 from r1_wbc.ros.runtime import load_robot, spin_node
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 from r1_wbc.tasks.schema import DEMO_TASK
+
+# Fast DDS's transports for every r1-wbc process (and the processes ``demo`` starts), unless the environment names
+# its own: UDP only. With Fast DDS 2.14's shared-memory transport a subscriber that was killed and restarted beside
+# a running publisher can stay matched without ever receiving data (eProsima/Fast-DDS#5053, #5469): here a controller
+# restarted beside a running driver (or simulator) waited for feedback for good. Over UDP a restarted process
+# reconnects; a driver on shared memory and UDP talks to it over UDP.
+FASTDDS_TRANSPORTS = "UDPv4"
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -22,7 +29,8 @@ def _check(args: argparse.Namespace) -> int:
     ok = True
     lines = [f"python      {platform.python_version()} ({sys.executable})",
              (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '(unset: 0)')}  "
-              f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '(unset: SUBNET)')}")]
+              f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '(unset: SUBNET)')}  "
+              f"FASTDDS_BUILTIN_TRANSPORTS={os.environ['FASTDDS_BUILTIN_TRANSPORTS']}")]
     try:
         import rclpy
         lines.append(f"rclpy       ok ({Path(rclpy.__file__).parent})")
@@ -162,11 +170,16 @@ def _demo(args: argparse.Namespace) -> int:
 
     model, config = load_robot(args.urdf, args.config)
     task = load_task(args.task, config, model)
+    overrides = None if args.strict_timing else read_yaml(SIM_HOST_CONFIG)
+    if overrides is not None:
+        load_config(args.config, model, overrides)  # the merged config validated before anything starts
+        print(f"safety timing for a simulator on this computer: {SIM_HOST_CONFIG} merged over {args.config} "
+              "(--strict-timing: as configured)", flush=True)
     ui_args = ["--port", str(args.ui_port)] if args.ui else []
     if args.ui:
         print(f"operator page (while the demo runs): http://127.0.0.1:{args.ui_port}", flush=True)
     return run_task(task, model, config, _session_options(args, start_stack=True, sim_config_path=args.sim_config,
-                                                         ui_args=ui_args))
+                                                         ui_args=ui_args, config_overrides=overrides))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--task", type=Path, default=DEMO_TASK, help="task file to run (default: %(default)s)")
     demo.add_argument("--sim-config", type=Path, default=DEFAULT_SIM_CONFIG,
                       help="simulator config (default: %(default)s)")
+    demo.add_argument("--strict-timing", action="store_true",
+                      help="the feedback watchdog's thresholds as configured, not those of configs/sim_host.yaml "
+                      "(a stall of this computer then pauses the demo)")
     demo.add_argument("--ui", action="store_true", help="also serve the operator web UI (r1-wbc ui)")
     demo.add_argument("--ui-port", type=int, default=8080, help="port of the web UI with --ui (default 8080)")
     for command, func in ((task, _task), (demo, _demo)):
@@ -236,6 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", FASTDDS_TRANSPORTS)  # read when rclpy creates a context
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

@@ -13,6 +13,7 @@ import importlib
 import time
 from pathlib import Path
 
+from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -29,10 +30,11 @@ def message_class(type_name: str) -> type:
 
 
 class RecorderNode(Node):
-    """Subscribes to every topic (or those in ``topics``) and writes what arrives to ``path``."""
+    """Subscribes to every topic (or those in ``topics``) and writes what arrives to ``path`` (``context``: the
+    rclpy context of the node, the default one if ``None``)."""
 
-    def __init__(self, path: Path, topics: list[str] | None = None) -> None:
-        super().__init__("r1_wbc_recorder")
+    def __init__(self, path: Path, topics: list[str] | None = None, context: Context | None = None) -> None:
+        super().__init__("r1_wbc_recorder", context=context)
         self.path = path
         self.only = set(topics) if topics else None
         self.writer = McapWriter(path)

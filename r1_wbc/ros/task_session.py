@@ -2,7 +2,8 @@
 first starts the simulated R1 and the controller as processes of its own).
 
 Every run writes a folder ``<runs>/<date>-<time>-<task>/`` holding ``recording.mcap`` (every topic, recorded by an
-``r1-wbc record`` process), ``figure.png``, ``summary.json`` and, for the demo, the processes' logs. Children are
+``r1-wbc record`` process), ``figure.png``, ``summary.json`` and, for the demo, the processes' logs and the
+``config.yaml`` its processes ran with (the config file with ``configs/sim_host.yaml`` merged in). Children are
 stopped with SIGINT (then SIGKILL after 10 s) however the run ends, Ctrl-C included; the recorder first, so that
 its file is complete.
 """
@@ -15,15 +16,16 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TextIO
 
 import rclpy
+import yaml
 from rclpy.signals import SignalHandlerOptions
 
 from r1_wbc.records.recording import RecordingError, census
-from r1_wbc.robot.config import R1Config
+from r1_wbc.robot.config import DEFAULT_CONFIG, R1Config, merge, read_yaml
 from r1_wbc.robot.model import RobotModel
 from r1_wbc.ros.run_data import read_run
 from r1_wbc.ros.task_link import LinkError, RosRobotLink
@@ -41,6 +43,7 @@ class SessionOptions:
 
     runs_dir: Path = Path("runs")
     config_path: Path | None = None
+    config_overrides: dict | None = None  # merged over config_path for the processes started (the demo's timing)
     urdf_path: Path | None = None
     start_stack: bool = False           # the demo: start the simulated R1 and the controller
     sim_config_path: Path | None = None
@@ -147,6 +150,11 @@ def run_task(task: Task, robot: RobotModel, config: R1Config, options: SessionOp
              out: TextIO = sys.stdout) -> int:
     """Run ``task`` and write its run folder; 0 when every step passed, 1 when a step failed, 130 on Ctrl-C."""
     folder = run_folder(options.runs_dir, task.name)
+    if options.config_overrides:
+        merged = folder / "config.yaml"
+        merged.write_text(yaml.safe_dump(merge(read_yaml(options.config_path or DEFAULT_CONFIG),
+                                               options.config_overrides), sort_keys=False))
+        options = replace(options, config_path=merged)
     children = Children(folder, out)
     display = ProgressDisplay(out)
     results: list[StepResult] = []
