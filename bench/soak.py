@@ -22,6 +22,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(101 + os.getpid() % 100))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
+import invariants  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
@@ -31,11 +32,9 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
-from r1_wbc.control.state import MotorCommand  # noqa: E402
 from r1_wbc.robot.config import load_config  # noqa: E402
 from r1_wbc.robot.model import MOTOR_GROUPS  # noqa: E402
 from r1_wbc.ros import codec  # noqa: E402
-from r1_wbc.safety.guard import GroupBounds, motor_violations  # noqa: E402
 
 CONFIG = load_config()
 MEMORY_PERIOD = 10.0  # s between samples of the controller's resident memory
@@ -50,21 +49,20 @@ class SoakStack(Stack):
     def __init__(self, tmp_path: Path) -> None:
         configured = CONFIG.safety.model_dump(include={"feedback_timeout", "feedback_lost_timeout"})
         super().__init__(tmp_path, config_overrides={"safety": configured})
-        self.bounds = {g: GroupBounds.from_config(CONFIG, g) for g in MOTOR_GROUPS}
+        self.limits = invariants.load_limits()  # from configs/r1.yaml and the URDF, not the guard's objects
         self.last: dict[str, tuple[float, np.ndarray]] = {}
         self.received = 0
         self.violations: list[str] = []
 
     def _on_command(self, group: str, msg: MotorControl) -> None:
-        command = MotorCommand(*(np.array(list(getattr(msg, key)), float)
-                                 for key in ("p_des", "v_des", "kp", "kd", "t_ff")))
+        command = {key: np.array(list(getattr(msg, key)), float) for key in invariants.FIELDS}
         stamp = codec.stamp_to_seconds(msg.header.stamp)
         previous_stamp, previous = self.last.get(group, (stamp, None))
         # |Δp_des| ≤ v_max times the time between the stamps (taken at each tick's start)
         # (2e-5 s: a stamp is read off the ROS clock microseconds after the loop's own clock)
-        problems = motor_violations(self.bounds[group], command, previous, (stamp - previous_stamp) * 1.0001 + 2e-5,
-                                    tolerance=1e-5)
-        self.last[group] = (stamp, command.p_des)
+        problems = invariants.violations(self.limits[group], command, previous,
+                                         (stamp - previous_stamp) * 1.0001 + 2e-5)
+        self.last[group] = (stamp, command["p_des"])
         with self.lock:
             self.received += 1
             self.violations += [f"{group} at {stamp:.3f}: {p}" for p in problems]

@@ -10,6 +10,7 @@ here, where the ROS stack would put the two codecs and the wire.
 
 from __future__ import annotations
 
+import invariants
 import numpy as np
 
 from r1_wbc.control.commands import Command
@@ -18,7 +19,6 @@ from r1_wbc.control.state import (BatteryReading, ChassisCommand, ChassisFeedbac
                                   RobotState)
 from r1_wbc.robot.config import R1Config, load_config
 from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
-from r1_wbc.safety.guard import ChassisBounds, GroupBounds, chassis_violations, motor_violations
 from r1_wbc.safety.supervisor import CHASSIS, SafeState
 from r1_wbc.safety.tick import Outcome, SupervisedTick
 from r1_wbc.sim.config import load_sim_config
@@ -61,8 +61,10 @@ class Rig:
         self.state = RobotState(ROBOT)
         self.core = SupervisedTick(ROBOT, config)
         self.controller, self.chassis, self.supervisor = self.core.controller, self.core.chassis, self.core.supervisor
-        self.bounds = {g: GroupBounds.from_config(config, g) for g in MOTOR_GROUPS}
-        self.chassis_bounds = ChassisBounds.from_config(config)
+        # The invariants' limits from the config's data and the URDF file, not from the guard's objects.
+        data = invariants.CONFIG_FILE if config is CONFIG else config.model_dump()
+        self.limits = invariants.load_limits(data)
+        self.chassis_limits = invariants.load_chassis_limits(data)
         self.now = 100.0
         self.silent: set[str] = set(silent or ())  # groups whose feedback is not delivered
         self.disabled: set[str] = set()  # groups whose motors the driver has off (the plant gets no torque)
@@ -135,7 +137,8 @@ class Rig:
                     continue
                 # The first command's step counts from the pose measured at start, as the guard's does.
                 previous = self.sent[group][-1].p_des if self.sent[group] else self._start_pose[group]
-                self.violations += motor_violations(self.bounds[group], command, previous, period)
+                self.violations += invariants.violations(
+                    self.limits[group], {key: getattr(command, key) for key in invariants.FIELDS}, previous, period)
                 self.sent[group].append(command)
                 self.stamps[group].append(self.now)
                 if group in self.disabled:  # the driver's motors are off: no torque, whatever we send
@@ -143,7 +146,8 @@ class Rig:
                     command = MotorCommand(command.p_des, zeros, zeros, zeros, zeros)
                 self.plant.set_motor_command(group, motor_target(command))
             if output.chassis is not None:
-                self.violations += chassis_violations(self.chassis_bounds, output.chassis, self._steering, period)
+                self.violations += invariants.chassis_violations(self.chassis_limits, output.chassis.steering,
+                                                                 output.chassis.wheel_speed, self._steering, period)
                 self.plant.set_chassis_command(module_targets(output.chassis))
                 self.chassis_sent.append(output.chassis)
             self._steering = None if output.chassis is None else output.chassis.steering

@@ -32,6 +32,9 @@ CHROMIUM = "/usr/bin/chromium"
 # resolve within the 30 s timeout (the page had rendered; it loads no web fonts). Its driver, started by
 # sync_playwright(), reads this switch from the environment (microsoft/playwright PR 28226).
 os.environ.setdefault("PW_TEST_SCREENSHOT_NO_FONTS_READY", "1")
+# A screenshot waits for a frame of the WebGL view, drawn by SwiftShader on the CPU: under a loaded 2-core machine
+# one took more than Playwright's default 30 s (once, with the page up and answering).
+SHOT_TIMEOUT_MS = 120_000
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
                  # WebGL without a GPU: ANGLE on SwiftShader (Chromium asks for the "unsafe" opt-in since 2024).
@@ -158,7 +161,7 @@ def test_operator_page_shows_and_commands_the_robot(tmp_path):
             box = page.evaluate(LARGEST_CANVAS)
 
             # The robot is drawn.
-            page.screenshot(path=tmp_path / "ui.png")
+            page.screenshot(path=tmp_path / "ui.png", timeout=SHOT_TIMEOUT_MS)
             shutil.copy(tmp_path / "ui.png", SHOT)
             colours, orange, dark = robot_pixels(tmp_path / "ui.png", box)
             assert colours > 200, f"screenshot looks blank: {colours} distinct colours"
@@ -222,7 +225,7 @@ def test_operator_page_shows_and_commands_the_robot(tmp_path):
             assert moved > 0.05, f"the base moved {moved:.3f} m while the pad was held"
             stack.wait_until(lambda: abs(odometry.last().twist.twist.linear.x) < 0.01, 10.0, "the base at rest")
 
-            page.screenshot(path=tmp_path / "ui_after.png")
+            page.screenshot(path=tmp_path / "ui_after.png", timeout=SHOT_TIMEOUT_MS)
             context.close()
         assert not foreign, f"the page fetched from outside its server: {foreign}"
         assert not errors, f"console errors: {errors}"

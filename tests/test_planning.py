@@ -155,6 +155,21 @@ def test_an_unreachable_target_is_an_answer_with_its_residual_and_the_nearest_co
     assert solver.exact.closest(goal.q)[0] >= CONFIG.ik.collision_margin - 1e-3
 
 
+def test_a_spent_time_budget_still_answers_from_the_current_configuration(solver):
+    """The budget is checked between starts, and the first one always runs: with none left (the first call of a
+    planner under load spent it drawing the seed bank) the answer is the current configuration's descent, not a
+    crash."""
+    start = ready_configuration(ROBOT, CONFIG)
+    target = HandTarget("left_arm", ROBOT.frame_pose(start, GRIPPER_FRAMES["left_arm"]).translation + [0.05, 0, 0])
+    budget, solver.time_budget = solver.time_budget, 0.0
+    try:
+        goal = solver.solve(start, [target])
+    finally:
+        solver.time_budget = budget
+    assert goal.attempts == 1 and goal.q is not None
+    assert goal.reached or "timed out after" in goal.message
+
+
 def test_ipopt_reaches_a_target_too(solver):
     ipopt = GoalSolver(ROBOT, CONFIG, solver="ipopt", rng_seed=0, time_budget=20.0)  # (its first call builds it)
     start = ready_configuration(ROBOT, CONFIG)

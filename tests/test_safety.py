@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+import invariants
 from rig import CONFIG, ROBOT, Rig, ready
 
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseTwist, CommandError, EmergencyStop, FreeDrive,
@@ -19,10 +20,18 @@ from r1_wbc.control.directives import Action
 from r1_wbc.control.state import ChassisCommand, MotorCommand
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import MOTOR_GROUPS
-from r1_wbc.safety.guard import ChassisBounds, GroupBounds, OutputGuard, chassis_violations, motor_violations
+from r1_wbc.safety.guard import ChassisBounds, GroupBounds, OutputGuard
 from r1_wbc.safety.supervisor import SafeState
+from r1_wbc.sim.config import load_sim_config
+from r1_wbc.sim.plant import R1Plant
 
 DT = 1.0 / CONFIG.control_rate_hz
+LIMITS = invariants.load_limits()  # the invariants read from the files, not from the guard's objects
+
+
+def broken(group: str, command: MotorCommand, previous: np.ndarray | None, period: float) -> list[str]:
+    return invariants.violations(LIMITS[group], {key: getattr(command, key) for key in invariants.FIELDS},
+                                 previous, period)
 
 
 def joints(group: str, positions, config=CONFIG):
@@ -49,12 +58,12 @@ def test_guard_corrects_every_invariant_and_reports_each_episode_once():
     bad.kd[4] = -1.0
     bad.t_ff[5] = math.inf
     bounds = GroupBounds.from_config(CONFIG, "left_arm")
-    assert motor_violations(bounds, bad, pose, DT)
+    assert broken("left_arm", bad, pose, DT)
     previous, reports = pose, []
     for tick in range(3):
         sent = guard.motor("left_arm", bad, DT)
         reports += guard.end_tick()
-        assert not motor_violations(bounds, sent, previous, DT), tick
+        assert not broken("left_arm", sent, previous, DT), tick
         previous = sent.p_des
     assert sent.p_des[0] == pose[0], "a NaN p_des must hold the last value sent"
     assert sent.p_des[1] == pytest.approx(pose[1] + 3 * bounds.velocity[1] * DT), "p_des must ramp at v_max·period"
@@ -91,7 +100,8 @@ def test_guard_keeps_chassis_angles_in_range_and_wheels_under_the_maximum():
     bounds = ChassisBounds.from_config(CONFIG)
     first = guard.chassis(ChassisCommand(np.array([3.0, -3.0, math.nan]), np.array([9.0, math.nan, -9.0])),
                           np.zeros(3), DT)
-    assert not chassis_violations(bounds, first, np.zeros(3), DT)
+    assert not invariants.chassis_violations(invariants.load_chassis_limits(), first.steering, first.wheel_speed,
+                                             np.zeros(3), DT)
     np.testing.assert_allclose(first.wheel_speed, [2.0, 0.0, -2.0])
     assert np.all(np.abs(first.steering) <= bounds.rate * DT + 1e-12)
     assert any("steer_fl: steering 3 outside steering range" in r for r in guard.end_tick())
@@ -141,6 +151,36 @@ def test_stale_feedback_holds_then_damps_and_resumes_without_a_jump():
     assert not rig.violations, rig.violations[:5]
     assert rig.core.guard.corrected == 0, "the controller, not the guard, keeps the commands inside the limits"
     assert z - rig.hand_z() < 0.01, f"the hand dropped {(z - rig.hand_z()) * 1e3:.1f} mm"
+
+
+def test_a_restarted_driver_is_held_where_it_measures_the_arms_and_nothing_falls():
+    """The end-to-end driver restart (tests/test_e2e_safety.py) where nothing stalls: all feedback stops for longer
+    than ``feedback_lost_timeout`` (a damped hold, gravity kept), then a new driver (a new plant, its groups on
+    their stand until commanded) reports the arms 0.1 rad from where the old one left them. The controller holds
+    that pose: p_des moves there continuously while the gains ramp back, and neither gripper link falls 10 mm (the
+    new driver takes the damped hold's set point, 0.1 rad away, as its first command: 5.3 mm measured)."""
+    rig = ready()
+    rig.silent = set(MOTOR_GROUPS) | {"chassis", "left_gripper", "right_gripper"}
+    rig.tick(math.ceil(4.0 / DT))  # as long as the end-to-end test's simulator is down: the damped hold complete
+    assert all(rig.safe(g) == SafeState.DAMPED for g in MOTOR_GROUPS)
+    moved = {g: np.array(CONFIG.ready_pose[g]) + (0.0 if g == "torso" else 0.1) for g in MOTOR_GROUPS}
+    moved["left_arm"][1] = moved["right_arm"][1] = CONFIG.ready_pose["left_arm"][1]  # J2 at its range edge
+    sim = load_sim_config()
+    rig.plant = R1Plant(ROBOT, sim.model_copy(update={"initial_pose": {g: list(v) for g, v in moved.items()}}))
+    rig.silent = set()
+    heights = {arm: [] for arm in ("left_arm", "right_arm")}
+    for _ in range(math.ceil(3.0 / DT)):
+        rig.tick()
+        for arm in heights:
+            heights[arm].append(rig.hand_z(arm))
+    assert all(rig.safe(g) == SafeState.OK for g in MOTOR_GROUPS), [rig.safe(g) for g in MOTOR_GROUPS]
+    for group in MOTOR_GROUPS:
+        np.testing.assert_allclose(rig.sent[group][-1].p_des, moved[group], atol=0.02)
+        np.testing.assert_allclose(rig.sent[group][-1].kp, CONFIG.group(group).array("kp"))
+    for arm, z in heights.items():
+        assert z[0] - min(z) < 0.01, f"{arm}: the gripper link fell {(z[0] - min(z)) * 1e3:.1f} mm"
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0
 
 
 def test_a_short_feedback_gap_pauses_a_joint_move_which_then_reaches_its_target():

@@ -22,7 +22,7 @@ import yaml
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
 from r1_wbc.tasks.report import summary_table
-from r1_wbc.tasks.runner import MODE_SWITCH_TIMEOUT, TaskRunner
+from r1_wbc.tasks.runner import MODE_SWITCH_TIMEOUT, RESEND_AFTER, TaskRunner
 from r1_wbc.tasks.schema import Task, parse_task
 
 DT = 0.01  # s, the fake's integration step
@@ -62,6 +62,7 @@ class FakeLink:
         self.events: list[tuple[float, callable]] = []
         self.twists: list[tuple[float, np.ndarray]] = []  # every twist sent (time, twist)
         self.free_drive_calls: list[tuple[str, bool]] = []
+        self.lost: dict[str, int] = {}  # group → how many of its next targets the transport loses (best-effort)
 
     # --- the world ----------------------------------------------------------------------------------------
 
@@ -170,8 +171,14 @@ class FakeLink:
             return False
         return True
 
+    def _lose(self, group: str) -> bool:
+        if self.lost.get(group):
+            self.lost[group] -= 1
+            return True
+        return False
+
     def send_hand_target(self, arm, frame, position, quaternion_xyzw) -> None:
-        if self._refused(arm, f"{arm} pose target"):
+        if self._lose(arm) or self._refused(arm, f"{arm} pose target"):
             return
         position_only = not np.any(quaternion_xyzw)
         x, y, z, w = (0.0, 0.0, 0.0, 1.0) if position_only else quaternion_xyzw
@@ -182,7 +189,7 @@ class FakeLink:
         self.mode[arm] = "ik"
 
     def send_joint_target(self, group, positions) -> None:
-        if self._refused(group, f"{group} joint target"):
+        if self._lose(group) or self._refused(group, f"{group} joint target"):
             return
         self.hand_goals.pop(group, None)
         self.joint_goals[group] = np.asarray(positions, float) + self.bias[group]
@@ -279,6 +286,38 @@ steps:
     assert all(m.ok for _, elapsed, m in run.polls if elapsed >= within)
     assert within + 0.5 - 1e-9 <= result.duration_s <= within + 0.5 + PERIOD + 1e-9
     assert link.mode["torso"] == "hold" and link.mode["left_arm"] == "hold"
+
+
+def test_targets_lost_on_the_way_are_sent_again_and_the_step_says_so(link, robot, config):
+    """The controller's target subscriptions are best-effort: a lost joint target (the group never shows
+    joint_move) and a lost hand target are sent again after RESEND_AFTER, and the steps pass with a note."""
+    steps = task("""
+name: lossy
+steps:
+  - move_joints: {name: bend, torso: [0.6, -1.4, -1.0, 0.3], timeout_s: 10}
+  - move_hands: {name: reach, frame: base_link, left: {offset: [0.05, 0.0, 0.05]}, timeout_s: 10}
+""", config, robot)
+    link.lost = {"torso": 2, "left_arm": 1}
+    joints, hands = Run(link, robot, config)(steps)
+    assert joints.passed and hands.passed, (joints.message, hands.message)
+    assert "torso target sent again 2 times" in joints.measurement.detail
+    # (a hand target is sent again each RESEND_AFTER until reached: an arm tracking an earlier one shows no sign)
+    assert "left_arm target sent again" in hands.measurement.detail
+    assert joints.duration_s >= 2 * RESEND_AFTER and link.lost == {"torso": 0, "left_arm": 0}
+
+
+def test_a_target_the_controller_took_is_not_sent_again(link, robot, config):
+    link.joint_speed = 0.05  # a joint move of several seconds: the group shows joint_move all along
+    sent = []
+    send = link.send_joint_target
+    link.send_joint_target = lambda group, positions: (sent.append(group), send(group, positions))
+    (result,) = Run(link, robot, config)(task("""
+name: slow
+steps:
+  - move_joints: {name: bend, torso: [0.6, -1.4, -1.0, 0.3], timeout_s: 20}
+""", config, robot))
+    assert result.passed and result.duration_s > 3 * RESEND_AFTER, result.message
+    assert sent == ["torso"] and "sent again" not in result.measurement.detail
 
 
 # --- timeouts and stopping ----------------------------------------------------------------------------------

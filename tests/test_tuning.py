@@ -6,13 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+import invariants
 from rig import CONFIG, ROBOT, ready
 
 from r1_wbc.control.commands import REMOTE_MODE, BaseTwist, FreeDrive, RemoteSignal, Retune
 from r1_wbc.robot.config import ConfigError, load_config, merge, parse_config, read_yaml
-from r1_wbc.robot.model import MOTOR_GROUPS
 from r1_wbc.robot.tuning import LIVE, flatten, retuned, unflatten
-from r1_wbc.safety.guard import GroupBounds
 
 
 def test_flat_values_round_trip_through_yaml_and_the_loader(tmp_path):
@@ -77,7 +76,7 @@ def test_raised_gains_and_free_drive_damping_ramp_up_inside_the_guard_s_bounds()
                "left_arm.free_drive_kd": [6.0, 6.0, 3.0, 0.6, 0.6, 0.2],
                "left_arm.kp": [200.0, 250.0, 150.0, 25.0, 25.0, 25.0]}
     config = retuned(CONFIG, changes, "parameters", ROBOT)
-    rig.bounds = {group: GroupBounds.from_config(config, group) for group in MOTOR_GROUPS}
+    rig.limits = invariants.load_limits(config.model_dump())  # the invariants of the retuned config
     assert rig.command(Retune(config, tuple(changes))).accepted
     rig.tick(int(0.5 * config.safety.gain_ramp_time / rig.period))
     kp = rig.sent["left_arm"][-1].kp

@@ -248,13 +248,13 @@ class GoalSolver:
                                       for t in targets])
         x_now = np.clip(q_now[self.index], self.lower, self.upper)
         parameters = np.concatenate([goal_values, x_now])
+        starts = [x_now] + ([self.ready] if np.abs(self.ready - x_now).max() > 1e-3 else [])
+        starts += self._nearest_seeds(targets)  # (the first call draws the seed bank: see prepare())
         start = time.perf_counter()
         best: Goal | None = None
         attempts = 0
-        starts = [x_now] + ([self.ready] if np.abs(self.ready - x_now).max() > 1e-3 else [])
-        starts += self._nearest_seeds(targets)
         for x0 in starts:
-            if time.perf_counter() - start > self.time_budget:
+            if attempts and time.perf_counter() - start > self.time_budget:  # the first start always runs
                 break
             attempts += 1
             candidate = self._descend(q_now, x0, signature, parameters, targets)
@@ -263,7 +263,6 @@ class GoalSolver:
             if best.reached:
                 break
         elapsed = time.perf_counter() - start
-        assert best is not None
         message = best.message if best.reached or attempts == len(starts) else \
             f"timed out after {elapsed * 1e3:.0f} ms ({attempts} starts); best: {best.message}"
         return Goal(best.reached, best.q, best.position_error, best.orientation_error, best.clearance,
@@ -274,6 +273,11 @@ class GoalSolver:
         """One start: the program solved from ``x0`` and its solution judged."""
         x, cost = self._program(signature).solve(x0, q_now, parameters)
         return self._judge(q_now, np.clip(x, self.lower, self.upper), targets, cost)
+
+    def prepare(self) -> None:
+        """Draw the bank of seed configurations now (seconds; else the first :meth:`solve` with seeds does)."""
+        if self.seeds:
+            self._seed_bank()
 
     def _seed_bank(self) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Random configurations within the torque shares and the margin (``x`` rows), and each arm's gripper

@@ -16,21 +16,13 @@ from r1_wbc.ros.runtime import load_robot, spin_node
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 from r1_wbc.tasks.schema import DEMO_TASK
 
-# Fast DDS's transports for every r1-wbc process (and the processes ``demo`` starts), unless the environment names
-# its own: UDP only. With Fast DDS 2.14's shared-memory transport a subscriber that was killed and restarted beside
-# a running publisher can stay matched without ever receiving data (eProsima/Fast-DDS#5053, #5469): here a controller
-# restarted beside a running driver (or simulator) waited for feedback for good. Over UDP a restarted process
-# reconnects; a driver on shared memory and UDP talks to it over UDP.
-FASTDDS_TRANSPORTS = "UDPv4"
-
 
 def _check(args: argparse.Namespace) -> int:
     """Print what a user needs to know before running; exit 1 if anything needed is missing."""
     ok = True
     lines = [f"python      {platform.python_version()} ({sys.executable})",
              (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '(unset: 0)')}  "
-              f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '(unset: SUBNET)')}  "
-              f"FASTDDS_BUILTIN_TRANSPORTS={os.environ['FASTDDS_BUILTIN_TRANSPORTS']}")]
+              f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '(unset: SUBNET)')}")]
     try:
         import rclpy
         lines.append(f"rclpy       ok ({Path(rclpy.__file__).parent})")
@@ -252,7 +244,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", FASTDDS_TRANSPORTS)  # read when rclpy creates a context
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

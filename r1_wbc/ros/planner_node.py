@@ -4,9 +4,9 @@ A process of its own, so that a search of tens to hundreds of milliseconds never
 its GIL. It keeps the latest ``/joint_states`` (the controller publishes every joint of the model there) as the
 current configuration, and answers ``/r1_wbc/check_reach`` (r1_wbc_msgs/CheckReach): whether the hands can reach
 the given poses from where the base is, with the residual, the configuration and what stands in the way
-(:class:`r1_wbc.planning.goal.GoalSolver`). Nothing moves. At start it loads (or, the first time on a machine,
-compiles in a background thread, about 30 s) the solver's constraints as machine code; until then it answers with
-CasADi's virtual machine, a few times slower.
+(:class:`r1_wbc.planning.goal.GoalSolver`). Nothing moves. At start, in a background thread, it draws the solver's
+bank of seed configurations (seconds) and loads (or, the first time on a machine, compiles: about 30 s) the
+solver's constraints as machine code; until then it answers with CasADi's virtual machine, a few times slower.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import pinocchio as pin
 from geometry_msgs.msg import PoseStamped
 from r1_wbc_msgs.srv import CheckReach
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from r1_wbc.planning.goal import GoalSolver, HandTarget
@@ -37,13 +38,20 @@ class PlannerNode(Node):
         self.solver = GoalSolver(robot, config)
         self._q: np.ndarray | None = None
         self._names = {name: i for i, name in enumerate(robot.model.names)}
-        self.create_subscription(JointState, "/joint_states", self._on_joint_states, 10)
+        # Best-effort, the latest only: it matches a reliable or a best-effort publisher, and a slow search never
+        # makes the controller's writer keep samples for it.
+        self.create_subscription(JointState, "/joint_states", self._on_joint_states,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         # One executor thread: a search holds /joint_states back, and is made from the configuration at its start.
         self.create_service(CheckReach, "/r1_wbc/check_reach", self._check_reach)
-        if compile_constraints:
-            threading.Thread(target=self._compile, name="r1_wbc_planner_compile", daemon=True).start()
+        threading.Thread(target=self._prepare, args=(compile_constraints,), name="r1_wbc_planner_prepare",
+                         daemon=True).start()
 
-    def _compile(self) -> None:
+    def _prepare(self, compile_constraints: bool) -> None:
+        """The solver's seed bank drawn, then (``compile_constraints``) its constraints compiled, off the executor."""
+        self.solver.prepare()
+        if not compile_constraints:
+            return
         try:
             self.solver.compile()
             self.get_logger().info("goal solver constraints compiled (machine code)")

@@ -24,6 +24,10 @@ from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, Move
 MODE_SWITCH_TIMEOUT = 3.0  # s allowed for the controller to report a requested mode
 STOPPED_SPEED = 0.01  # m/s and rad/s under which the base counts as stopped
 DISPLACEMENT_GAIN = 1.5  # 1/s, proportional gain of the closed-loop displacement drive
+# s after which a target the controller shows no sign of having taken is sent again. The controller's target
+# subscriptions are best-effort (they connect to every client), so a message can be lost, for instance while the
+# controller stalls under load; a target repeated unchanged at this spacing is a one-shot again, not a stream.
+RESEND_AFTER = 1.0
 
 
 class RobotLink(Protocol):
@@ -193,6 +197,27 @@ class TaskRunner:
                                  f"(it reports {self.link.modes().get(group) or 'nothing'})")
             self._poll(None)
 
+    def _resender(self, modes: dict[str, str | None], send: Callable[[str], None]) -> Callable[[bool], list[str]]:
+        """A check to call at each measurement (``reached``: the step's criterion holds): every
+        :data:`RESEND_AFTER` s while the criterion does not hold, each group not in its mode of ``modes`` (the
+        controller showing no sign of the target; ``None``: whatever its mode) is sent its target again by
+        ``send(group)``. Returns the notes of the re-sends so far ("left_arm target sent again 2 times")."""
+        sent_at = {group: self.link.now() for group in modes}
+        resent = dict.fromkeys(modes, 0)
+
+        def check(reached: bool) -> list[str]:
+            current = self.link.modes()
+            for group, mode in modes.items():
+                if (not reached and (mode is None or current.get(group) != mode)
+                        and self.link.now() - sent_at[group] >= RESEND_AFTER):
+                    send(group)
+                    sent_at[group] = self.link.now()
+                    resent[group] += 1
+            return [f"{group} target sent again {n} time{'s' if n > 1 else ''} (the controller showed no sign of "
+                    "it)" for group, n in resent.items() if n]
+
+        return check
+
     # --- steps --------------------------------------------------------------------------------------------
 
     def _hand_pose(self, q: np.ndarray, arm: str) -> pin.SE3:
@@ -201,7 +226,7 @@ class TaskRunner:
     def _move_hands(self, step: MoveHands) -> None:
         q = self.link.configuration()
         frame = self.robot.frame_pose(q, step.frame)
-        targets = {}
+        targets, sent = {}, {}
         goals = step.goals()
         for arm, goal in goals.items():
             in_frame = frame.actInv(self._hand_pose(q, arm))
@@ -217,7 +242,11 @@ class TaskRunner:
                 targets[arm] = pose_target(self.robot, q, arm, step.frame, position, quaternion)
             except CommandError as exc:
                 raise StepFailed(str(exc)) from None
+            sent[arm] = (position, quaternion)
             self.link.send_hand_target(arm, step.frame, position, quaternion)
+        # (An arm already tracking an earlier target shows no mode change: its target is sent again regardless.)
+        resend = self._resender(dict.fromkeys(sent),
+                                lambda arm: self.link.send_hand_target(arm, step.frame, *sent[arm]))
 
         def measure() -> Measurement:
             q_now = self.link.configuration()
@@ -230,10 +259,11 @@ class TaskRunner:
                     rotation = target[:3, :3].T @ pose.rotation
                     orientation_error = max(orientation_error, float(np.linalg.norm(pin.log3(rotation))))
             ok = position_error <= step.tolerance_m and orientation_error <= step.tolerance_rad
+            resent = resend(ok)
             limits = [f"{arm} limited by {why}" for arm in targets if (why := self.link.hand_limitation(arm))]
             return Measurement(position_error, step.tolerance_m, "m", ok,
                                "; ".join([f"orientation {orientation_error:.4f} rad (tolerance {step.tolerance_rad:g})",
-                                          *limits]))
+                                          *limits, *resent]))
 
         self._until(measure)
 
@@ -241,10 +271,13 @@ class TaskRunner:
         targets = {group: np.asarray(values) for group, values in step.targets(self.config).items()}
         for group, values in targets.items():
             self.link.send_joint_target(group, values)
+        resend = self._resender({group: "joint_move" for group in targets},
+                                lambda group: self.link.send_joint_target(group, targets[group]))
 
         def measure() -> Measurement:
             error = max(float(np.max(np.abs(self.link.joint_positions(g) - v))) for g, v in targets.items())
-            return Measurement(error, step.tolerance_rad, "rad", error <= step.tolerance_rad)
+            ok = error <= step.tolerance_rad
+            return Measurement(error, step.tolerance_rad, "rad", ok, "; ".join(resend(ok)))
 
         self._until(measure)
 
