@@ -56,3 +56,19 @@ def test_motors_disabled_until_commanded_are_reported_not_latched(tmp_path):
         goal = READY["right_arm"] + np.array([-0.3, -0.2, 0.2, -0.3, 0.2, -0.3])
         stack.publish(JointState, JOINT_TOPICS["right_arm"], joints_msg(goal))
         stack.wait_until(lambda: np.abs(stack.positions("right_arm") - goal).max() < REACHED, 30.0, "the goal")
+
+
+def test_feedback_topics_that_are_published_but_deliver_nothing_are_reported(tmp_path):
+    """A driver whose topics are on the graph but whose messages never arrive (as Fast DDS's shared memory can
+    leave a controller restarted after a crash, eProsima/Fast-DDS#5053): the controller commands nothing and,
+    after STARVED_AFTER s, says which topics are published without delivering, and what to do."""
+    with Stack(tmp_path, sim=False) as stack:
+        for topic in ("/hdas/feedback_torso", "/hdas/feedback_arm_left"):  # publishers that never publish
+            stack.node.create_publisher(JointState, topic, 10)
+        stack.wait_until(lambda: "published on the graph, but nothing has arrived" in stack.log("controller"), 60.0,
+                         "the controller's report of the silent feedback topics")
+        line = next(line for line in stack.log("controller").splitlines() if "nothing has arrived" in line)
+        assert "/hdas/feedback_torso" in line and "/hdas/feedback_arm_left" in line
+        assert "/hdas/feedback_arm_right" not in line  # nobody publishes it: plainly missing, not starved
+        assert "Fast-DDS#5053" in line and "restart the driver" in line
+        assert not any(stack.commands[g] for g in MOTOR_GROUPS), "nothing is commanded without feedback"

@@ -89,6 +89,11 @@ GRIPPER_COMMANDS = {"left_gripper": "position_control_gripper_left", "right_grip
 SERVICE_TIMEOUT = 2.0     # s a service waits for the tick that applies its request
 RECENT = 5                # rejected commands, guard reports and chassis warnings kept for the status
 WAIT_LOG_PERIOD = 2.0     # s between "waiting for feedback" lines
+# s of waiting after which a feedback topic that has publishers but delivers nothing is reported as such (Fast DDS
+# 2.14's shared memory can leave a subscriber restarted after a crash matched and without data: Fast-DDS#5053)
+STARVED_AFTER = 6.0
+FEEDBACK_KEYS = {group: key for key, group in
+                 {**JOINT_FEEDBACK, **GRIPPER_FEEDBACK, "feedback_chassis": CHASSIS}.items()}
 FOREIGN_CHECKS = 2        # consecutive graph checks that confirm another publisher of a motor topic
 STATUS_ALIVE = 2.0        # s: another controller whose status is older than this is gone
 DRIVER_OFFSET_WINDOW = 200  # feedback messages over which the driver's clock offset is estimated
@@ -149,6 +154,7 @@ class ControllerNode(Node):
         self._guard_reports: deque[str] = deque(maxlen=RECENT)
         self._chassis_warnings: deque[str] = deque(maxlen=RECENT)
         self._last_wait_log = 0.0
+        self._waiting_since: float | None = None  # the first tick that waited for feedback
         self._missing: list[str] = []
         self._last_stamps: dict[str, float] = {}  # (executor thread) the latest stamp of each user target topic
         self._client_offset = 0.0                 # s, arrival (wall) minus stamp of the latest stamped target
@@ -412,7 +418,8 @@ class ControllerNode(Node):
         acknowledge, self._acknowledge = self._acknowledge, False
         for group, key in MOTOR_TOPICS.items():
             topic = self.topics.name(key)
-            publishers = [(info.node_name, info.node_namespace) for info in self.get_publishers_info_by_topic(topic)]
+            infos = self.get_publishers_info_by_topic(topic)
+            publishers = [(info.node_name, info.node_namespace) for info in infos]
             if group in self.motor_pubs and me in publishers:
                 publishers.remove(me)
             if not older and alive:  # the other r1_wbc controllers are younger: they yield to this one
@@ -426,6 +433,10 @@ class ControllerNode(Node):
             self._seen_foreign[group] = self._seen_foreign[group] + 1 if publishers else 0
             confirmed = self._seen_foreign[group] >= FOREIGN_CHECKS or (older and me in publishers)
             foreign[group] = tuple(sorted(f"{ns.rstrip('/')}/{name}" for name, ns in publishers)) if confirmed else ()
+            if foreign[group] and foreign[group] != self._foreign.get(group):  # for a post-mortem of the graph
+                self.get_logger().info(f"{topic}: publishers on the graph: " + "; ".join(
+                    f"{info.node_namespace.rstrip('/')}/{info.node_name} gid {bytes(info.endpoint_gid).hex()} "
+                    f"{info.qos_profile.reliability.name.lower()}" for info in infos))
             wanted = group in self._commanding
             if wanted and settled and not publishers and group not in self.motor_pubs:
                 self.motor_pubs[group] = self.create_publisher(MotorControl, topic, self._command_qos)
@@ -537,6 +548,7 @@ class ControllerNode(Node):
                 if now - self._last_wait_log > WAIT_LOG_PERIOD:
                     self._last_wait_log = now
                     self.get_logger().info(f"waiting for feedback from: {', '.join(missing)}")
+                    self._report_starved(missing, now)
                 self._publish_status(now, stamp)
                 return
             core.start(self.state, now)
@@ -570,6 +582,22 @@ class ControllerNode(Node):
         if self._every["odometry"].due(now):
             self._publish_odometry()
         self._publish_status(now, stamp)
+
+    def _report_starved(self, missing: list[str], now: float) -> None:
+        """Warn, after :data:`STARVED_AFTER` s of waiting, of feedback topics that have publishers on the graph but
+        have delivered nothing: a transport fault, not a driver that is down."""
+        self._waiting_since = now if self._waiting_since is None else self._waiting_since
+        if now - self._waiting_since < STARVED_AFTER:
+            return
+        starved = [self.topics.name(FEEDBACK_KEYS[group]) for group in missing
+                   if self.count_publishers(self.topics.name(FEEDBACK_KEYS[group]))]
+        if starved:
+            self.get_logger().warning(
+                f"{', '.join(starved)}: published on the graph, but nothing has arrived in "
+                f"{now - self._waiting_since:.0f} s. If this controller was restarted after a crash beside a running "
+                "driver, Fast DDS's shared-memory transport may have left it without data (eProsima/Fast-DDS#5053): "
+                "restart the driver, or run both with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and "
+                "FASTDDS_BUILTIN_TRANSPORTS=UDPv4")
 
     def _answer(self, commands: list[Command], replies: list[Future | None], outcomes: tuple[Outcome, ...]) -> None:
         for command, reply, outcome in zip(commands, replies, outcomes):

@@ -312,8 +312,6 @@ class SimNode(Node):
         rates[BASE_POSE] = self.options.base_pose_rate_hz
         period = 1.0 / max(rates.values())
         start = time.monotonic()
-        # Stamps say when the state was true: the ROS time of the physics step, not of the publishing.
-        ros_offset = self.get_clock().now().nanoseconds * 1e-9 - start
         steps = 0
         next_publish = dict.fromkeys(rates, 0.0)
         while self._running and rclpy.ok(context=self.context):
@@ -327,7 +325,10 @@ class SimNode(Node):
             with self.lock:
                 self.plant.step(max(behind, 0))
                 steps += max(behind, 0)
-                now = ros_offset + start + steps * dt
+                # Stamps say when the state was true: the ROS time of the physics step, not of the publishing. The
+                # ROS clock is read each cycle, as a driver reads its clock: an offset taken once at start stamped
+                # everything 15.8 s late after this VM's system clock was stepped, and the watchdog held the stack.
+                now = self.get_clock().now().nanoseconds * 1e-9 - (time.monotonic() - (start + steps * dt))
                 sim_time = self.plant.time
                 for key, rate in rates.items():
                     if sim_time + 1e-9 >= next_publish[key]:
