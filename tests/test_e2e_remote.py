@@ -14,7 +14,8 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
-from harness import Stack, stamp_seconds
+from harness import FEEDBACK_QOS, Stack, stamp_seconds
+from hdas_msg.msg import ControllerSignalStamped
 from r1_wbc_msgs.srv import SetBattery, SetSticks
 from std_srvs.srv import SetBool
 from test_e2e_base import BaseWatch, drive, stop
@@ -104,9 +105,19 @@ def test_a_silent_remote_stops_the_base_within_the_twist_timeout(remote):
     remote_mode(stack, True)
     sticks(stack, left_y=1.0)
     stack.wait_until(lambda: watch.true_twist(0.5)[0] > 0.9 * REMOTE.vx.full_scale, 5.0, "the base driving")
+    signals: list[float] = []  # stamps of the driver's /controller messages (the simulator's clock, as the poses)
+    stack.node.create_subscription(ControllerSignalStamped, "/controller",
+                                   lambda m: signals.append(stamp_seconds(m)), FEEDBACK_QOS)
+    stack.wait_until(lambda: bool(signals), 5.0, "the remote's messages")
     stack.set_feedback("controller", enabled=False)
-    with watch.lock:
-        silent_at = watch.truth[-1][0]  # the stamp of the latest true pose when /controller fell silent
+    # Timed from the remote's last message, not from the service call (under load the simulator answered late and
+    # the silence began after it: 1.03 s measured against 1.0 once).
+    heard, deadline = -1, time.monotonic() + 5.0
+    while heard != len(signals):  # until 0.3 s pass without a message: the simulator has stopped publishing
+        assert time.monotonic() < deadline, "the remote did not fall silent"
+        heard = len(signals)
+        time.sleep(0.3)
+    silent_at = signals[-1]
     try:
         stack.wait_until(lambda: np.abs(watch.true_twist(0.2)).max() < 5e-3, 5.0, "the base to stop")
         # The ramp starts at the timeout and stops 0.4 m/s at 2.5 m/s² (0.16 s, plus its jerk phases).
