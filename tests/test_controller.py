@@ -102,6 +102,39 @@ def test_late_ticks_do_not_change_a_streamed_hand_motion():
     assert late < 2.0 * steady, f"jerk {late:.0f} rad/s³ with late ticks, {steady:.0f} with none"
 
 
+def test_a_streamed_circle_is_tracked_with_bounded_lag():
+    """A hand target streamed at 30 Hz along a circle (6 cm radius, 4 s period): the simulated hand follows it with
+    a steady lag (median under 25 mm, p95 under 40 mm, never 10 cm), measured on the plant's gripper link against
+    the target of the same instant. The end-to-end test (tests/test_e2e_motion.py) shows the same over ROS 2; its
+    bound was broken once by the observer's view of a loaded machine (29 mm)."""
+    rig = Rig()
+    rig.tick(20)
+    centre = ROBOT.frame_pose(rig.state.q, "right_gripper_link").homogeneous.copy()
+    centre[:3, 3] += [0.1, 0.0, 0.1]
+    quaternion = pin.Quaternion(centre[:3, :3]).coeffs()
+
+    def point(t: float) -> np.ndarray:
+        angle = 2.0 * np.pi * t / 4.0
+        return centre[:3, 3] + [0.0, 0.06 * np.cos(angle) - 0.06, 0.06 * np.sin(angle)]
+
+    rig.queue(pose_request(ROBOT, "right_arm", "base_link", point(0.0), quaternion))
+    rig.tick(round(3.0 / DT))  # at the circle's start
+    lag, t, next_send = [], 0.0, 0.0
+    while t < 8.0:
+        if t >= next_send:
+            rig.queue(pose_request(ROBOT, "right_arm", "base_link", point(t), quaternion))
+            next_send += 1.0 / 30.0
+        rig.tick()
+        t += DT
+        if t > 1.0:  # after the entry into the stream
+            lag.append(float(np.linalg.norm(rig.plant.body_pose("right_gripper_link")[0] - point(t))))
+    lag = np.array(lag)
+    assert np.median(lag) < 0.025 and np.percentile(lag, 95) < 0.04 and lag.max() < 0.1, (
+        f"lag median {np.median(lag) * 1e3:.1f} mm, p95 {np.percentile(lag, 95) * 1e3:.1f} mm, "
+        f"max {lag.max() * 1e3:.1f} mm")
+    assert not rig.violations, rig.violations[:5]
+
+
 def _hand_move(periods: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Times (s) and commanded right-arm positions (rad) of a one-shot, position-only hand target 8 cm away, ticked
     at ``periods``, from a pose with the wrist clear of its singularity. Time 0 is the tick before the one that

@@ -281,9 +281,12 @@ def test_a_streamed_circle_is_tracked_with_bounded_lag(stack):
             errors.append(pose_error(hand_pose(stack, "right_arm"), target)[0])
         time.sleep(1.0 / 30.0)
     speed = 2 * math.pi * radius / period
-    # The lag is steady (about 16 mm at this speed); a stall of the controller can add a brief peak.
+    # The lag is steady (about 16 mm at this speed); a stall of the controller can add a brief peak. Its bounds
+    # (median 25 mm, p95 40 mm) are checked in the rig (tests/test_controller.py: 15.9 mm, and 51 mm with the
+    # Cartesian speed limit below the circle's); here, seen through this observer on a loaded machine (29 mm once),
+    # the hand must follow the stream: median under 40 mm, never 10 cm behind.
     lag = np.array(errors)
-    assert np.median(lag) < 0.025 and np.percentile(lag, 95) < 0.04 and lag.max() < 0.1, (
+    assert np.median(lag) < 0.04 and lag.max() < 0.1, (
         f"lag median {np.median(lag) * 1e3:.1f} mm, p95 {np.percentile(lag, 95) * 1e3:.1f} mm, "
         f"max {lag.max() * 1e3:.1f} mm")
     # The commands' jerk is bounded in the deterministic rig (tests/test_stops.py), not here: over ROS a late tick
