@@ -196,7 +196,7 @@ class FakeLink:
         self.mode[group] = "joint_move"
 
     def send_stroke(self, gripper, stroke_mm) -> None:
-        if not self._refused(gripper, f"{gripper} stroke"):
+        if not self._lose(gripper) and not self._refused(gripper, f"{gripper} stroke"):
             self.stroke_goals[gripper] = float(stroke_mm)
 
     def send_twist(self, twist) -> None:
@@ -296,14 +296,16 @@ name: lossy
 steps:
   - move_joints: {name: bend, torso: [0.6, -1.4, -1.0, 0.3], timeout_s: 10}
   - move_hands: {name: reach, frame: base_link, left: {offset: [0.05, 0.0, 0.05]}, timeout_s: 10}
+  - gripper: {name: open, left: 60, timeout_s: 10}
 """, config, robot)
-    link.lost = {"torso": 2, "left_arm": 1}
-    joints, hands = Run(link, robot, config)(steps)
-    assert joints.passed and hands.passed, (joints.message, hands.message)
+    link.lost = {"torso": 2, "left_arm": 1, "left_gripper": 1}
+    joints, hands, gripper = Run(link, robot, config)(steps)
+    assert joints.passed and hands.passed and gripper.passed, (joints.message, hands.message, gripper.message)
+    assert "left_gripper target sent again" in gripper.measurement.detail
     assert "torso target sent again 2 times" in joints.measurement.detail
     # (a hand target is sent again each RESEND_AFTER until reached: an arm tracking an earlier one shows no sign)
     assert "left_arm target sent again" in hands.measurement.detail
-    assert joints.duration_s >= 2 * RESEND_AFTER and link.lost == {"torso": 0, "left_arm": 0}
+    assert joints.duration_s >= 2 * RESEND_AFTER and link.lost == {"torso": 0, "left_arm": 0, "left_gripper": 0}
 
 
 def test_a_target_the_controller_took_is_not_sent_again(link, robot, config):

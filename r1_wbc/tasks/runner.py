@@ -27,7 +27,7 @@ DISPLACEMENT_GAIN = 1.5  # 1/s, proportional gain of the closed-loop displacemen
 # s after which a target the controller shows no sign of having taken is sent again. The controller's target
 # subscriptions are best-effort (they connect to every client), so a message can be lost, for instance while the
 # controller stalls under load; a target repeated unchanged at this spacing is a one-shot again, not a stream.
-RESEND_AFTER = 1.0
+RESEND_AFTER = 1.0  # (hand, joint and gripper targets)
 
 
 class RobotLink(Protocol):
@@ -285,10 +285,12 @@ class TaskRunner:
         strokes = step.strokes()
         for gripper, stroke in strokes.items():
             self.link.send_stroke(gripper, stroke)
+        resend = self._resender(dict.fromkeys(strokes), lambda g: self.link.send_stroke(g, strokes[g]))
 
         def measure() -> Measurement:
             error = max(abs(self.link.stroke_mm(g) - s) for g, s in strokes.items())
-            return Measurement(error, step.tolerance_mm, "mm", error <= step.tolerance_mm)
+            ok = error <= step.tolerance_mm
+            return Measurement(error, step.tolerance_mm, "mm", ok, "; ".join(resend(ok)))
 
         self._until(measure)
 
