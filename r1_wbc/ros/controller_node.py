@@ -589,8 +589,8 @@ class ControllerNode(Node):
         self._waiting_since = now if self._waiting_since is None else self._waiting_since
         if now - self._waiting_since < STARVED_AFTER:
             return
-        starved = [self.topics.name(FEEDBACK_KEYS[group]) for group in missing
-                   if self.count_publishers(self.topics.name(FEEDBACK_KEYS[group]))]
+        topics = [self.topics.name(FEEDBACK_KEYS[group]) for group in missing]
+        starved = [topic for topic in topics if self.count_publishers(topic)]
         if starved:
             self.get_logger().warning(
                 f"{', '.join(starved)}: published on the graph, but nothing has arrived in "
