@@ -7,7 +7,6 @@ Hand positions are computed from the fed-back joint positions with the model's f
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -46,15 +45,6 @@ STATUS_ALIVE = 1.0  # s: a controller whose status is older is gone
 # The driver's feedback as clients subscribe to it: best-effort (it connects to a reliable or a best-effort driver),
 # with a deep queue so that a test thread busy with geometry does not make the observer drop samples.
 FEEDBACK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
-# A Fast DDS profile giving a restarted process's participant an id of its own (rmw_fastrtps starts from the default
-# participant profile; ids below 32 are within reach of its localhost discovery).
-PARTICIPANT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <participant profile_name="restarted" is_default_profile="true">
-    <rtps><participantID>{participant_id}</participantID></rtps>
-  </participant>
-</profiles>
-"""
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
             "right_arm": "/motion_control/control_arm_right"}
 
@@ -71,8 +61,6 @@ class Stack:
         self.with_sim = sim
         self.with_controller = controller
         self.processes: dict[str, subprocess.Popen] = {}
-        self._killed: set[str] = set()  # names of processes killed with SIGKILL (see start_process)
-        self._restarts = 0
         self.lock = threading.Lock()
         self.feedback: dict[str, list[tuple[float, np.ndarray]]] = {g: [] for g in FEEDBACK}
         self.commands: dict[str, list[tuple[float, MotorControl]]] = {g: [] for g in COMMANDS}
@@ -96,22 +84,11 @@ class Stack:
     # --- processes --------------------------------------------------------------------------------------
 
     def start_process(self, name: str, *args: str) -> subprocess.Popen:
-        """Start ``python -m r1_wbc.ros.cli *args`` as ``name``, logging to ``<tmp_path>/<name>.log``.
-
-        A process started again after :meth:`kill_process` gets a DDS participant id of its own (from 20 up, in a
-        Fast DDS profile): with the id, and so the shared-memory port, of the process that was killed, Fast DDS
-        2.14 can leave it matched but without data, as the killed port's peers keep writing to its old segment
-        (eProsima/Fast-DDS#5053, PR #4728; seen here: a restarted controller waiting for feedback for good). The
-        controller says so when it happens (README, development notes); the tests are about what follows."""
+        """Start ``python -m r1_wbc.ros.cli *args`` as ``name``, logging to ``<tmp_path>/<name>.log``, with this
+        run's ROS environment (tests/conftest.py: its domain, Fast DDS over loopback UDP)."""
         log = open(self.tmp_path / f"{name}.log", "a")  # a restarted process's log follows its predecessor's
-        env = dict(os.environ)
-        if name in self._killed:
-            self._restarts += 1
-            profile = self.tmp_path / f"fastdds_{name}_{self._restarts}.xml"
-            profile.write_text(PARTICIPANT_PROFILE.format(participant_id=19 + self._restarts))
-            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
         process = subprocess.Popen([sys.executable, "-m", "r1_wbc.ros.cli", *args], stdout=log,
-                                   stderr=subprocess.STDOUT, env=env)
+                                   stderr=subprocess.STDOUT)
         self.processes[name] = process
         return process
 
@@ -130,7 +107,6 @@ class Stack:
         process = self.processes.pop(name)
         process.kill()
         process.wait()
-        self._killed.add(name)
 
     def log(self, name: str) -> str:
         return (self.tmp_path / f"{name}.log").read_text()
