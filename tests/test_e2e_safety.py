@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
+from rclpy.time import Time
 import invariants
 from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
 from hdas_msg.msg import MotorControl
@@ -181,10 +182,15 @@ def test_a_stopped_command_stream_stops_the_hand_and_ramps_the_base_down(stack):
     # gripper and base_link, where the IK chatters (issue 14), which is not what this test is about.
     target = _hand_target(stack, "left_arm", (0.35, 0.25, 0.25))
     start = stack.hand_position("left_arm")
-    for _ in range(5):  # a stream at 20 Hz of a far target
+    # A stream at 20 Hz of a far target, stamped on its schedule as a teleoperation client stamps: should a stall of
+    # this process or of the controller deliver its last messages after the brake, the controller refuses them
+    # as late (tests/test_safety.py shows that rule deterministically) instead of taking them as a new one-shot.
+    t0 = time.time()
+    for k in range(5):
+        target.header.stamp = Time(seconds=t0 + 0.05 * k).to_msg()
         stack.publish(PoseStamped, topic, target)
         stack.publish(Twist, "/cmd_vel", twist)
-        time.sleep(0.05)
+        time.sleep(max(t0 + 0.05 * (k + 1) - time.time(), 0.0))
     for _ in range(10):  # the hand stream has stopped; the base's goes on
         stack.publish(Twist, "/cmd_vel", twist)
         time.sleep(0.05)

@@ -312,6 +312,33 @@ def test_a_stopped_target_stream_brakes_instead_of_going_on():
     assert rig.core.guard.corrected == 0
 
 
+def test_late_targets_of_a_braked_stream_are_refused_and_a_resumed_stream_is_taken():
+    config = load_config(model=ROBOT, overrides={"safety": {"stream_timeout": 0.1}})
+    rig = ready(config)
+    start = rig.controller.q_c["left_arm"].copy()
+    far = start + np.array([1.2, 0.0, 0.6, 0.0, 0.0, 0.0])
+    clock = 5000.0  # s: the client's clock, far from ours (its stamps count only as differences)
+    for k in range(5):  # a stamped stream at 50 Hz
+        assert rig.command(joint_target(config, "left_arm", [], list(far), [], stamp=clock + 0.02 * k)).accepted
+        rig.tick(4)
+    rig.tick(math.ceil(config.safety.stream_timeout / DT) + 5)  # silent: braked
+    assert any("braking" in text for text in rig.event_texts())
+    # the stream's next two targets, published on time by the client, arrive now: late, refused
+    for k in (5, 6):
+        outcome = rig.command(joint_target(config, "left_arm", [], list(far), [], stamp=clock + 0.02 * k))
+        assert not outcome.accepted and "arrived late" in outcome.message, outcome.message
+    rig.tick(400)
+    stopped = rig.controller.q_c["left_arm"]
+    assert rig.controller.modes["left_arm"] == Mode.HOLD
+    assert np.all(np.abs(far - stopped)[[0, 2]] > 0.3), f"a late target took the arm on to {stopped}"
+    # the client resumes after a pause longer than stream_timeout: a one-shot target, approached to the end
+    outcome = rig.command(joint_target(config, "left_arm", [], list(start), [], stamp=clock + 0.08 + 0.5))
+    assert outcome.accepted, outcome.message
+    rig.tick(1500)
+    np.testing.assert_allclose(rig.controller.q_c["left_arm"], start, atol=1e-9)
+    assert not rig.violations, rig.violations[:5]
+
+
 def test_one_shot_targets_in_quick_succession_are_not_a_stream():
     rig = ready()
     start = np.array(CONFIG.ready_pose["left_arm"])

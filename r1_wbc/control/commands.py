@@ -47,6 +47,7 @@ class PoseRequest:
     frame: str
     pose: np.ndarray
     position_only: bool
+    stamp: float = 0.0  # s: the client's stamp on its own clock (0: none); see Supervisor.check_target
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,7 @@ class JointTarget:
     positions: np.ndarray
     velocity_cap: np.ndarray | None
     note: str = ""
+    stamp: float = 0.0  # s: the client's stamp on its own clock (0: none); see Supervisor.check_target
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,7 @@ class TorsoTwist:
     vz: float
     wy: float
     wz: float
+    stamp: float = 0.0  # s: the client's stamp on its own clock (0: none); see Supervisor.check_target
 
     def __post_init__(self) -> None:
         values = [self.vx, self.vz, self.wy, self.wz]
@@ -180,9 +183,10 @@ def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
 
 
 def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
-                 quaternion_xyzw: np.ndarray) -> PoseRequest:
+                 quaternion_xyzw: np.ndarray, stamp: float = 0.0) -> PoseRequest:
     """A hand target from a pose in ``frame`` (empty: ``torso_link4``); raises :class:`CommandError` when the pose
-    is not usable (non-finite, not a unit quaternion, unknown frame or arm)."""
+    is not usable (non-finite, not a unit quaternion, unknown frame or arm). ``stamp``: the client's (s, its clock;
+    0: none)."""
     what = f"{arm} pose target"
     if arm not in GRIPPER_FRAMES:
         raise CommandError(f"{what}: unknown arm {arm!r}; arms: {', '.join(GRIPPER_FRAMES)}")
@@ -210,7 +214,7 @@ def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
         rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
     pose = np.eye(4)
     pose[:3, :3], pose[:3, 3] = rotation, position
-    return PoseRequest(arm, frame, pose, position_only)
+    return PoseRequest(arm, frame, pose, position_only, stamp)
 
 
 def resolve(robot: RobotModel, q: np.ndarray, request: PoseRequest) -> PoseTarget:
@@ -240,10 +244,10 @@ def pose_target(robot: RobotModel, q: np.ndarray, arm: str, frame: str, position
 
 
 def joint_target(config: R1Config, group: str, names: list[str], positions: list[float],
-                 velocities: list[float]) -> JointTarget:
+                 velocities: list[float], stamp: float = 0.0) -> JointTarget:
     """A joint target for ``group`` from a JointState's fields: ``names`` (empty: driver order), ``positions``
     (rad) and ``velocities`` (empty or all zero: the configured caps; else the per-joint speed cap in rad/s, the
-    vendor's meaning)."""
+    vendor's meaning); ``stamp``: the client's (s, its clock; 0: none)."""
     if group not in MOTOR_GROUPS:
         raise CommandError(f"unknown group {group!r}")
     joints = GROUP_JOINTS[group]
@@ -275,4 +279,4 @@ def joint_target(config: R1Config, group: str, names: list[str], positions: list
         if not limits.position_lower[i] <= values[i] <= limits.position_upper[i]:
             raise CommandError(f"{what}: {joint} = {values[i]:.4f} rad is outside "
                                f"[{limits.position_lower[i]}, {limits.position_upper[i]}] rad")
-    return JointTarget(group, values, caps, note)
+    return JointTarget(group, values, caps, note, stamp)

@@ -268,12 +268,13 @@ class ControllerNode(Node):
         """A command refused before it reached the queue (malformed, stale): logged, and in the status."""
         self._queue(_Rejected(reason))
 
-    def _check_stamp(self, key: str, stamp: Time, what: str) -> None:
-        """A user target's stamp (zero: none). It orders the targets of one topic (an older one than the last is
-        refused); only with ``clocks.clients_synchronised`` does its age count (``cartesian.max_target_age``)."""
+    def _check_stamp(self, key: str, stamp: Time, what: str) -> float:
+        """A user target's stamp (s; zero: none), returned. It orders the targets of one topic (an older one than the
+        last is refused); only with ``clocks.clients_synchronised`` does its age count (``cartesian.max_target_age``).
+        """
         seconds = codec.stamp_to_seconds(stamp)
         if seconds == 0.0:
-            return
+            return 0.0
         self._client_offset = time.time() - seconds
         if self.config.clocks.clients_synchronised:
             check_age(seconds, self._ros_now(), self.config.cartesian.max_target_age, what)
@@ -282,20 +283,22 @@ class ControllerNode(Node):
             raise CommandError(f"{what}: stamped {last - seconds:.3f} s before the previous one on this topic "
                                "(out of order)")
         self._last_stamps[key] = seconds
+        return seconds
 
     def _on_pose_target(self, arm: str, msg: PoseStamped) -> None:
         try:
-            self._check_stamp(f"pose {arm}", msg.header.stamp, f"{arm} pose target")
+            stamp = self._check_stamp(f"pose {arm}", msg.header.stamp, f"{arm} pose target")
             p, o = msg.pose.position, msg.pose.orientation
             self._queue(pose_request(self.robot, arm, msg.header.frame_id, np.array([p.x, p.y, p.z]),
-                                     np.array([o.x, o.y, o.z, o.w])))
+                                     np.array([o.x, o.y, o.z, o.w]), stamp))
         except CommandError as exc:
             self._reject(str(exc))
 
     def _on_joint_target(self, group: str, msg: JointState) -> None:
         try:
-            self._check_stamp(f"joints {group}", msg.header.stamp, f"{group} joint target")
-            self._queue(joint_target(self.config, group, list(msg.name), list(msg.position), list(msg.velocity)))
+            stamp = self._check_stamp(f"joints {group}", msg.header.stamp, f"{group} joint target")
+            self._queue(joint_target(self.config, group, list(msg.name), list(msg.position), list(msg.velocity),
+                                     stamp))
         except CommandError as exc:
             self._reject(str(exc))
 
@@ -303,9 +306,9 @@ class ControllerNode(Node):
         """``target_speed_torso``: the torso moves its top in x, z, pitch and yaw (linear.y and angular.x, which it
         cannot, are ignored)."""
         try:
-            self._check_stamp("torso twist", msg.header.stamp, "torso twist")
+            stamp = self._check_stamp("torso twist", msg.header.stamp, "torso twist")
             twist = msg.twist
-            self._queue(TorsoTwist(twist.linear.x, twist.linear.z, twist.angular.y, twist.angular.z))
+            self._queue(TorsoTwist(twist.linear.x, twist.linear.z, twist.angular.y, twist.angular.z, stamp))
         except CommandError as exc:
             self._reject(str(exc))
 

@@ -29,7 +29,10 @@ The chassis in hold or damped hold ramps to zero at its maximum deceleration and
 safe state keeps its stroke (and refuses targets when the reason is latched). A target stream (:data:`STREAM_TARGETS`
 or more targets of one kind for one group, each less than ``stream_timeout`` after the one before) that stops for
 ``stream_timeout`` is braked along the jerk-limited stop; one-shot targets, even a few in quick succession, are
-approached to the end (the base has its own twist timeout).
+approached to the end (the base has its own twist timeout). Targets of that kind stamped by their client within
+``stream_timeout`` of the braked stream's last stamp arrived late, after the brake they would have prevented (a stall
+of the client's link or of this process): they are refused (:meth:`Supervisor.check_target`); a client clock's
+stamps count only as differences, so its clock need not be synchronised with ours.
 
 Feedback age of a group: ``now − t_fresh``, where ``t_fresh`` is the arrival time (s, the controller's monotonic
 clock) of its latest message whose latency (arrival − driver stamp) was within ``feedback_max_latency`` (the latency
@@ -45,6 +48,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
+from r1_wbc.control.commands import CommandError
 from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.state import RobotState
@@ -107,6 +111,9 @@ class GroupSafety:
     stream_at: float | None = None
     stream_kind: str = ""
     stream_count: int = 0    # consecutive targets of stream_kind, each within stream_timeout of the one before
+    stream_stamp: float = 0.0  # the client's stamp of the stream's latest target (s, its clock; 0: none)
+    braked_kind: str = ""    # the kind of the stream braked last, while its late targets are refused
+    braked_stamp: float = 0.0  # the client's stamp of that stream's last target (s, its clock)
 
     @property
     def reason(self) -> str:
@@ -162,13 +169,29 @@ class Supervisor:
         message = "; ".join([f"released {r}" for r in released] + [f"not released: {r}" for r in remaining])
         return not remaining, message or "nothing to release"
 
-    def note_target(self, group: str, kind: str, now: float) -> None:
-        """A target of ``kind`` (e.g. "pose", "joints") for ``group`` (a motor group) was accepted at ``now``."""
+    def check_target(self, group: str, kind: str, stamp: float) -> None:
+        """Refuse a target of ``kind`` for ``group`` that the client stamped (``stamp``, s on its clock; 0: none)
+        within ``stream_timeout`` of the last target of the stream of that kind braked for its silence: it belongs to
+        that stream and came late."""
+        safety = self.groups[group]
+        if not stamp or kind != safety.braked_kind:
+            return
+        after = stamp - safety.braked_stamp
+        if after <= self.config.stream_timeout:
+            raise CommandError(f"{group} {kind} target refused: stamped {after:.3f} s after the last target of the "
+                               f"stream braked for its silence, so it arrived late (a stream resumes with targets "
+                               f"stamped more than {self.config.stream_timeout:g} s after that one)")
+
+    def note_target(self, group: str, kind: str, now: float, stamp: float = 0.0) -> None:
+        """A target of ``kind`` (e.g. "pose", "joints") for ``group`` (a motor group) was accepted at ``now``
+        (s, monotonic), stamped ``stamp`` by its client (s, its clock; 0: none)."""
         safety = self.groups[group]
         continues = (kind == safety.stream_kind and safety.stream_at is not None
                      and now - safety.stream_at <= self.config.stream_timeout)
         safety.stream_count = safety.stream_count + 1 if continues else 1
-        safety.stream_kind, safety.stream_at = kind, now
+        safety.stream_kind, safety.stream_at, safety.stream_stamp = kind, now, stamp
+        if kind == safety.braked_kind:
+            safety.braked_kind = ""
 
     # --- the decision -----------------------------------------------------------------------------------
 
@@ -256,6 +279,8 @@ class Supervisor:
             if safety.stream_count >= STREAM_TARGETS and now - safety.stream_at > self.config.stream_timeout:
                 safety.stream_count = 0
                 brake = True
+                if safety.stream_stamp:
+                    safety.braked_kind, safety.braked_stamp = safety.stream_kind, safety.stream_stamp
                 events.append(Event(Level.WARNING, group, f"target stream silent for {now - safety.stream_at:.2f} s:"
                                                           " braking"))
             new = max(reasons.values(), key=SEVERITY.__getitem__, default=SafeState.OK)

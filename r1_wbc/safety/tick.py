@@ -185,13 +185,12 @@ class SupervisedTick:
                 if isinstance(command, BaseTwist):
                     return Outcome(True, message, warning=bool(message))
             else:
+                target = _target_kind(command)
+                if target:
+                    self.supervisor.check_target(*target, command.stamp)
                 message = self.controller.apply(command, state, directives, now)
-                if isinstance(command, PoseRequest):
-                    self.supervisor.note_target(command.arm, "pose", now)
-                elif isinstance(command, JointTarget):
-                    self.supervisor.note_target(command.group, "joints", now)
-                elif isinstance(command, TorsoTwist):
-                    self.supervisor.note_target("torso", "twist", now)
+                if target:
+                    self.supervisor.note_target(*target, now, command.stamp)
         except CommandError as exc:
             return Outcome(False, str(exc))
         return Outcome(True, message)
@@ -240,3 +239,14 @@ class SupervisedTick:
                 raise CommandError(f"stick driving refused: {directive.reason}")
             return message, ""
         return message, chassis.command_twist(*twist, now)
+
+
+def _target_kind(command: Command) -> tuple[str, str] | None:
+    """(group, kind) of a motion target whose stream the supervisor watches; None for other commands."""
+    if isinstance(command, PoseRequest):
+        return command.arm, "pose"
+    if isinstance(command, JointTarget):
+        return command.group, "joints"
+    if isinstance(command, TorsoTwist):
+        return "torso", "twist"
+    return None
