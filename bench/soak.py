@@ -1,24 +1,38 @@
-"""Soak run: the simulated R1 and the controller for a while under random valid commands.
+"""Soak run: the simulated R1 and the controller for a while under random valid commands, with faults injected.
 
-Starts ``r1-wbc sim`` and ``r1-wbc run`` (the test harness's processes, configured watchdog thresholds), then sends
+Starts ``r1-wbc sim`` and ``r1-wbc run`` (the test harness's processes, the configured watchdog thresholds), then sends
 random valid commands (joint targets, hand targets, base twists, gripper strokes, free-drive on and off) and checks
-every motor command the controller publishes against the supervisor's invariants as it arrives. Prints the commands
-sent, the invariant violations (must be 0), the loop's missed deadlines, rate and tick p99 (from ``r1_wbc/loop``),
-the safety events the controller logged, and the controller process's memory growth.
+every motor command the controller publishes against invariants read from the config and URDF
+(``tests/invariants.py``) as it arrives. With ``--fault-every N`` it injects a fault about every N seconds, in turn:
+a feedback gap of 30-300 ms, a driver error code raised and cleared (then ``/r1_wbc/reset``), a second controller
+started and stopped, the simulator killed and restarted, the e-stop engaged and reset, a burst of invalid commands.
+Each fault's report says whether the controller reached the safe state the README specifies, and left it as
+specified, with the times, read from the controller's own log of its safety-state changes.
+
+Prints the commands sent, the invariant violations (must be 0), the output guard's corrections inside and outside
+fault windows (outside must be 0), the loop's rate, late ticks, missed deadlines and tick p99 (``/r1_wbc/status``),
+the safety events, and the controller's memory growth and its slope after the warm-up.
 
     .venv/bin/python bench/soak.py --duration 150
+    .venv/bin/python bench/soak.py --duration 3600 --fault-every 60
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# Fast DDS over loopback UDP, as the tests run it: the simulator restart would otherwise meet Fast-DDS#5053
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                      str(Path(__file__).resolve().parent.parent / "configs" / "fastdds_loopback_udp.xml"))
 os.environ.setdefault("ROS_DOMAIN_ID", str(101 + os.getpid() % 100))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
@@ -41,6 +55,12 @@ MEMORY_PERIOD = 10.0  # s between samples of the controller's resident memory
 JOINT_TOPICS = {"torso": "/motion_target/target_joint_state_torso",
                 "left_arm": "/motion_target/target_joint_state_arm_left",
                 "right_arm": "/motion_target/target_joint_state_arm_right"}
+FEEDBACK_KEYS = {"torso": "feedback_torso", "left_arm": "feedback_arm_left", "right_arm": "feedback_arm_right"}
+STATUS_KEYS = {"torso": "torso", "left_arm": "arm_left", "right_arm": "arm_right"}  # /hdas/feedback_status_*
+# "[WARN] [1797601466.943881170] [r1_wbc]: safety: left_arm: ok -> hold (left_arm feedback 0.051 s old)" (a change of
+# safety state has its reasons in parentheses; a change of mode, "left_arm: ik -> hold", has none)
+STATE_CHANGE = re.compile(r"\[(\d+\.\d+)\] \[r1_wbc\]: (?:safety: )?(\w+): (\w+) -> (\w+) \(")
+SETTLE = 5.0  # s: the most a fault's safe state may take to be reached, or left once the fault is gone
 
 
 class SoakStack(Stack):
@@ -106,6 +126,178 @@ def random_command(stack: SoakStack, rng: np.random.Generator) -> str:
     return "free-drive switch"
 
 
+@dataclass
+class FaultReport:
+    """One injected fault: what was expected of the controller, and what its log shows it did."""
+
+    name: str
+    at: float          # s since the soak's start
+    ok: bool
+    detail: str
+
+
+def state_changes(stack: SoakStack, since: float) -> list[tuple[float, str, str, str]]:
+    """(wall-clock s, group, old state, new state) of every safety-state change the controller logged after
+    ``since`` (wall-clock s)."""
+    found = []
+    for line in stack.log("controller").splitlines():
+        match = STATE_CHANGE.search(line)
+        if match and float(match.group(1)) > since:
+            found.append((float(match.group(1)), match.group(2), match.group(3), match.group(4)))
+    return found
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+def entered_and_left(stack: SoakStack, groups: list[str], safe: str, since: float, ended: float) -> tuple[bool, str]:
+    """Whether each of ``groups`` entered ``safe`` after ``since`` and was back to ``ok`` after ``ended`` (wall-clock
+    s), within :data:`SETTLE`; with the times it took."""
+    parts, good = [], True
+    for group in groups:
+        def changes() -> list[tuple[float, str, str, str]]:
+            return [c for c in state_changes(stack, since) if c[1] == group]
+
+        def entered() -> float | None:
+            return next((t for t, _g, _old, new in changes() if new == safe), None)
+
+        def left() -> float | None:  # back to ok once the fault is gone and the safe state was reached
+            after = max(ended, entered() or ended)
+            return next((t for t, _g, _old, new in changes() if new == "ok" and t > after), None)
+
+        wait_for(lambda: left() is not None, SETTLE)
+        t_in, t_out = entered(), left()
+        good &= t_in is not None and t_in - since <= SETTLE and t_out is not None
+        parts.append(f"{group} {safe} after " + (f"{t_in - since:.3f} s" if t_in else "never")
+                     + ", ok " + (f"{t_out - ended:.3f} s after the fault ended" if t_out else "never"))
+    return good, "; ".join(parts)
+
+
+def feedback_gap(stack: SoakStack, rng: np.random.Generator) -> tuple[bool, str]:
+    """One group's joint feedback silent for 30-300 ms: beyond ``feedback_timeout`` that group holds, and it
+    resumes on fresh feedback (beyond ``feedback_lost_timeout`` the whole stack damps)."""
+    group = str(rng.choice(MOTOR_GROUPS))
+    gap = float(rng.uniform(0.03, 0.3))
+    since = time.time()
+    stack.set_feedback(FEEDBACK_KEYS[group], enabled=False)
+    time.sleep(gap)
+    ended = time.time()  # the feedback may resume, and the group be released, before the service answers
+    stack.set_feedback(FEEDBACK_KEYS[group], enabled=True)
+    safety = CONFIG.safety
+    if gap < safety.feedback_timeout:  # the watchdog must not act (a stall of this machine may still pause it)
+        return True, f"{group} feedback silent {gap * 1e3:.0f} ms, under the {safety.feedback_timeout:g} s timeout"
+    safe = "damped_hold" if gap > safety.feedback_lost_timeout + 0.05 else "hold"
+    good, detail = entered_and_left(stack, [group], safe, since, ended)
+    if not good and safe == "hold" and gap < safety.feedback_timeout + 0.03:  # too close to the threshold to demand
+        return True, f"{group} feedback silent {gap * 1e3:.0f} ms (near the timeout): {detail}"
+    return good, f"{group} feedback silent {gap * 1e3:.0f} ms: {detail}"
+
+
+def driver_error(stack: SoakStack, rng: np.random.Generator) -> tuple[bool, str]:
+    """A driver error code on one joint: that group damps and refuses targets; after the driver clears it,
+    ``/r1_wbc/reset`` releases it."""
+    group = str(rng.choice(MOTOR_GROUPS))
+    joint = f"{group}_joint{int(rng.integers(1, len(CONFIG.group(group).kp) + 1))}"
+    since = time.time()
+    stack.inject_error(STATUS_KEYS[group], joint, 5)
+    reached = wait_for(lambda: stack.group(group).safety_state == "damped_hold", SETTLE)
+    time.sleep(1.0)
+    stack.inject_error(STATUS_KEYS[group], joint, 0)
+    ended = time.time()  # the reset releases within its own call: its "-> ok" comes before the answer
+    released = wait_for(lambda: stack.trigger("/r1_wbc/reset").success, SETTLE)
+    good, detail = entered_and_left(stack, [group], "damped_hold", since, ended)
+    return good and reached and released, f"error 5 on {joint}, reset {'accepted' if released else 'refused'}: " \
+        f"{detail}"
+
+
+def second_controller(stack: SoakStack, rng: np.random.Generator) -> tuple[bool, str]:
+    """A second ``r1-wbc run`` on the graph for a while: it yields to us (the older one), we never yield, and
+    nothing changes when it leaves."""
+    since = time.time()
+    stack.start_process("controller2", "run", "--config", str(stack.config_path))
+    with stack.lock:
+        ours = set(stack.statuses)
+    def states() -> dict[str, str]:  # the second controller's motor groups' safety states
+        with stack.lock:
+            theirs = [stack.statuses[i] for i in set(stack.statuses) - ours]
+        return {g.name: g.safety_state for g in theirs[-1].groups if g.name in MOTOR_GROUPS} if theirs else {}
+
+    heard = wait_for(lambda: bool(states()), 30.0)
+    yielded = wait_for(lambda: bool(states()) and all(state == "yielded" for state in states().values()), 30.0)
+    time.sleep(float(rng.uniform(1.0, 3.0)))
+    yielded &= all(state == "yielded" for state in states().values())
+    stack.stop_process("controller2")
+    time.sleep(1.0)
+    ours_yielded = [c for c in state_changes(stack, since) if c[3] == "yielded"]
+    good = heard and yielded and not ours_yielded
+    return good, (f"second controller heard: {heard}, it yielded every motor group: {yielded} ({states()}); "
+                  f"we yielded {len(ours_yielded)} times")
+
+
+def simulator_restart(stack: SoakStack, rng: np.random.Generator) -> tuple[bool, str]:
+    """The simulated R1 killed and started again (a driver restart): every group damps while nothing reports,
+    then holds the measured pose again."""
+    since = time.time()
+    stack.kill_process("sim")
+    time.sleep(float(rng.uniform(1.0, 3.0)))
+    stack.start_sim()
+    back = wait_for(lambda: all(stack.group(g).safety_state == "ok" for g in MOTOR_GROUPS), 60.0)
+    ended = time.time()
+    good, detail = entered_and_left(stack, list(MOTOR_GROUPS), "damped_hold", since, since)
+    return good and back, f"down {ended - since:.1f} s until ok: {detail}"
+
+
+def estop_and_reset(stack: SoakStack, rng: np.random.Generator) -> tuple[bool, str]:
+    """The e-stop: arms and torso in damped hold, targets refused, until ``/r1_wbc/reset``."""
+    since = time.time()
+    engaged = stack.trigger("/r1_wbc/estop").success
+    time.sleep(float(rng.uniform(0.5, 2.0)))
+    still = bool(stack.estop())
+    ended = time.time()
+    released = stack.trigger("/r1_wbc/reset").success
+    good, detail = entered_and_left(stack, list(MOTOR_GROUPS), "damped_hold", since, ended)
+    return good and engaged and still and released, f"engaged {engaged}, latched {still}, reset {released}: " \
+        f"{detail}"
+
+
+def invalid_burst(stack: SoakStack, rng: np.random.Generator) -> tuple[bool, str]:
+    """A burst of invalid commands (NaN, out of range, wrong length, unknown frame): each is rejected, and no
+    group changes its safety state."""
+    with stack.lock:
+        before = stack.controller_status.rejected_count if stack.controller_status else 0
+    since = time.time()
+    bad = []
+    for _ in range(10):
+        group = str(rng.choice(MOTOR_GROUPS))
+        ready = np.array(CONFIG.ready_pose[group], float)
+        bad.append((JointState, JOINT_TOPICS[group], JointState(position=[float("nan")] + list(ready[1:]))))
+        bad.append((JointState, JOINT_TOPICS[group], JointState(position=list(ready + 10.0))))
+        bad.append((JointState, JOINT_TOPICS[group], JointState(position=list(ready[:-1]))))
+        pose = PoseStamped()
+        pose.header.frame_id = "map"
+        pose.pose.orientation.w = 1.0
+        bad.append((PoseStamped, "/motion_target/target_pose_arm_left", pose))
+    for msg_type, topic, msg in bad:
+        stack.publish(msg_type, topic, msg)
+        time.sleep(0.01)
+    wait_for(lambda: stack.controller_status.rejected_count - before >= len(bad), SETTLE)
+    rejected = stack.controller_status.rejected_count - before
+    # a stall of this machine may pause a group (hold) meanwhile; nothing else may change
+    changed = [c for c in state_changes(stack, since) if c[1] in MOTOR_GROUPS and c[3] not in ("hold", "ok")]
+    # best-effort subscriptions may lose a message of a burst: most must arrive, and every one that does is refused
+    good = rejected >= 0.9 * len(bad) and not changed
+    return good, f"{rejected} of {len(bad)} rejected, {len(changed)} safety-state changes beyond a pause"
+
+
+FAULTS = (feedback_gap, driver_error, second_controller, simulator_restart, estop_and_reset, invalid_burst)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=600.0, help="seconds of random commands (default 600)")
@@ -115,10 +307,14 @@ def main() -> int:
                         help="seconds before the memory slope is measured (default 300; at most a third of the run)")
     parser.add_argument("--no-commands", action="store_true",
                         help="send nothing: the controller holds (tells its own memory use from the commands')")
+    parser.add_argument("--fault-every", type=float, default=0.0,
+                        help="mean seconds between injected faults, taken in turn (default 0: none)")
+    parser.add_argument("--keep", type=Path, default=None,
+                        help="folder to keep the processes' logs and configs in (default: a temporary one)")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     sent: dict[str, int] = {}
-    with tempfile.TemporaryDirectory() as tmp, SoakStack(Path(tmp)) as stack:
+    with tempfile.TemporaryDirectory() as tmp, SoakStack(args.keep or Path(tmp)) as stack:
         stack.wait_until(lambda: stack.received > 0 and all(stack.feedback.values()), 120.0,
                          "the controller's first commands and the driver's feedback")
         controller = psutil.Process(stack.processes["controller"].pid)
@@ -126,9 +322,21 @@ def main() -> int:
         rss_start = controller.memory_info().rss
         start = time.monotonic()
         memory: list[tuple[float, float]] = []  # (s since start, RSS MiB), every MEMORY_PERIOD
+        reports: list[FaultReport] = []
+        corrected_in_faults = 0
+        next_fault = float(rng.exponential(args.fault_every)) if args.fault_every else float("inf")
         while time.monotonic() - start < args.duration:
             if not memory or time.monotonic() - start - memory[-1][0] >= MEMORY_PERIOD:
                 memory.append((time.monotonic() - start, controller.memory_info().rss / 2**20))
+            if time.monotonic() - start >= next_fault:
+                fault = FAULTS[len(reports) % len(FAULTS)]
+                at, before = time.monotonic() - start, stack.controller_status.guard_corrected
+                good, detail = fault(stack, rng)
+                time.sleep(2.0)  # the release settles before the guard's count is read
+                corrected_in_faults += stack.controller_status.guard_corrected - before
+                reports.append(FaultReport(fault.__name__, at, good, detail))
+                next_fault = time.monotonic() - start + float(rng.exponential(args.fault_every))
+                continue
             if args.no_commands:
                 time.sleep(1.0)
                 continue
@@ -144,6 +352,12 @@ def main() -> int:
         with stack.lock:
             received, violations = stack.received, list(stack.violations)
     events = [line for line in log.splitlines() if "safety:" in line]
+    corrections: dict[str, int] = {}  # "joint: what" → count, from the guard's logged corrections
+    for line in log.splitlines():
+        if "corrected an outgoing command: " in line:
+            joint, what = line.split("corrected an outgoing command: ", 1)[1].split(": ", 2)[:2]
+            kind = f"{joint}: {what.split(' outside')[0].split(' ')[0]}"
+            corrections[kind] = corrections.get(kind, 0) + 1
     print(f"soak: {elapsed:.0f} s of random valid commands (seed {args.seed})")
     print(f"commands sent: {sum(sent.values())} ({', '.join(f'{k} {v}' for k, v in sorted(sent.items()))})")
     print(f"motor commands checked: {received}; invariant violations: {len(violations)}")
@@ -153,7 +367,16 @@ def main() -> int:
         loop = status.loop
         print(f"loop: rate {loop.rate_hz:.1f} Hz, {loop.late_ticks} late ticks and {loop.missed_deadlines} missed "
               f"deadlines of {loop.ticks} ticks, tick p99 {loop.tick_p99 * 1e3:.2f} ms (last window)")
-        print(f"output guard: {status.guard_corrected} of {status.guard_checked} commands corrected")
+        print(f"output guard: {status.guard_corrected} of {status.guard_checked} commands corrected, "
+              f"{status.guard_corrected - corrected_in_faults} of them outside fault windows")
+    if corrections:
+        print("  logged corrections (joint: field, count): " + ", ".join(
+            f"{k} {v}" for k, v in sorted(corrections.items(), key=lambda item: -item[1])[:8]))
+    for report in reports:
+        print(f"fault at {report.at:7.1f} s  {report.name:<18} {'survived' if report.ok else 'NOT AS SPECIFIED'}: "
+              f"{report.detail}")
+    if reports:
+        print(f"faults injected: {len(reports)}, survived as specified: {sum(r.ok for r in reports)}")
     print(f"controller memory: {rss_start / 2**20:.1f} -> {rss_end / 2**20:.1f} MiB "
           f"({(rss_end - rss_start) / 2**20:+.1f} MiB, {(rss_end - rss_start) / 2**20 / (elapsed / 60):+.2f} MiB/min)")
     warmup = min(args.warmup, elapsed / 3.0)
@@ -163,7 +386,7 @@ def main() -> int:
           f"{slope:+.3f} MiB/min (least squares over {len(times)} samples, one per {MEMORY_PERIOD:g} s)")
     print(f"safety events logged by the controller: {len(events)}"
           + (f" (e.g. {events[0].split('safety: ', 1)[1]})" if events else ""))
-    return 1 if violations else 0
+    return 1 if violations or not all(r.ok for r in reports) else 0
 
 
 if __name__ == "__main__":

@@ -13,13 +13,13 @@ from hypothesis import strategies as st
 import invariants
 from rig import CONFIG, ROBOT, Rig, ready
 
-from r1_wbc.control.commands import (BaseAccelerationLimits, BaseTwist, CommandError, EmergencyStop, FreeDrive,
-                                     SafetyReset, StrokeTarget, check_age, joint_target, pose_request)
-from r1_wbc.control.controller import Mode
+from r1_wbc.control.commands import (BaseAccelerationLimits, BaseTwist, Command, CommandError, EmergencyStop,
+                                     FreeDrive, SafetyReset, StrokeTarget, check_age, joint_target, pose_request)
+from r1_wbc.control.controller import GRIPPERS, Mode
 from r1_wbc.control.directives import Action
 from r1_wbc.control.state import ChassisCommand, MotorCommand
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import MOTOR_GROUPS
+from r1_wbc.robot.model import ARMS, MOTOR_GROUPS
 from r1_wbc.safety.guard import ChassisBounds, GroupBounds, OutputGuard
 from r1_wbc.safety.supervisor import SafeState
 from r1_wbc.sim.config import load_sim_config
@@ -453,6 +453,59 @@ def test_every_output_satisfies_the_invariants_under_random_and_adversarial_comm
     assert not rig.violations, rig.violations[:5]
     if not any(step[0] in INJECTED for step in steps):  # only commands, however bad: the controller keeps inside
         assert rig.core.guard.corrected == 0, [e for e in rig.event_texts() if "corrected" in e][:5]
+
+
+def _random_command(rig: Rig, rng: np.random.Generator) -> Command:
+    """A random valid command, as ``bench/soak.py`` sends them: joint targets near the ready pose, hand targets near
+    the hand, base twists, gripper strokes, free-drive on (30 %) and off."""
+    kind = rng.choice(["joints", "joints", "hand", "twist", "stroke", "free_drive"])
+    if kind == "joints":
+        group = str(rng.choice(MOTOR_GROUPS))
+        limits = CONFIG.group(group)
+        spread = 0.1 if group == "torso" else 0.4
+        target = np.clip(np.array(CONFIG.ready_pose[group]) + rng.uniform(-spread, spread, len(limits.kp)),
+                         limits.position_lower, limits.position_upper)
+        return joints(group, target)
+    if kind == "hand":
+        arm = str(rng.choice(ARMS))
+        position = rig.controller.ik.hand_pose(arm, "base_link")[:3, 3] + rng.uniform(-0.08, 0.08, 3)
+        return pose_request(ROBOT, arm, "base_link", position, np.zeros(4))
+    if kind == "twist":
+        return BaseTwist(*(float(x) for x in rng.uniform(-0.4, 0.4, 3)), "test")
+    if kind == "stroke":
+        return StrokeTarget(str(rng.choice(GRIPPERS)), float(rng.uniform(0.0, 100.0)))
+    return FreeDrive(str(rng.choice(ARMS)), bool(rng.random() < 0.3))
+
+
+def test_random_valid_commands_over_jittered_ticks_need_no_correction_by_the_guard():
+    """Valid commands every ~0.5 s, each tick 2.5, 5 or 7.5 ms after the one before (a loop's jitter): the
+    controller's own commands stay inside every limit, so the output guard corrects nothing. (The IK once stepped
+    by the nominal period whatever the real one, and went past v_max·period after a short tick.)"""
+    rng = np.random.default_rng(0)
+    rig = ready()
+    for _ in range(80):
+        rig.queue(_random_command(rig, rng))
+        for _ in range(max(int(rng.exponential(0.5) / rig.period), 1)):
+            rig.tick(period=float(rng.choice([0.0025, 0.005, 0.0075])))
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0, [e for e in rig.event_texts() if "corrected" in e][:5]
+
+
+def test_free_drive_off_to_an_arm_not_in_free_drive_keeps_its_commanded_path():
+    """"Hold it where it is" sent to an arm that is not in free-drive: it holds (or stops along its jerk-limited
+    stop) from the commanded state. Holding the measured pose instead made p_des jump wherever the arm was off its
+    commanded path: in a soak, by the tracking lag of a motion; here, pushed off by 40 N at the gripper."""
+    rig = ready()
+    rig.plant.apply_wrench("left_gripper_link", np.array([0.0, 40.0, 0.0]), np.zeros(3), 1.0)
+    rig.tick(60)
+    limits = CONFIG.group("left_arm").array("velocity") * rig.period
+    off = np.abs(rig.state.position("left_arm") - rig.controller.q_c["left_arm"]) / limits
+    assert off.max() > 1.5, f"pushed off by only {off.max():.2f} v_max·period: the test shows nothing"
+    assert rig.command(FreeDrive("left_arm", False)).accepted
+    rig.tick(300)
+    assert rig.controller.modes["left_arm"] == Mode.HOLD
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0, [e for e in rig.event_texts() if "corrected" in e][:5]
 
 
 # --- what the driver says of its motors, and groups it does not publish -----------------------------------

@@ -234,8 +234,10 @@ class WholeBodyController:
         if command.enabled:
             self.modes[arm] = Mode.FREE_DRIVE
             self.stops[arm].active = False
-        else:  # p_des was the measured pose: it stays no further outside the range than the last one sent
+        elif previous == Mode.FREE_DRIVE:  # p_des was the measured pose: no further outside the range than it was
             self.hold_measured(arm, state, sent=self.q_c[arm])
+        else:  # in motion (or holding): p_des is the commanded path, which the measured pose lags; stop along it
+            self._safe_hold(arm)
         return f"{arm}: {previous.value} -> {self.modes[arm].value}"
 
     def _set_stroke_target(self, command: StrokeTarget, directives: Mapping[str, Directive]) -> str:
@@ -632,18 +634,24 @@ class WholeBodyController:
                 continue
             if group in self.frozen:
                 continue
-            if mode == Mode.FREE_DRIVE:
-                self.q_c[group] = state.position(group).copy()
+            if mode == Mode.FREE_DRIVE:  # p_des follows the measured pose (kp is 0), at most at the speed limit per
+                # tick: entered from a motion it starts on the commanded path, which the measured pose lags
+                step = self.velocity_limit[group] * period
+                self.q_c[group] = np.clip(state.position(group), self.q_c[group] - step, self.q_c[group] + step)
                 self.v_c[group][:] = 0.0
                 self.a_c[group][:] = 0.0
             elif mode == Mode.VELOCITY:
                 self._step_torso_velocity(now, period)
             elif mode == Mode.JOINT_MOVE:
                 sample = self.motions[group].step(period)
-                self.q_c[group], self.v_c[group], self.a_c[group] = sample.position, sample.velocity, \
-                    sample.acceleration
+                # Inside the range (or no further out than it was): a time-optimal move that starts in motion may
+                # overshoot a goal at the range's edge (seen in a soak: 1.6582 against 1.6581)
+                limits = self.config.group(group)
+                self.q_c[group] = np.clip(sample.position, np.minimum(limits.position_lower, self.q_c[group]),
+                                          np.maximum(limits.position_upper, self.q_c[group]))
+                self.v_c[group], self.a_c[group] = sample.velocity, sample.acceleration
                 if sample.finished:
-                    self._hold(group, sample.position)
+                    self._hold(group, self.q_c[group])
         if any(mode == Mode.IK for mode in self.modes.values()):
             self._step_ik(period)
         events += self._events
@@ -731,9 +739,17 @@ class WholeBodyController:
                                self.velocity_limit[group])
             limits = self.config.group(group)
             position = self._q_ik[group] + (self._v_ik[group] + 0.5 * acceleration * (dt + owed)) * owed
+            # No further than the speed limit allows over this tick's real period: the IK steps by the nominal
+            # period and the parabola's acceleration term adds to it, so a short tick after a long one (jitter)
+            # would otherwise step beyond v_max·period (the output guard's bound, which then had to clip it)
+            reach = self.velocity_limit[group] * period
+            position = np.clip(position, self.q_c[group] - reach, self.q_c[group] + reach)
             self.q_c[group] = np.clip(position, np.minimum(limits.position_lower, self.q_c[group]),
                                       np.maximum(limits.position_upper, self.q_c[group]))
-            self.v_c[group], self.a_c[group] = velocity, acceleration
+            # At the speed limit, no acceleration beyond it: a jerk-limited move or stop started from this state
+            # could not avoid passing the limit (seen in a soak: -5.02 rad/s against 5 on a joint move after the IK)
+            beyond = (np.abs(velocity) >= self.velocity_limit[group]) & (acceleration * velocity > 0.0)
+            self.v_c[group], self.a_c[group] = velocity, np.where(beyond, 0.0, acceleration)
             if group in ARMS:
                 position_error, orientation_error = self.ik.hand_error(group)
                 smoothed = self.hand_targets[group] is None or self.smoothers[group].motion.finished

@@ -599,8 +599,8 @@ class ControllerNode(Node):
                 f"{', '.join(starved)}: published on the graph, but nothing has arrived in "
                 f"{now - self._waiting_since:.0f} s. If this controller was restarted after a crash beside a running "
                 "driver, Fast DDS's shared-memory transport may have left it without data (eProsima/Fast-DDS#5053): "
-                "restart the driver, or run both with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and "
-                "FASTDDS_BUILTIN_TRANSPORTS=UDPv4")
+                "restart the driver, or run both over loopback UDP (ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, "
+                "FASTRTPS_DEFAULT_PROFILES_FILE=configs/fastdds_loopback_udp.xml)")
 
     def _answer(self, commands: list[Command], replies: list[Future | None], outcomes: tuple[Outcome, ...]) -> None:
         for command, reply, outcome in zip(commands, replies, outcomes):
