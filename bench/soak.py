@@ -37,6 +37,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(101 + os.getpid() % 100))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import invariants  # noqa: E402
+import random_commands  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
@@ -93,36 +94,32 @@ class SoakStack(Stack):
 
 
 def random_command(stack: SoakStack, rng: np.random.Generator) -> str:
-    """Send one random valid command; returns what it was."""
-    kind = rng.choice(["joints", "joints", "hand", "twist", "stroke", "free_drive"])
+    """Send one random valid command (``tests/random_commands.py``); returns what it was."""
+    kind, *args = random_commands.draw(rng, CONFIG)
     if kind == "joints":
-        group = str(rng.choice(MOTOR_GROUPS))
-        limits = CONFIG.group(group)
-        spread = 0.1 if group == "torso" else 0.4
-        target = np.clip(np.array(CONFIG.ready_pose[group]) + rng.uniform(-spread, spread, len(limits.kp)),
-                         limits.position_lower, limits.position_upper)
+        group, target = args
         stack.publish(JointState, JOINT_TOPICS[group], JointState(position=[float(x) for x in target]))
         return f"{group} joint target"
     if kind == "hand":
-        arm = str(rng.choice(["left_arm", "right_arm"]))
+        side, offset = args
         msg = PoseStamped()
         msg.header.frame_id = "base_link"
-        position = stack.hand_position(arm) + rng.uniform(-0.08, 0.08, 3)
+        position = stack.hand_position(f"{side}_arm") + offset
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in position)
         msg.pose.orientation.w = 0.0  # position only
-        stack.publish(PoseStamped, f"/motion_target/target_pose_arm_{arm.split('_')[0]}", msg)
-        return f"{arm} hand target"
+        stack.publish(PoseStamped, f"/motion_target/target_pose_arm_{side}", msg)
+        return f"{side}_arm hand target"
     if kind == "twist":
         twist = Twist()
-        twist.linear.x, twist.linear.y, twist.angular.z = (float(x) for x in rng.uniform(-0.4, 0.4, 3))
+        twist.linear.x, twist.linear.y, twist.angular.z = args[0]
         stack.publish(Twist, "/cmd_vel", twist)
         return "base twist"
     if kind == "stroke":
-        side = str(rng.choice(["left", "right"]))
-        stack.publish(Float32, f"/r1_wbc/target_gripper_{side}", Float32(data=float(rng.uniform(0.0, 100.0))))
+        side, stroke = args
+        stack.publish(Float32, f"/r1_wbc/target_gripper_{side}", Float32(data=stroke))
         return "gripper stroke"
-    side = str(rng.choice(["left", "right"]))
-    stack.call(SetBool, f"/r1_wbc/free_drive_{side}", SetBool.Request(data=bool(rng.random() < 0.3)))
+    side, enabled = args
+    stack.call(SetBool, f"/r1_wbc/free_drive_{side}", SetBool.Request(data=enabled))
     return "free-drive switch"
 
 

@@ -11,15 +11,16 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 import invariants
+import random_commands
 from rig import CONFIG, ROBOT, Rig, ready
 
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseTwist, Command, CommandError, EmergencyStop,
                                      FreeDrive, SafetyReset, StrokeTarget, check_age, joint_target, pose_request)
-from r1_wbc.control.controller import GRIPPERS, Mode
+from r1_wbc.control.controller import Mode
 from r1_wbc.control.directives import Action
 from r1_wbc.control.state import ChassisCommand, MotorCommand
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import ARMS, MOTOR_GROUPS
+from r1_wbc.robot.model import MOTOR_GROUPS
 from r1_wbc.safety.guard import ChassisBounds, GroupBounds, OutputGuard
 from r1_wbc.safety.supervisor import SafeState
 from r1_wbc.sim.config import load_sim_config
@@ -456,25 +457,19 @@ def test_every_output_satisfies_the_invariants_under_random_and_adversarial_comm
 
 
 def _random_command(rig: Rig, rng: np.random.Generator) -> Command:
-    """A random valid command, as ``bench/soak.py`` sends them: joint targets near the ready pose, hand targets near
-    the hand, base twists, gripper strokes, free-drive on (30 %) and off."""
-    kind = rng.choice(["joints", "joints", "hand", "twist", "stroke", "free_drive"])
+    """A random valid command as ``bench/soak.py`` sends them (:func:`random_commands.draw`), for the rig."""
+    kind, *args = random_commands.draw(rng, CONFIG)
     if kind == "joints":
-        group = str(rng.choice(MOTOR_GROUPS))
-        limits = CONFIG.group(group)
-        spread = 0.1 if group == "torso" else 0.4
-        target = np.clip(np.array(CONFIG.ready_pose[group]) + rng.uniform(-spread, spread, len(limits.kp)),
-                         limits.position_lower, limits.position_upper)
-        return joints(group, target)
+        return joints(args[0], args[1])
     if kind == "hand":
-        arm = str(rng.choice(ARMS))
-        position = rig.controller.ik.hand_pose(arm, "base_link")[:3, 3] + rng.uniform(-0.08, 0.08, 3)
+        arm = f"{args[0]}_arm"
+        position = rig.controller.ik.hand_pose(arm, "base_link")[:3, 3] + args[1]
         return pose_request(ROBOT, arm, "base_link", position, np.zeros(4))
     if kind == "twist":
-        return BaseTwist(*(float(x) for x in rng.uniform(-0.4, 0.4, 3)), "test")
+        return BaseTwist(*args[0], "test")
     if kind == "stroke":
-        return StrokeTarget(str(rng.choice(GRIPPERS)), float(rng.uniform(0.0, 100.0)))
-    return FreeDrive(str(rng.choice(ARMS)), bool(rng.random() < 0.3))
+        return StrokeTarget(f"{args[0]}_gripper", args[1])
+    return FreeDrive(f"{args[0]}_arm", args[1])
 
 
 def test_random_valid_commands_over_jittered_ticks_need_no_correction_by_the_guard():
