@@ -26,6 +26,11 @@ def stack(tmp_path_factory):
     with Stack(tmp_path_factory.mktemp("planning")) as stack:
         stack.wait_for_commands()
         stack.start_process("planner", "planner", "--config", str(stack.config_path), "--no-compile")
+        # Synchronised on the planner's state: its service is up before its first /joint_states has arrived (and
+        # answers "no /joint_states yet" then, as it should; CI once ran the module in that second).
+        stack.wait_until(lambda: not stack.call(CheckReach, "/r1_wbc/check_reach", CheckReach.Request(),
+                                                timeout=TIMEOUT).message.startswith("no /joint_states yet"),
+                         TIMEOUT, "the planner's first /joint_states")
         yield stack
 
 
