@@ -87,7 +87,15 @@ def test_the_sticks_drive_the_base_in_mode_2_and_host_twists_do_not(remote):
     time.sleep(2.5)
     measured = watch.true_twist(1.0)
     host.join()
-    assert measured[0] == pytest.approx(REMOTE.vx.full_scale, rel=0.03), measured
+    chassis = stack.controller_status.chassis
+    with watch.lock:
+        latest = watch.truth[-1][0]
+    # (a fresh clone once measured 0: what the controller then asked and measured, and how old the truth was, say
+    # which side stood still)
+    assert measured[0] == pytest.approx(REMOTE.vx.full_scale, rel=0.03), (
+        f"true twist {measured}; the controller: mode {chassis.mode}, driven by {chassis.driven_by}, target "
+        f"{chassis.target.linear.x:.3f}, commanded {chassis.commanded.linear.x:.3f}, measured "
+        f"{chassis.measured.linear.x:.3f} m/s; latest true pose stamped {time.time() - latest:.3f} s ago")
     assert abs(measured[1]) < 0.01 and abs(measured[2]) < 0.01, f"host twist or yaw leaked in: {measured}"
     assert "host twist ignored" in stack.last_rejection()
     # The yaw stick alone: right stick to the left (negative x, sign −1) turns counter-clockwise at full scale.
