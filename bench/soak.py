@@ -41,7 +41,7 @@ import random_commands  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
-from harness import Stack  # noqa: E402
+from harness import FEEDBACK, Stack  # noqa: E402
 from hdas_msg.msg import MotorControl  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
@@ -56,8 +56,10 @@ MEMORY_PERIOD = 10.0  # s between samples of the controller's resident memory
 JOINT_TOPICS = {"torso": "/motion_target/target_joint_state_torso",
                 "left_arm": "/motion_target/target_joint_state_arm_left",
                 "right_arm": "/motion_target/target_joint_state_arm_right"}
-FEEDBACK_KEYS = {"torso": "feedback_torso", "left_arm": "feedback_arm_left", "right_arm": "feedback_arm_right"}
-STATUS_KEYS = {"torso": "torso", "left_arm": "arm_left", "right_arm": "arm_right"}  # /hdas/feedback_status_*
+# /sim/set_feedback's key of each group's feedback topic ("feedback_arm_left"), and its status topic's suffix
+# (/hdas/feedback_status_arm_left), from the harness's topics
+FEEDBACK_KEYS = {group: topic.rsplit("/", 1)[1] for group, topic in FEEDBACK.items()}
+STATUS_KEYS = {group: key.removeprefix("feedback_") for group, key in FEEDBACK_KEYS.items()}
 # "[WARN] [1797601466.943881170] [r1_wbc]: safety: left_arm: ok -> hold (left_arm feedback 0.051 s old)" (a change of
 # safety state has its reasons in parentheses; a change of mode, "left_arm: ik -> hold", has none)
 STATE_CHANGE = re.compile(r"\[(\d+\.\d+)\] \[r1_wbc\]: (?:safety: )?(\w+): (\w+) -> (\w+) \(")
