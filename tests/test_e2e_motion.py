@@ -349,6 +349,12 @@ def test_vendor_joint_names_reorder_and_torso_targets_move(stack):
 ])
 def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
     go_ready(stack)
+    if case == "out_of_order":  # premise: a stamped target where the hand is, taken and settled (the IK's settle)
+        now = stack.node.get_clock().now().nanoseconds * 1e-9
+        stack.publish(PoseStamped, "/motion_target/target_pose_arm_left",
+                      pose_msg(hand_pose(stack, "left_arm"), stamp=now))
+        stack.wait_until(lambda: stack.group("left_arm").has_target and all_holding(stack), 10.0,
+                         "the stamped target where the hand is, taken and settled")
     before = stack.positions("left_arm").copy()
     pose = hand_pose(stack, "left_arm")
     pose[:3, 3] += [0.1, 0.0, 0.0]
@@ -361,9 +367,6 @@ def test_bad_commands_are_rejected_and_change_nothing(stack, case, expected):
     elif case == "frame":
         msg = pose_msg(pose, frame="hand_link")
     elif case == "out_of_order":
-        now = stack.node.get_clock().now().nanoseconds * 1e-9
-        stack.publish(PoseStamped, "/motion_target/target_pose_arm_left",
-                      pose_msg(hand_pose(stack, "left_arm"), stamp=now))  # where the hand is: no motion
         msg = pose_msg(pose, stamp=now - 2.0)
     if case.startswith("joint"):
         names = [f"left_arm_joint{i}" for i in range(1, 6)] + ["left_wrist"] if case == "joint_name" else ()
