@@ -309,10 +309,13 @@ def main() -> int:
     parser.add_argument("--fault-every", type=float, default=0.0,
                         help="mean seconds between injected faults, taken in turn (default 0: none)")
     parser.add_argument("--keep", type=Path, default=None,
-                        help="folder to keep the processes' logs and configs in (default: a temporary one)")
+                        help="folder to keep the processes' logs and configs in, made if missing (default: a temporary "
+                             "one)")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     sent: dict[str, int] = {}
+    if args.keep is not None:
+        args.keep.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp, SoakStack(args.keep or Path(tmp)) as stack:
         stack.wait_until(lambda: stack.received > 0 and all(stack.feedback.values()), 120.0,
                          "the controller's first commands and the driver's feedback")

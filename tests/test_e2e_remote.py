@@ -76,6 +76,26 @@ def host_drives(stack: Stack, watch: BaseWatch, vx: float) -> None:
         host.join()
 
 
+def stick_speed(stack: Stack, watch: BaseWatch, axis: int, full_scale: float, what: str) -> np.ndarray:
+    """Wait (7 s at most) until the true twist's ``axis`` has been within 3 % of ``full_scale`` for a second and return
+    that second's true twist: synchronised on the speed, not on a fixed drive time. On a timeout the assertion says
+    what the controller asked and measured, and how old the latest true pose was (which side stood still)."""
+    try:
+        stack.wait_until(lambda: watch.true_twist(1.0)[axis] == pytest.approx(full_scale, rel=0.03), 7.0,
+                         f"{what} for a second")
+    except AssertionError as exc:
+        chassis = stack.controller_status.chassis
+        with watch.lock:
+            latest = watch.truth[-1][0]
+        raise AssertionError(
+            f"true twist {watch.true_twist(1.0)}; the controller: mode {chassis.mode}, driven by {chassis.driven_by}, "
+            f"target {chassis.target.linear.x:.3f}/{chassis.target.angular.z:.3f}, commanded "
+            f"{chassis.commanded.linear.x:.3f}/{chassis.commanded.angular.z:.3f}, measured "
+            f"{chassis.measured.linear.x:.3f}/{chassis.measured.angular.z:.3f} (m/s, rad/s); latest true pose stamped "
+            f"{time.time() - latest:.3f} s ago\n{exc}") from None
+    return watch.true_twist(1.0)
+
+
 def test_the_sticks_drive_the_base_in_mode_2_and_host_twists_do_not(remote):
     stack, watch = remote
     stop(stack, watch)
@@ -83,26 +103,18 @@ def test_the_sticks_drive_the_base_in_mode_2_and_host_twists_do_not(remote):
     assert stack.controller_status.chassis.remote_mode == 2
     # Full forward on the translation stick, while a host streams a sideways twist that must be ignored.
     sticks(stack, left_y=1.0)
-    host = stream_twists(stack, (0.0, 0.5, 0.0), 3.0)
-    time.sleep(2.5)
-    measured = watch.true_twist(1.0)
-    host.join()
-    chassis = stack.controller_status.chassis
-    with watch.lock:
-        latest = watch.truth[-1][0]
-    # (a fresh clone once measured 0: what the controller then asked and measured, and how old the truth was, say
-    # which side stood still)
-    assert measured[0] == pytest.approx(REMOTE.vx.full_scale, rel=0.03), (
-        f"true twist {measured}; the controller: mode {chassis.mode}, driven by {chassis.driven_by}, target "
-        f"{chassis.target.linear.x:.3f}, commanded {chassis.commanded.linear.x:.3f}, measured "
-        f"{chassis.measured.linear.x:.3f} m/s; latest true pose stamped {time.time() - latest:.3f} s ago")
+    streaming = threading.Event()
+    host = stream_twists(stack, (0.0, 0.5, 0.0), 8.0, streaming)
+    try:
+        measured = stick_speed(stack, watch, 0, REMOTE.vx.full_scale, "the translation stick's full forward speed")
+    finally:
+        streaming.set()
+        host.join()
     assert abs(measured[1]) < 0.01 and abs(measured[2]) < 0.01, f"host twist or yaw leaked in: {measured}"
     assert "host twist ignored" in stack.last_rejection()
     # The yaw stick alone: right stick to the left (negative x, sign −1) turns counter-clockwise at full scale.
     sticks(stack, right_x=-1.0)
-    time.sleep(2.5)
-    measured = watch.true_twist(1.0)
-    assert measured[2] == pytest.approx(REMOTE.omega.full_scale, rel=0.03), measured
+    measured = stick_speed(stack, watch, 2, REMOTE.omega.full_scale, "the yaw stick's full counter-clockwise rate")
     assert np.hypot(measured[0], measured[1]) < 0.01, measured
     sticks(stack)
     stack.wait_until(lambda: np.abs(watch.true_twist(0.3)).max() < 1e-3, 5.0, "the base to stop at centred sticks")
