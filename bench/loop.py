@@ -1,10 +1,11 @@
 """Loop timing of the controller against a bare sleep loop on the same machine, under the same driver traffic.
 
 Run: ``.venv/bin/python bench/loop.py [--rates 200 500 1000] [--duration 20]``. Prints one table: for each control
-rate, the bare loop, the controller, and the stand-in driver during each of the two; per line the ticks measured, the
-achieved rate ``(ticks - 1) / span`` (Hz), the share of late ticks (gap to the previous tick > 1.5 periods, %), the p99
-and max gap (ms), the process's CPU share of one core (%), and for the controller the ratios controller / bare of
-the late share and of the achieved rate. The header gives the machine-wide load average at the start.
+rate, the bare loop, the rclpy floor, the controller, and the stand-in driver during the bare loop and the
+controller; per line the ticks measured, the achieved rate ``(ticks - 1) / span`` (Hz), the share of late ticks (gap
+to the previous tick > 1.5 periods, %), the p99 and max gap (ms), the process's CPU share of one core (%), and for
+the floor and the controller the ratios to the bare loop of the late share and of the achieved rate. The header
+gives the machine-wide load average at the start.
 
 How: a stand-in driver (a child process, plain rclpy, no executor) publishes every driver feedback topic the
 controller subscribes to at ``--driver-rate`` (default 500 Hz; the six ``feedback_status_*`` at ``--status-rate``,
@@ -13,6 +14,10 @@ default 10 Hz) from one absolute-deadline sleep loop, each topic's message objec
 
 - the bare loop: a child process running an absolute-deadline ``time.sleep`` loop at the rate (``next += T``; more
   than a period behind, it skips to the next grid point instead of catching up), its tick start times measured;
+- the rclpy floor: a child with the controller's ROS traffic in plain rclpy and no control at all (the same
+  feedback subscriptions, serialized, on an EventsExecutor; each tick's four motor commands and two gripper strokes,
+  ``/joint_states`` at 100 Hz and a 33-transform ``/tf`` at 50 Hz on an absolute-deadline thread), timed like the
+  bare loop: what the traffic alone costs in Python, the floor under the controller's CPU share;
 - the controller: ``r1-wbc run --config <configs/r1.yaml with control_rate_hz set>``, its ticks measured from the
   outside as the header stamps of its ``/motion_control/control_torso`` commands (one per tick), received here
   (rclpy EventsExecutor, serialized messages: only the stamp is read).
@@ -153,6 +158,81 @@ def run_driver(rate_hz: float, status_rate_hz: float, output: Path) -> int:
         with open(output, "wb") as f:
             starts.tofile(f)
     finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def run_floor(rate_hz: float, output: Path) -> int:
+    """The rclpy floor child: the controller's ROS traffic and nothing else. The subscriptions of the driver's
+    feedback and status topics (serialized messages kept, as the controller takes them), spun by an EventsExecutor
+    with ``spin_once`` in the main thread; in a second thread, at ``rate_hz`` on an absolute-deadline grid, each
+    tick's publishes of the controller (four ``MotorControl``, two gripper strokes), and ``/joint_states`` every
+    other tick at 200 Hz (at most 100 Hz) with ``/tf`` at half that, each message object reused with only its stamp
+    rewritten. On SIGINT writes its tick start times (float64, s) to ``output``."""
+    stopped = _stop_flag()
+    import rclpy
+    from geometry_msgs.msg import TransformStamped
+    from hdas_msg.msg import FeedbackStatus, MotorControl
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float32, Header
+    from tf2_msgs.msg import TFMessage
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("floor_controller")
+    kept: dict[str, bytes] = {}
+    for topic in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
+        node.create_subscription(JointState, f"/hdas/feedback_{topic}", lambda data, t=topic: kept.__setitem__(t, data),
+                                 10, raw=True)
+    for group in STATUS_GROUPS:
+        node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
+                                 lambda data, g=group: kept.__setitem__(g, data), 10, raw=True)
+    header = Header()
+    motors = []
+    for topic, joints in (("control_torso", 4), ("control_arm_left", 6), ("control_arm_right", 6),
+                          ("control_chassis", 3)):
+        zeros = [0.0] * joints
+        msg = MotorControl(p_des=zeros, v_des=zeros, kp=zeros, kd=zeros, t_ff=zeros)
+        msg.header = header
+        motors.append((node.create_publisher(MotorControl, f"/motion_control/{topic}", 10), msg))
+    strokes = [(node.create_publisher(Float32, f"/motion_control/position_control_gripper_{side}", 10),
+                Float32(data=STROKE_MM)) for side in ("left", "right")]
+    joint_state = JointState(name=[f"joint{i}" for i in range(32)], position=[0.0] * 32, velocity=[0.0] * 32,
+                             effort=[0.0] * 32)
+    joint_state.header = header
+    transforms = TFMessage(transforms=[TransformStamped(header=header, child_frame_id=f"link{i}") for i in range(33)])
+    joint_state_pub = node.create_publisher(JointState, "/floor/joint_states", 10)
+    tf_pub = node.create_publisher(TFMessage, "/floor/tf", 10)
+    every = max(1, round(rate_hz / 100.0))
+    stamp = header.stamp
+
+    def tick(k: int) -> None:
+        stamp.sec, stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+        for publisher, msg in motors:
+            publisher.publish(msg)
+        for publisher, msg in strokes:
+            publisher.publish(msg)
+        if k % every == 0:
+            joint_state_pub.publish(joint_state)
+            if k % (2 * every) == 0:
+                for transform in transforms.transforms:
+                    transform.header = header
+                tf_pub.publish(transforms)
+
+    starts = array("d")
+    loop = threading.Thread(target=lambda: starts.extend(deadline_loop(rate_hz, tick, stopped)))
+    loop.start()
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while not stopped():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        loop.join()
+        with open(output, "wb") as f:
+            starts.tofile(f)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
@@ -300,18 +380,19 @@ def start_driver(children: Children, args: argparse.Namespace, output: Path, tim
     return process
 
 
-def run_bare_window(children: Children, rate: float, args: argparse.Namespace, tmp: Path,
-                    driver_pid: int) -> tuple[Figures, Window]:
+def run_child_window(children: Children, kind: str, rate: float, args: argparse.Namespace, tmp: Path,
+                     driver_pid: int) -> tuple[Figures, Window]:
+    """One window of a child loop that times itself: ``_bare`` or ``_floor``."""
     import numpy as np
 
-    output = tmp / f"bare_{rate:g}.f64"
-    process = children.start([sys.executable, __file__, "_bare", "--rate", str(rate), "--output", str(output)])
+    output = tmp / f"{kind}_{rate:g}.f64"
+    process = children.start([sys.executable, __file__, kind, "--rate", str(rate), "--output", str(output)])
     time.sleep(args.warmup)
     if process.poll() is not None:
-        raise RuntimeError(f"the bare loop exited early (status {process.returncode})")
+        raise RuntimeError(f"the {kind[1:]} loop exited early (status {process.returncode})")
     window = measure(args.duration, [process.pid, driver_pid])
     if Children.stop(process) != 0 or not output.exists():
-        raise RuntimeError(f"the bare loop failed (exit status {process.returncode})")
+        raise RuntimeError(f"the {kind[1:]} loop failed (exit status {process.returncode})")
     starts = np.fromfile(output, dtype=np.float64)
     return Figures.of(starts, window.monotonic, 1.0 / rate, window.cpu[process.pid] / window.seconds), window
 
@@ -362,8 +443,10 @@ def print_table(args: argparse.Namespace, load: tuple[float, float, float], doma
     for rate, name, f, late_ratio, rate_ratio in rows:
         print(f"{rate:>7g}  {name:<12} {f.ticks:>6d} {f.rate_hz:>11.1f} {f.late * 100:>7.2f} {f.p99_gap_ms:>7.2f} "
               f"{f.max_gap_ms:>7.1f} {f.cpu * 100:>6.1f} {late_ratio:>7} {rate_ratio:>7}")
-    print("late_x, rate_x: controller / bare loop of the same rate. driver(bare), driver(ctrl): the stand-in "
-          "driver's own cycles during the bare loop's and the controller's window (period 1/driver rate).")
+    print("late_x, rate_x: controller (or rclpy floor) / bare loop of the same rate. rclpy floor: the controller's "
+          "subscriptions and per-tick publishes in plain rclpy, no control (what its ROS traffic alone costs). "
+          "driver(bare), driver(ctrl): the stand-in driver's own cycles during the bare loop's and the controller's "
+          "window (period 1/driver rate).")
 
 
 def bench(args: argparse.Namespace) -> int:
@@ -377,7 +460,7 @@ def bench(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM unwinds like Ctrl-C: children stopped
     load = os.getloadavg()
     children = Children()
-    results: list[tuple[float, Figures, Figures, Window, Window]] = []
+    results: list[tuple[float, Figures, Figures, Figures, Window, Window]] = []
     with tempfile.TemporaryDirectory(prefix="bench_loop_") as tmp_name:
         tmp = Path(tmp_name)
         driver_times = tmp / "driver.f64"
@@ -387,9 +470,10 @@ def bench(args: argparse.Namespace) -> int:
             driver = start_driver(children, args, driver_times, args.start_timeout)
             ticks = CommandTicks()
             for rate in args.rates:
-                bare, bare_window = run_bare_window(children, rate, args, tmp, driver.pid)
+                bare, bare_window = run_child_window(children, "_bare", rate, args, tmp, driver.pid)
+                floor, _floor_window = run_child_window(children, "_floor", rate, args, tmp, driver.pid)
                 controller, controller_window = run_controller_window(children, ticks, rate, args, tmp, driver.pid)
-                results.append((rate, bare, controller, bare_window, controller_window))
+                results.append((rate, bare, floor, controller, bare_window, controller_window))
             if Children.stop(driver) != 0 or not driver_times.exists():
                 raise RuntimeError(f"the stand-in driver failed (exit status {driver.returncode})")
         finally:
@@ -400,8 +484,9 @@ def bench(args: argparse.Namespace) -> int:
         cycles = np.fromfile(driver_times, dtype=np.float64)
     driver_period = 1.0 / args.driver_rate
     rows: list[tuple[float, str, Figures, str, str]] = []
-    for rate, bare, controller, bare_window, controller_window in results:
+    for rate, bare, floor, controller, bare_window, controller_window in results:
         rows.append((rate, "bare", bare, "", ""))
+        rows.append((rate, "rclpy floor", floor, _ratio(floor.late, bare.late), _ratio(floor.rate_hz, bare.rate_hz)))
         rows.append((rate, "controller", controller, _ratio(controller.late, bare.late),
                      _ratio(controller.rate_hz, bare.rate_hz)))
         for name, window in (("driver(bare)", bare_window), ("driver(ctrl)", controller_window)):
@@ -412,7 +497,7 @@ def bench(args: argparse.Namespace) -> int:
 
 
 def main() -> int:
-    if len(sys.argv) > 1 and sys.argv[1] in ("_bare", "_driver"):  # the children (started by the bench itself)
+    if len(sys.argv) > 1 and sys.argv[1] in ("_bare", "_floor", "_driver"):  # the children (started by the bench)
         child = argparse.ArgumentParser(prog=f"loop.py {sys.argv[1]}")
         child.add_argument("--rate", type=float, required=True, help="Hz")
         child.add_argument("--status-rate", type=float, default=10.0, help="Hz (driver)")
@@ -420,6 +505,8 @@ def main() -> int:
         args = child.parse_args(sys.argv[2:])
         if sys.argv[1] == "_bare":
             return run_bare(args.rate, args.output)
+        if sys.argv[1] == "_floor":
+            return run_floor(args.rate, args.output)
         return run_driver(args.rate, args.status_rate, args.output)
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0, 1000.0],
