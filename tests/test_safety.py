@@ -20,7 +20,7 @@ from r1_wbc.control.controller import Mode
 from r1_wbc.control.directives import Action
 from r1_wbc.control.state import ChassisCommand, MotorCommand
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import MOTOR_GROUPS
+from r1_wbc.robot.model import ARMS, MOTOR_GROUPS
 from r1_wbc.safety.guard import ChassisBounds, GroupBounds, OutputGuard
 from r1_wbc.safety.supervisor import SafeState
 from r1_wbc.sim.config import load_sim_config
@@ -482,6 +482,37 @@ def test_random_valid_commands_over_jittered_ticks_need_no_correction_by_the_gua
         rig.queue(_random_command(rig, rng))
         for _ in range(max(int(rng.exponential(0.5) / rig.period), 1)):
             rig.tick(period=float(rng.choice([0.0025, 0.005, 0.0075])))
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0, [e for e in rig.event_texts() if "corrected" in e][:5]
+
+
+def test_the_ik_hands_over_states_whose_jerk_limited_continuation_keeps_the_speed_limit():
+    """Fast hand targets (up to 0.25 m away per axis) drive joints to their speed limits. At every tick each IK
+    joint's commanded velocity plus what ramping its commanded acceleration out at the jerk limit adds
+    (``|v| + a²/(2·j_max)``, accelerating outwards) stays within v_max, so the joint move or stop that may start from
+    that state needs no correction; joint targets sent in between are taken without one. (A soak found -5.0097 rad/s
+    against 5 on a joint move started from the IK; before the fix this run had 22 ticks up to 7 % beyond.)"""
+    rng = np.random.default_rng(1)
+    rig = ready()
+    controller = rig.controller
+    beyond = []
+    for _ in range(30):
+        arm = str(rng.choice(ARMS))
+        position = controller.ik.hand_pose(arm, "base_link")[:3, 3] + rng.uniform(-0.25, 0.25, 3)
+        rig.queue(pose_request(ROBOT, arm, "base_link", position, np.zeros(4)))
+        for _ in range(int(rng.uniform(20, 200))):
+            rig.tick()
+            for group in MOTOR_GROUPS:
+                if controller.modes[group] != Mode.IK:
+                    continue
+                limits = CONFIG.group(group)
+                v, a = controller.v_c[group], controller.a_c[group]
+                settled = np.abs(v + a * np.abs(a) / (2.0 * limits.array("jerk"))) / limits.array("velocity")
+                if settled.max() > 1.0:
+                    beyond.append((group, float(settled.max())))
+        if rng.random() < 0.3:
+            rig.queue(joints(arm, CONFIG.ready_pose[arm]))
+    assert not beyond, f"{len(beyond)} ticks beyond v_max, the worst {max(beyond, key=lambda b: b[1])}"
     assert not rig.violations, rig.violations[:5]
     assert rig.core.guard.corrected == 0, [e for e in rig.event_texts() if "corrected" in e][:5]
 

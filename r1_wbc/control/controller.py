@@ -76,6 +76,7 @@ MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
 TORSO_TWIST_ROWS = (0, 2, 4, 5)  # of a frame Jacobian: vx, vz, ωy, ωz, the directions the torso moves its top in
 TORSO_DAMPING = 0.05      # λ of the torso's damped least squares (m or rad)
 AT_REST = 1e-6            # rad/s
+SPEED_RESERVE = 0.999     # share of the speed limit a jerk-limited continuation of the IK's state may reach
 IDLE_STATUS_PERIOD = 1.0  # s between IK status updates while no hand has a target
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
 
@@ -142,6 +143,7 @@ class WholeBodyController:
         self.kd = {g: config.group(g).array("kd") for g in MOTOR_GROUPS}
         self.accel_limit = {g: config.group(g).array("acceleration") for g in MOTOR_GROUPS}
         self.velocity_limit = {g: config.group(g).array("velocity") for g in MOTOR_GROUPS}
+        self.jerk_limit = {g: config.group(g).array("jerk") for g in MOTOR_GROUPS}
         self.free_drive_kd = {arm: config.group(arm).array("free_drive_kd") if config.group(arm).free_drive_kd
                               else np.zeros(robot.group_size(arm)) for arm in ARMS}
         self.gain_scale = {g: 1.0 for g in MOTOR_GROUPS}
@@ -746,10 +748,14 @@ class WholeBodyController:
             position = np.clip(position, self.q_c[group] - reach, self.q_c[group] + reach)
             self.q_c[group] = np.clip(position, np.minimum(limits.position_lower, self.q_c[group]),
                                       np.maximum(limits.position_upper, self.q_c[group]))
-            # At the speed limit, no acceleration beyond it: a jerk-limited move or stop started from this state
-            # could not avoid passing the limit (seen in a soak: -5.02 rad/s against 5 on a joint move after the IK)
-            beyond = (np.abs(velocity) >= self.velocity_limit[group]) & (acceleration * velocity > 0.0)
-            self.v_c[group], self.a_c[group] = velocity, np.where(beyond, 0.0, acceleration)
+            # Near the speed limit, no more acceleration towards it than ramping it out at the jerk limit leaves
+            # room for (|v| + a²/(2·j_max) ≤ v_max): a jerk-limited move or stop started from this state could not
+            # avoid passing the limit (seen in soaks: -5.02 and -5.0097 rad/s against 5 on joint moves after the IK)
+            room = np.maximum(SPEED_RESERVE * self.velocity_limit[group] - np.abs(velocity), 0.0)
+            cap = np.sqrt(2.0 * self.jerk_limit[group] * room)
+            outward = acceleration * velocity > 0.0
+            self.v_c[group] = velocity
+            self.a_c[group] = np.where(outward, np.clip(acceleration, -cap, cap), acceleration)
             if group in ARMS:
                 position_error, orientation_error = self.ik.hand_error(group)
                 smoothed = self.hand_targets[group] is None or self.smoothers[group].motion.finished
