@@ -54,6 +54,8 @@ def test_an_all_zero_quaternion_means_position_only(robot, q):
     ("base_link", [0.1, 0.0, math.inf], [0, 0, 0, 1], "non-finite value"),
     ("base_link", [0.1, 0.0, 0.0], [0, 0, 0, 1.01], "quaternion norm 1.010000 is not 1 within 0.001"),
     ("hand", [0.1, 0.0, 0.0], [0, 0, 0, 1], "unknown frame 'hand'"),
+    # found by the fuzz of tests/test_safety.py: Ruckig could not plan it and the tick raised
+    ("torso_link4", [0.0, 0.0, -1e9], [0, 0, 0, 0], r"position 1e\+09 m from its frame's origin is out of range"),
 ])
 def test_bad_pose_targets_are_refused(robot, q, frame, position, quaternion, message):
     with pytest.raises(CommandError, match=message):

@@ -108,3 +108,24 @@ def test_an_external_group_follows_what_it_is_given(ik):
     for _ in range(100):
         ik.step()
     np.testing.assert_allclose(_positions(ik)["torso"], torso, atol=1e-9)
+
+
+def test_a_hand_found_inside_a_collision_margin_is_moved_out_instead_of_failing(robot, ik):
+    """A joint move may end with the gripper inside the torso's collision cylinder (joint moves are not refused for
+    it: the way back to ready dips into the primitives). A hand target from there: the IK moves the pair out at
+    its recovery speed, never deeper, and the hand reaches its target, where every step used to fail ("Infeasible
+    QP": the margin cannot be reached in one step). Distances by Pinocchio and coal."""
+    inside = {**READY, "left_arm": np.array([1.505, 3.009, -2.35, 0.365, -0.173, 0.119])}
+    ik.reset(inside)
+    start = _min_distance(robot, robot.configuration(inside))
+    assert start < -0.03, f"the premise: the gripper inside the torso's primitive ({start:.4f} m)"
+    target = ik.hand_pose("left_arm").copy()
+    target[:3, 3] += [0.1, 0.1, 0.0]  # forward and out, clear of the torso
+    ik.set_hand_target("left_arm", target, position_only=True)
+    distances = []
+    for _ in range(round(5.0 * CONFIG.control_rate_hz)):  # 5.3 cm to the margin at 2 cm/s
+        ik.step()
+        distances.append(_min_distance(robot, robot.configuration(_positions(ik))))
+    assert min(distances) >= start - 1e-4, "no pair went deeper"
+    assert distances[-1] >= CONFIG.ik.collision_margin - 1e-4, f"out to the margin: {distances[-1]:.4f} m"
+    assert ik.hand_error("left_arm")[0] < 2e-3

@@ -20,6 +20,7 @@ from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
 
 QUATERNION_TOLERANCE = 1e-3
+MAX_TARGET_DISTANCE = 5.0  # m from the target frame's origin: farther is a malformed target, not one out of reach
 TRACKED_FRAMES = (BASE_FRAME, TORSO_FRAME)  # hand targets in these frames are tracked in them
 
 
@@ -185,8 +186,8 @@ def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
 def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
                  quaternion_xyzw: np.ndarray, stamp: float = 0.0) -> PoseRequest:
     """A hand target from a pose in ``frame`` (empty: ``torso_link4``); raises :class:`CommandError` when the pose
-    is not usable (non-finite, not a unit quaternion, unknown frame or arm). ``stamp``: the client's (s, its clock;
-    0: none)."""
+    is not usable (non-finite, farther than MAX_TARGET_DISTANCE, not a unit quaternion, unknown frame or arm).
+    ``stamp``: the client's (s, its clock; 0: none)."""
     what = f"{arm} pose target"
     if arm not in GRIPPER_FRAMES:
         raise CommandError(f"{what}: unknown arm {arm!r}; arms: {', '.join(GRIPPER_FRAMES)}")
@@ -198,6 +199,10 @@ def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
     if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))):
         raise CommandError(f"{what}: non-finite value in position {position.tolist()} or "
                            f"orientation {quaternion.tolist()}")
+    distance = float(np.linalg.norm(position))
+    if distance > MAX_TARGET_DISTANCE:
+        raise CommandError(f"{what}: position {distance:.6g} m from its frame's origin is out of range (at most "
+                           f"{MAX_TARGET_DISTANCE:g} m; the arms reach about 1 m)")
     frame = frame or TORSO_FRAME
     if not robot.model.existFrame(frame):
         raise CommandError(f"{what}: unknown frame {frame!r} (use a frame of the model, e.g. base_link, "

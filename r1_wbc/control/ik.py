@@ -43,6 +43,7 @@ REACHED_ORIENTATION = np.radians(1.0)
 AT_LIMIT = 1e-3              # rad: a joint this close to a limit counts as at it
 APPROACH_FLOOR = 0.05        # share of the velocity limits left at the collision margin
 COLLISION_NEAR = 5e-3        # m beyond the margin within which a pair counts as what stops a hand
+RECOVERY_SPEED = 0.02        # m/s at which a pair found closer than the margin is moved out to it
 
 
 @dataclass
@@ -263,6 +264,13 @@ class WholeBodyIK:
                 self._velocity_scale[group] = scale
                 for joint, limit in zip(GROUP_JOINTS[group], self.config.group(group).velocity):
                     self.robot.set_velocity_limit(joint, scale * limit)
+        # A pair already closer than the margin (a joint move may end there: joint moves are not refused for it)
+        # cannot be pushed out to the margin in one step within the velocity limits, and the QP would be infeasible
+        # at every step ("Infeasible QP"): this step's margin is then the closest pair's distance plus
+        # RECOVERY_SPEED·dt, so that the pair leaves at that speed and no pair comes closer than it is. (Placo has
+        # one margin for all pairs: while one pair is inside, the others may come as close as it.)
+        closest = min(nearest.values())
+        self.collisions.self_collisions_margin = min(ik.collision_margin, closest + RECOVERY_SPEED * self.solver.dt)
 
     def hand_pose(self, arm: str, frame: str = BASE_FRAME) -> np.ndarray:
         """The IK's current pose of ``arm``'s gripper link (4×4) in ``frame`` (base_link or torso_link4)."""

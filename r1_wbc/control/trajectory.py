@@ -78,6 +78,8 @@ class _RuckigPositionMotion:
             result = self.otg.calculate(self.inp, self.trajectory)
         except RuckigError as exc:
             raise TrajectoryError(f"Ruckig failed to plan the motion: {exc}") from None
+        except ValueError as exc:  # a result code the binding's enum lacks (-101: a duration beyond its range)
+            raise TrajectoryError(f"Ruckig failed to plan the motion: {exc}") from None
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
         self.position, self.velocity = position.copy(), np.asarray(velocity, dtype=float).copy()
