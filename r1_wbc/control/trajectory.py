@@ -76,9 +76,7 @@ class _RuckigPositionMotion:
         self.inp.max_velocity = limit.tolist()
         try:
             result = self.otg.calculate(self.inp, self.trajectory)
-        except RuckigError as exc:
-            raise TrajectoryError(f"Ruckig failed to plan the motion: {exc}") from None
-        except ValueError as exc:  # a result code the binding's enum lacks (-101: a duration beyond its range)
+        except (RuckigError, ValueError) as exc:  # ValueError: a result code the binding's enum lacks (-101)
             raise TrajectoryError(f"Ruckig failed to plan the motion: {exc}") from None
         if result not in (Result.Working, Result.Finished):
             raise TrajectoryError(f"Ruckig failed to plan the motion: {result.name}")
