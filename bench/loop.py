@@ -202,6 +202,7 @@ def run_floor(rate_hz: float, output: Path) -> int:
     joint_state = JointState(name=[f"joint{i}" for i in range(32)], position=[0.0] * 32, velocity=[0.0] * 32,
                              effort=[0.0] * 32)
     joint_state.header = header
+    # every message holds the one header object: a tick rewrites its stamp once for all of them
     transforms = TFMessage(transforms=[TransformStamped(header=header, child_frame_id=f"link{i}") for i in range(33)])
     joint_state_pub = node.create_publisher(JointState, "/floor/joint_states", 10)
     tf_pub = node.create_publisher(TFMessage, "/floor/tf", 10)
@@ -217,8 +218,6 @@ def run_floor(rate_hz: float, output: Path) -> int:
         if k % every == 0:
             joint_state_pub.publish(joint_state)
             if k % (2 * every) == 0:
-                for transform in transforms.transforms:
-                    transform.header = header
                 tf_pub.publish(transforms)
 
     starts = array("d")
