@@ -44,6 +44,9 @@ def _free_drive(stack: Stack, arm: str, enabled: bool) -> None:
 def test_free_drive_floats_follows_a_push_and_stays(tmp_path):
     with Stack(tmp_path) as stack:
         stack.wait_for_commands()
+        # Half a second of holding first, so that the switch into free-drive has commands before it to compare with.
+        first_command = stack.commands["left_arm"][0][0]
+        stack.wait_until(lambda: time.monotonic() - first_command > 0.5, 5.0, "half a second of hold commands")
         torso_start = stack.positions("torso").copy()
         right_start = stack.hand_position("right_arm")
         _free_drive(stack, "left_arm", True)
@@ -80,7 +83,8 @@ def test_free_drive_floats_follows_a_push_and_stays(tmp_path):
         free = np.all(kp == 0.0, axis=1)
         switched = int(np.argmax(free))
         back = switched + int(np.argmax(~free[switched:]))
-        assert free[switched] and not free[back], "no free-drive commands, or free-drive never ended"
+        assert switched >= 5 and free[switched] and not free[back], \
+            "no hold before free-drive, no free-drive commands, or free-drive never ended"
         assert np.all(free[switched:back]) and not np.any(free[back:]), "kp left 0 during free-drive"
         for index in (switched, back):
             window = slice(index - 5, index + 5)
