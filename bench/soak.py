@@ -41,7 +41,7 @@ import random_commands  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
-from harness import FEEDBACK, Stack  # noqa: E402
+from harness import COMMANDS, FEEDBACK, Stack  # noqa: E402
 from hdas_msg.msg import MotorControl  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
@@ -81,6 +81,16 @@ class SoakStack(Stack):
         command = {key: np.array(list(getattr(msg, key)), float) for key in invariants.FIELDS}
         stamp = codec.stamp_to_seconds(msg.header.stamp)
         previous_stamp, previous = self.last.get(group, (stamp, None))
+        if stamp < previous_stamp:  # two publishers interleaved, or a clock that went back: say which, not a "jump"
+            publishers = self.node.get_publishers_info_by_topic(COMMANDS[group])
+            with self.lock:
+                self.received += 1
+                self.violations.append(
+                    f"{group} at {stamp:.3f}: stamped {(previous_stamp - stamp) * 1e3:.2f} ms before the previous "
+                    f"command; publishers on the topic now: " + ", ".join(
+                        f"{info.node_namespace.rstrip('/')}/{info.node_name} gid "
+                        f"{bytes(info.endpoint_gid).hex()[:16]}" for info in publishers))
+            return
         # |Δp_des| ≤ v_max times the time between the stamps (taken at each tick's start)
         # (2e-5 s: a stamp is read off the ROS clock microseconds after the loop's own clock)
         problems = invariants.violations(self.limits[group], command, previous,

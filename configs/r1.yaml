@@ -153,7 +153,8 @@ publish:                      # rates (Hz) of what the controller publishes besi
   diagnostics_rate_hz: 1.0    # /diagnostics (DiagnosticArray, for people and generic tools)
   graph_check_period: 0.5     # s between looks at the ROS graph for other publishers of our motor topics
   graph_settle_time: 2.0      # s after start before the motor publishers are created (discovery shows another
-                              # controller first; until then the driver keeps its last command)
+                              # controller first; until then the driver keeps its last command), and not before the
+                              # driver's feedback publishers have been on the graph for 2 graph checks
   robot_state: true           # /joint_states, /robot_description, /tf, /tf_static (false: another node, e.g. the
                               # vendor's robot_state_publisher, publishes them)
   joint_states_rate_hz: 100.0 # /joint_states (every joint of the model, from the driver feedback)

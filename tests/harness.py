@@ -206,7 +206,20 @@ class Stack:
             time.sleep(0.05)
         logs = "\n".join(f"--- {name}\n{self.log(name)[-3000:]}" for name in ("sim", "controller")
                          if (self.tmp_path / f"{name}.log").exists())
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{logs}")
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{self._observations()}\n{logs}")
+
+    def _observations(self) -> str:
+        """What the observer saw last, for a post-mortem: feedback and status ages, the controller's modes, and
+        how many subscribers each of the observer's publishers is matched with."""
+        now = time.monotonic()
+        with self.lock:
+            feedback = {g: f"{now - samples[-1][0]:.2f} s" if samples else "none"
+                        for g, samples in self.feedback.items()}
+            status = {i: f"{now - at:.2f} s" for i, at in self._heard_at.items()}
+        matched = {topic: publisher.get_subscription_count() for topic, publisher in self.publishers.items()}
+        return (f"--- observer: latest feedback {feedback} ago; statuses {status} ago; modes {self.modes()}; "
+                f"live processes {[n for n, p in self.processes.items() if p.poll() is None]}; "
+                f"subscribers matched per published topic {matched}")
 
     def wait_for_commands(self, timeout: float = 30.0) -> None:
         self.wait_until(lambda: all(self.commands[g] for g in COMMANDS) and all(self.feedback[g] for g in FEEDBACK),

@@ -225,17 +225,20 @@ def test_two_controllers_on_one_robot_do_not_alternate(stack):
     def second():
         return next((s for s in stack.statuses.values() if s.controller_id != first_id), None)
 
-    stack.wait_until(lambda: second() is not None, 60.0, "the second controller's status")
-    end = time.monotonic() + 30.0
-    while time.monotonic() < end:
-        for key in ("control_arm_left", "control_arm_right", "control_torso"):
-            publishers = stack.node.get_publishers_info_by_topic(f"/motion_control/{key}")
-            assert len(publishers) == 1, f"/motion_control/{key}: {len(publishers)} publishers"
-        status = second()
-        if status.commanding:
-            assert all(g.safety_state == "yielded" for g in status.groups if g.name in MOTOR_GROUPS), status.groups
-        time.sleep(0.5)
-    stack.stop_process("controller2")
+    try:  # (the module's stack is shared: a failure here must not leave the second controller running)
+        stack.wait_until(lambda: second() is not None, 60.0, "the second controller's status")
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end:
+            for key in ("control_arm_left", "control_arm_right", "control_torso"):
+                publishers = stack.node.get_publishers_info_by_topic(f"/motion_control/{key}")
+                assert len(publishers) == 1, f"/motion_control/{key}: {len(publishers)} publishers"
+            status = second()
+            if status.commanding:
+                assert all(g.safety_state == "yielded" for g in status.groups if g.name in MOTOR_GROUPS), \
+                    status.groups
+            time.sleep(0.5)
+    finally:
+        stack.stop_process("controller2")
     for group in MOTOR_GROUPS:
         with stack.lock:
             stamps = np.array([stamp_seconds(m) for _t, m in stack.commands[group] if stamp_seconds(m) > since])

@@ -143,6 +143,7 @@ class ControllerNode(Node):
         self._seen_foreign: dict[str, int] = {group: 0 for group in MOTOR_TOPICS}  # consecutive checks
         self._graph_checked = False
         self._graph_since: float | None = None  # the first look at the ROS graph (discovery runs from then on)
+        self._driver_since: float | None = None  # the first look that listed the driver's joint feedback publishers
         self.started_at = time.time()  # s, wall clock: which of two r1_wbc controllers came first
         self._others: dict[str, tuple[float, float]] = {}  # other controllers: id → (started_at, last status seen)
         self._acknowledge = False  # set by a reset: the graph timer takes over from the publishers there then
@@ -407,8 +408,9 @@ class ControllerNode(Node):
         name: its entries count if it started before this one (its status says when) or while no status of it has
         arrived; a younger one yields to us on its own. Any other publisher counts once it has been seen on
         :data:`FOREIGN_CHECKS` consecutive checks (a stalled process's discovery can list an entry twice for a
-        moment). No publisher is created while any other one is listed, nor in the first
-        ``publish.graph_settle_time`` from the first look (discovery shows an older controller)."""
+        moment), or at once where we have no publisher of our own on the topic. No publisher is created while any
+        other one is listed, nor before the graph has settled: ``publish.graph_settle_time`` from the first look
+        (discovery shows an older controller), and the driver's feedback publishers listed for a second."""
         me = (self.get_name(), self.get_namespace())
         now = time.monotonic()
         alive = [started for started, seen in list(self._others.values()) if now - seen < STATUS_ALIVE]
@@ -416,7 +418,8 @@ class ControllerNode(Node):
         # Counted from the first look, not from the node's construction: under load the construction takes seconds
         # in which discovery has barely run (a second controller then created its publishers beside the first's).
         self._graph_since = now if self._graph_since is None else self._graph_since
-        settled = now - self._graph_since >= self.config.publish.graph_settle_time
+        settled = self._graph_checked or (now - self._graph_since >= self.config.publish.graph_settle_time
+                                          and self._discovered_driver(now))
         foreign = {}
         acknowledge, self._acknowledge = self._acknowledge, False
         for group, key in MOTOR_TOPICS.items():
@@ -434,7 +437,10 @@ class ControllerNode(Node):
             self._acknowledged[group] &= set(publishers)  # one that left and comes back counts again
             publishers = [p for p in publishers if p not in self._acknowledged[group]]
             self._seen_foreign[group] = self._seen_foreign[group] + 1 if publishers else 0
-            confirmed = self._seen_foreign[group] >= FOREIGN_CHECKS or (older and me in publishers)
+            # Without a publisher of our own there is nothing to lose by yielding at first sight: a newcomer that
+            # waited for confirmation would report, and compute, a group it cannot command.
+            confirmed = (self._seen_foreign[group] >= FOREIGN_CHECKS or (older and me in publishers)
+                         or (bool(publishers) and group not in self.motor_pubs))
             foreign[group] = tuple(sorted(f"{ns.rstrip('/')}/{name}" for name, ns in publishers)) if confirmed else ()
             if foreign[group] and foreign[group] != self._foreign.get(group):  # for a post-mortem of the graph
                 self.get_logger().info(f"{topic}: publishers on the graph: " + "; ".join(
@@ -447,6 +453,16 @@ class ControllerNode(Node):
                 self.destroy_publisher(self.motor_pubs.pop(group))
         self._foreign = foreign
         self._graph_checked = settled
+
+    def _discovered_driver(self, now: float) -> bool:
+        """Whether the driver's joint feedback publishers have been on the graph for :data:`FOREIGN_CHECKS` graph
+        periods: evidence that discovery has reached the participants that were there before us, which a settle
+        time alone is not on a loaded machine (the soak once saw a newcomer publish beside a running controller)."""
+        if not all(self.count_publishers(self.topics.name(key)) for key in JOINT_FEEDBACK):
+            self._driver_since = None
+            return False
+        self._driver_since = now if self._driver_since is None else self._driver_since
+        return now - self._driver_since >= FOREIGN_CHECKS * self.config.publish.graph_check_period
 
     def _on_status(self, msg: ControllerStatus) -> None:
         """Another r1_wbc controller's status (ours comes back too): who it is and when it started."""
