@@ -343,7 +343,10 @@ def main() -> int:
             if time.monotonic() - start >= next_fault:
                 fault = FAULTS[len(reports) % len(FAULTS)]
                 at, before = time.monotonic() - start, stack.controller_status.guard_corrected
-                good, detail = fault(stack, rng)
+                try:
+                    good, detail = fault(stack, rng)
+                except AssertionError as exc:  # the harness could not inject it (a service that did not answer)
+                    good, detail = False, f"not injected: {str(exc).splitlines()[0]}"
                 time.sleep(2.0)  # the release settles before the guard's count is read
                 corrected_in_faults += stack.controller_status.guard_corrected - before
                 reports.append(FaultReport(fault.__name__, at, good, detail))

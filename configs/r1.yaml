@@ -27,6 +27,13 @@ clocks:                       # staleness is judged on arrival on our own clock;
                               # driver on this computer; set false for a driver on another one)
   clients_synchronised: false # for a target's age only if the clients' clocks are (workstations often are not)
 
+tilt:                         # the direction of gravity for the feedforward (a ramp, an uneven floor)
+  source: imu_chassis         # imu_chassis (its orientation) or upright (the base level)
+  imu_rpy: [0.0, 0.0, 0.0]    # rad: the IMU frame's roll-pitch-yaw in base_link (check it on your robot)
+  max_tilt: 0.35              # rad from vertical; a reading beyond, or one older than safety.feedback_lost_timeout,
+                              # counts as none: the base is taken upright, with a warning
+  filter_time: 0.1            # s: first-order filter of the direction used (no jump when the source changes)
+
 # A1 arms. Positions: the A1's documented ranges (J1 +-165, J2 0..180, J3 -190..0, J4 +-165, J5 +-95, J6 +-105 deg),
 # tighter than the URDF for J2 and J6. Velocity: vendor caps; acceleration: the vendor's 1.5 x speed rule. Jerk: 10 x
 # the acceleration (the vendor's rule gives jerk = acceleration, with which a stop from 1 rad/s takes 0.9 s and

@@ -51,4 +51,5 @@ battery:
   idle_power_w: 80.0
   internal_resistance: 0.05   # ohm
 
+floor_tilt: [0.0, 0.0]        # rad, roll and pitch of the floor (within ±0.35): gravity and both IMUs tilt with it
 seed: 0                       # noise generator

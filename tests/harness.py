@@ -124,6 +124,7 @@ class Stack:
                                           lambda m, g=group: self.status.__setitem__(g, m), FEEDBACK_QOS)
         self.node.create_subscription(ControllerStatus, "/r1_wbc/status", self._on_status, 10)
         self.publishers: dict[str, object] = {}
+        self._clients: dict[str, object] = {}  # service name → its client, kept (see call)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._spinning = True
@@ -243,14 +244,18 @@ class Stack:
             return np.array([list(getattr(msg, key)) for _t, msg in self.commands[group]])
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, name)
+        """Call service ``name`` and return its response. Clients are kept per service: a client made for one call
+        can send its request before the server's reply writer has matched it (``wait_for_service`` sees only the
+        server), and the reply is lost; on a loaded machine that hung a soak's fault injection twice."""
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise AssertionError(f"service {name} not available")
         future = client.call_async(request)
         deadline = time.monotonic() + timeout
         while not future.done() and time.monotonic() < deadline:
             time.sleep(0.01)
-        self.node.destroy_client(client)
         if not future.done():
             raise AssertionError(f"service {name} did not answer in {timeout} s")
         return future.result()

@@ -15,13 +15,13 @@ import numpy as np
 
 from r1_wbc.control.commands import Command
 from r1_wbc.control.events import Event
-from r1_wbc.control.state import (BatteryReading, ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand,
-                                  RobotState)
+from r1_wbc.control.state import (BatteryReading, ChassisCommand, ChassisFeedback, ImuReading, JointFeedback,
+                                  MotorCommand, RobotState)
 from r1_wbc.robot.config import R1Config, load_config
 from r1_wbc.robot.model import MOTOR_GROUPS, RobotModel
 from r1_wbc.safety.supervisor import CHASSIS, SafeState
 from r1_wbc.safety.tick import Outcome, SupervisedTick
-from r1_wbc.sim.config import load_sim_config
+from r1_wbc.sim.config import SimConfig, load_sim_config
 from r1_wbc.sim.driver_values import JointReadings, ModuleReadings, ModuleTargets, MotorTarget
 from r1_wbc.sim.plant import R1Plant
 
@@ -54,10 +54,10 @@ class Rig:
     invariant a command broke."""
 
     def __init__(self, config: R1Config = CONFIG, period: float | None = None, latency: float = 0.0,
-                 silent: set[str] | None = None) -> None:
+                 silent: set[str] | None = None, sim_config: SimConfig | None = None) -> None:
         self.config = config
         self.period = period if period is not None else 1.0 / config.control_rate_hz
-        self.plant = R1Plant(ROBOT, load_sim_config())
+        self.plant = R1Plant(ROBOT, sim_config or load_sim_config())
         self.state = RobotState(ROBOT)
         self.core = SupervisedTick(ROBOT, config)
         self.controller, self.chassis, self.supervisor = self.core.controller, self.core.chassis, self.core.supervisor
@@ -85,8 +85,8 @@ class Rig:
         self._start_pose = {g: self.state.position(g).copy() for g in MOTOR_GROUPS}
 
     def feed(self) -> None:
-        """Deliver the plant's feedback and battery report, stamped and received now (the groups in :attr:`silent`,
-        and the battery when ``"battery"`` is among them, send nothing)."""
+        """Deliver the plant's feedback, chassis IMU and battery report, stamped and received now (the groups in
+        :attr:`silent`, and the IMU and battery when ``"imu"`` or ``"battery"`` is among them, send nothing)."""
         for group in MOTOR_GROUPS:
             if group not in self.silent:
                 readings = self.plant.joint_feedback(group, self.now - self.latency)
@@ -100,6 +100,8 @@ class Rig:
                 self.chassis.update_odometry(feedback)
         for group in (*MOTOR_GROUPS, CHASSIS, *GRIPPERS):
             self.state.update_driver_status(group, self.driver_errors.get(group, {}))
+        if "imu" not in self.silent:  # the chassis IMU, mounted as base_link
+            self.state.imu = ImuReading(self.plant.base_orientation(), self.now)
         if "battery" not in self.silent:
             plant = self.plant
             self.state.battery = BatteryReading(plant.battery_voltage(), plant.battery_current(),

@@ -53,6 +53,7 @@ from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.control.state import MotorCommand, RobotState
+from r1_wbc.control.tilt import GravityDirection
 from r1_wbc.control.tracking import JointStop, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
@@ -165,6 +166,8 @@ class WholeBodyController:
         self._v_full = np.zeros(robot.nv)
         self._a_full = np.zeros(robot.nv)
         self._base_acceleration: np.ndarray | None = None  # m/s², base_link: what the base is commanded to do
+        self.gravity_direction = GravityDirection(config.tilt, config.safety.feedback_lost_timeout,
+                                                  float(np.linalg.norm(self.dynamics.model.gravity.linear)))
         self._q_plan = robot.neutral()
         self._settled_time = 0.0
         # The IK's own state (it steps by the nominal period; the commands extrapolate it by the time owed).
@@ -612,6 +615,9 @@ class WholeBodyController:
         period = min(max(period, 0.0), MAX_PERIOD)
         self._base_acceleration = base_acceleration
         events, self._events = self._events, []
+        tilt_event = self.gravity_direction.update(state.imu, now, period)
+        if tilt_event is not None:
+            events.append(tilt_event)
         self._start_grippers(state)
         for group in (*MOTOR_GROUPS, *GRIPPERS):
             directive = directives.get(group, RUN)
@@ -823,7 +829,9 @@ class WholeBodyController:
             self._v_full[index] = self.v_c[group]
             self._a_full[index] = self.a_c[group]
         if self.config.gravity_feedforward:
-            felt = self._base_acceleration if self.config.base_acceleration_feedforward else None
+            felt = self.gravity_direction.vector
+            if self._base_acceleration is not None and self.config.base_acceleration_feedforward:
+                felt = felt - self._base_acceleration
             tau = self.dynamics.inverse_dynamics(state.q, self._v_full, self._a_full, felt)
             torques, clamped = self.dynamics.group_torques(tau)
         else:

@@ -83,14 +83,15 @@ class RigidBodyDynamics:
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray,
-                         base_acceleration: np.ndarray | None = None) -> np.ndarray:
+                         felt_gravity: np.ndarray | None = None) -> np.ndarray:
         """τ = M(q)·a + C(q, v)·v + g'(q) (Nm); ``v`` in rad/s, ``a`` in rad/s², ``nv`` entries each. ``g'`` is the
-        gravity felt in ``base_link`` when its origin accelerates at ``base_acceleration`` (m/s², base_link): the
-        inertial force of a translating frame, ``g' = g − a_base`` (none: a base at rest)."""
-        if base_acceleration is None:
+        gravity torque of ``felt_gravity`` (m/s², base_link): the gravity felt in the base's frame, ``R_wbᵀ·g − a_base``
+        for a base tilted by ``R_wb`` whose origin accelerates at ``a_base`` (the inertial force of a translating
+        frame); none: an upright base at rest, ``(0, 0, −9.81)``."""
+        if felt_gravity is None:
             return pin.rnea(self.model, self.data, q, v, a)
         gravity = self.model.gravity.linear.copy()
-        self.model.gravity.linear = gravity - np.asarray(base_acceleration, dtype=float)
+        self.model.gravity.linear = np.asarray(felt_gravity, dtype=float)
         try:
             return pin.rnea(self.model, self.data, q, v, a)
         finally:
@@ -99,7 +100,8 @@ class RigidBodyDynamics:
     def static_torques(self, q: np.ndarray, base_acceleration: np.ndarray | None = None) -> np.ndarray:
         """g'(q) (Nm): the torques that hold ``q`` still in ``base_link`` while its origin accelerates at
         ``base_acceleration`` (m/s², base_link; none: at rest), :meth:`inverse_dynamics` at ``v = a = 0``."""
-        return self.inverse_dynamics(q, self._rest, self._rest, base_acceleration)
+        felt = None if base_acceleration is None else self.model.gravity.linear - np.asarray(base_acceleration, float)
+        return self.inverse_dynamics(q, self._rest, self._rest, felt)
 
     def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, tuple[float, float]]]:
         """Split a full torque vector into motor groups (driver order), clamped to the torque limits; also returns

@@ -75,6 +75,15 @@ class BatteryReading:
     received: float
 
 
+@dataclass(frozen=True)
+class ImuReading:
+    """The chassis IMU's orientation: the rotation of its frame in the world (3×3), and when it arrived (s, the
+    controller's monotonic clock)."""
+
+    rotation: np.ndarray
+    received: float
+
+
 @dataclass
 class StatusReport:
     """A driver group's error report: error code per joint name (0 entries means no error)."""
@@ -96,7 +105,8 @@ class RobotState:
     For each feedback group (:data:`FEEDBACK_GROUPS`): ``received`` is when its latest message arrived (s, on the
     controller's monotonic clock) and ``latency`` how long after its driver stamp it arrived (s, wall clock against
     the stamp; 0 without a stamp). ``driver_errors`` holds the error codes each group's driver status reports now
-    (joint name → code; empty: no error). ``battery`` is the latest battery report (None: none yet).
+    (joint name → code; empty: no error). ``battery`` is the latest battery report and ``imu`` the chassis IMU's
+    latest orientation (None: none yet).
     """
 
     def __init__(self, robot: RobotModel) -> None:
@@ -108,6 +118,7 @@ class RobotState:
         self.latency: dict[str, float] = {}
         self.driver_errors: dict[str, dict[str, int]] = {}
         self.battery: BatteryReading | None = None
+        self.imu: ImuReading | None = None
         self.q = robot.neutral()
         self.v = np.zeros(robot.nv)
 

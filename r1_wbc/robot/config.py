@@ -362,6 +362,20 @@ class ClocksConfig(StrictModel):
     clients_synchronised: bool = False
 
 
+class TiltConfig(StrictModel):
+    """Where the feedforward takes the direction of gravity from. ``source``: ``imu_chassis`` (the chassis IMU's
+    orientation, its frame rotated by ``imu_rpy`` (rad, roll-pitch-yaw) in ``base_link``) or ``upright`` (the base
+    level). An IMU reading older than ``safety.feedback_lost_timeout``, or one tilted beyond ``max_tilt`` (rad, from
+    vertical: a sensor fault, or a robot that should not be moving), counts as none: the base is taken upright, with
+    a warning. The direction used follows the reading through a first-order filter of ``filter_time`` (s), so that
+    the feedforward never jumps when the source changes."""
+
+    source: Literal["imu_chassis", "upright"] = "imu_chassis"
+    imu_rpy: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = (0.0, 0.0, 0.0)
+    max_tilt: bounded(gt=0.0, le=0.6) = 0.35
+    filter_time: bounded(ge=0.0, le=2.0) = 0.1
+
+
 class PublishConfig(StrictModel):
     """Rates (Hz) of what the controller publishes besides its motor commands, which go out every control tick."""
 
@@ -409,6 +423,7 @@ class R1Config(StrictModel):
     publish: PublishConfig = Field(default_factory=PublishConfig)
     qos: QoSConfig = Field(default_factory=QoSConfig)
     clocks: ClocksConfig = Field(default_factory=ClocksConfig)
+    tilt: TiltConfig = Field(default_factory=TiltConfig)
     payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
         default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})
     ready_pose: dict[Literal["torso", "left_arm", "right_arm"], list[FiniteFloat]]

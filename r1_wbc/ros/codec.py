@@ -22,7 +22,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist, TwistStamped
 from hdas_msg.msg import FeedbackStatus, FeedbackStatusDetail, MotorControl
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float32
 
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
@@ -97,6 +97,30 @@ def parse_joint_state(data: bytes) -> JointStateFields:
     except (struct.error, ValueError) as exc:
         raise CodecError(f"not a serialized JointState: {exc}") from None
     return JointStateFields(sec + 1e-9 * nanosec, *arrays)
+
+
+def decode_imu_orientation(data: bytes, topic: str = "imu") -> np.ndarray:
+    """The rotation (3×3, sensor frame in the world) of a serialized ``sensor_msgs/Imu``'s orientation quaternion
+    ``(x, y, z, w)``, which follows the header as four doubles; it must be finite with a norm within 10 % of 1 (then
+    normalised): the zero quaternion some drivers send for "no orientation" is refused."""
+    if data[:2] != CDR_LE:
+        o = deserialize_message(data, Imu).orientation
+        x, y, z, w = o.x, o.y, o.z, o.w
+    else:
+        try:
+            body = memoryview(data)[4:]
+            (frame_length,) = struct.unpack_from("<I", body, 8)
+            x, y, z, w = struct.unpack_from("<4d", body, _align(12 + frame_length, 8))
+        except struct.error as exc:
+            raise CodecError(f"{topic}: not a serialized Imu: {exc}") from None
+    quaternion = np.array([x, y, z, w])
+    norm = float(np.linalg.norm(quaternion))
+    if not np.isfinite(quaternion).all() or not 0.9 <= norm <= 1.1:
+        raise CodecError(f"{topic}: orientation (x, y, z, w) = {quaternion.tolist()} is not a unit quaternion")
+    x, y, z, w = quaternion / norm
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:

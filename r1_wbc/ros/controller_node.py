@@ -16,7 +16,8 @@ not this node (checked every ``publish.graph_check_period``), not by reading our
 motor publisher only for the groups it commands, created when nobody else publishes on the topic and destroyed when
 it yields: of two r1_wbc controllers, the one started second yields and the first never sees it.
 
-Topics (names in ``configs/r1.yaml``; the vendor's by default): driver feedback ``/hdas/feedback_*`` in, motor
+Topics (names in ``configs/r1.yaml``; the vendor's by default): driver feedback ``/hdas/feedback_*`` and the chassis
+IMU ``/hdas/imu_chassis`` (gravity's direction for the feedforward, with ``tilt.source: imu_chassis``) in, motor
 commands ``/motion_control/control_{arm_left,arm_right,torso,chassis}`` and ``position_control_gripper_*`` out. User
 side: hand pose targets (``/motion_target/target_pose_arm_*``, PoseStamped), joint targets
 (``/motion_target/target_joint_state_*``, JointState), gripper strokes (``/r1_wbc/target_gripper_*``, Float32 mm),
@@ -55,7 +56,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
 
@@ -66,7 +67,7 @@ from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
-from r1_wbc.control.state import BatteryReading, RobotState
+from r1_wbc.control.state import BatteryReading, ImuReading, RobotState
 from r1_wbc.robot.config import STICK_AXES, R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel, matrix_quaternion
 from r1_wbc.ros import codec
@@ -79,6 +80,7 @@ from r1_wbc.safety.tick import Outcome, SupervisedTick
 SIDES = {"left": "left_arm", "right": "right_arm"}
 # Driver feedback topics (config keys) → our groups; arms, torso and grippers keep only their latest message.
 JOINT_FEEDBACK = {"feedback_arm_left": "left_arm", "feedback_arm_right": "right_arm", "feedback_torso": "torso"}
+IMU_KEY = "imu_chassis"  # the IMU whose orientation gives the feedforward its gravity direction (tilt.source)
 GRIPPER_FEEDBACK = {"feedback_gripper_left": "left_gripper", "feedback_gripper_right": "right_gripper"}
 # Driver status topics (feedback_status_<key>) → our groups.
 STATUS_GROUPS = {"arm_left": "left_arm", "arm_right": "right_arm", "torso": "torso", "chassis": "chassis",
@@ -180,6 +182,8 @@ class ControllerNode(Node):
             self.create_subscription(FeedbackStatus, topics.name(f"feedback_status_{key}"),
                                      self._store(f"feedback_status_{key}"), listen, raw=True)
         self.create_subscription(JointState, topics.name("feedback_chassis"), self._store_chassis, listen, raw=True)
+        if config.tilt.source == IMU_KEY:
+            self.create_subscription(Imu, topics.name(IMU_KEY), self._store(IMU_KEY), listen, raw=True)
 
         self.stroke_pubs = {g: self.create_publisher(Float32, topics.name(k), self._command_qos)
                             for g, k in GRIPPER_COMMANDS.items()}
@@ -512,6 +516,8 @@ class ControllerNode(Node):
                     feedback = (codec.decode_torso_feedback(fields, topics.name(key)) if group == "torso"
                                 else codec.decode_arm_feedback(fields, topics.name(key))[0])
                     state.update_joints(group, feedback, received, self._latency(wall, feedback.stamp))
+                elif key == IMU_KEY:
+                    state.imu = ImuReading(codec.decode_imu_orientation(data, topics.name(key)), received)
                 elif key in GRIPPER_FEEDBACK:
                     fields = codec.parse_joint_state(data)
                     stroke = codec.decode_gripper_feedback(fields, topics.name(key))

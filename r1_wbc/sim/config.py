@@ -127,6 +127,8 @@ class SimConfig(StrictModel):
     chassis: ChassisPhysics = Field(default_factory=ChassisPhysics)
     publish: PublishConfig = Field(default_factory=PublishConfig)
     battery: BatteryConfig = Field(default_factory=BatteryConfig)
+    # rad: the floor's roll (about x) and pitch (about y), the base's wheels on it (a ramp, an uneven lab floor)
+    floor_tilt: tuple[bounded(ge=-0.35, le=0.35), bounded(ge=-0.35, le=0.35)] = (0.0, 0.0)
     seed: int = 0
 
     @model_validator(mode="after")

@@ -68,11 +68,6 @@ MOTOR_TOPICS = {"control_arm_left": "arm_left", "control_arm_right": "arm_right"
 STROKE_TOPICS = {"position_control_gripper_left": "gripper_left", "position_control_gripper_right": "gripper_right"}
 
 
-def _yaw_matrix(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 class SimNode(Node):
     """ROS 2 node that puts the simulated R1 on the driver's topics."""
 
@@ -379,12 +374,12 @@ class SimNode(Node):
             group = key.removeprefix("feedback_status_")
             return messages.status(group, self._status_errors(group), stamp)
         if key == "imu_chassis":
-            yaw = _yaw_matrix(plant.base.yaw)
-            return messages.imu(yaw, np.array([0.0, 0.0, plant.base.twist[2]]), stamp, "imu_chassis_link",
-                                yaw @ plant.base_acceleration)
+            base = plant.base_orientation()
+            return messages.imu(base, np.array([0.0, 0.0, plant.base.twist[2]]), stamp, "imu_chassis_link",
+                                base @ plant.base_acceleration)
         if key == "imu_torso":
             _position, rotation = plant.body_pose("torso_link4")
-            world_rotation = _yaw_matrix(plant.base.yaw) @ rotation
+            world_rotation = plant.base_orientation() @ rotation
             body = plant.model.body("torso_link4").id
             angular = rotation.T @ plant.data.cvel[body][:3] + np.array([0.0, 0.0, plant.base.twist[2]])
             return messages.imu(world_rotation, angular, stamp, "imu_torso_link")

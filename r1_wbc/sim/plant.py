@@ -13,7 +13,9 @@ The chassis is :class:`r1_wbc.sim.base.SwerveBase`: the modules steer toward ``p
 ±90° and their wheel speeds follow ``v_des`` with a first-order lag; the base moves kinematically by the
 least-squares rigid twist of the module velocities. The MuJoCo world is ``base_link``: the arm dynamics feel the
 base's acceleration as the inertial force of a translating frame, gravity taken as ``g − a_base`` with ``a_base =
-v̇ + ω × v`` the acceleration of the ``base_link`` origin in ``base_link``. The centrifugal and Euler forces of the
+v̇ + ω × v`` the acceleration of the ``base_link`` origin in ``base_link``, and ``g = R_wbᵀ·(0, 0, −9.81)`` with
+``R_wb = R_floor·R_z(yaw)`` the base's orientation on a floor tilted by ``floor_tilt`` (roll, pitch; the base's planar
+pose is on the floor's plane). The centrifugal and Euler forces of the
 base's turning are left out (they would reach ω²·r = 4.5 m/s² at 3 rad/s, 0.5 m from the origin). Contacts are
 off: the plant has no floor or self-collision. Commands and readings are the simulator's own values
 (:mod:`r1_wbc.sim.driver_values`).
@@ -33,6 +35,21 @@ from r1_wbc.sim.config import SimConfig
 from r1_wbc.sim.driver_values import JointReadings, ModuleReadings, ModuleTargets, MotorTarget
 
 GRIPPERS = ("left_gripper", "right_gripper")
+
+
+def _rotation_x(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rotation_y(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rotation_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass
@@ -98,7 +115,9 @@ class R1Plant:
         self.base: BasePose = self.chassis.pose
         self.base_acceleration = np.zeros(3)  # m/s², of the base_link origin in base_link
         self._twist_before = self.base.twist.copy()
-        self._gravity = self.model.opt.gravity.copy()
+        self._gravity = self.model.opt.gravity.copy()  # the world's, m/s²
+        roll, pitch = config.floor_tilt
+        self.floor_rotation = _rotation_x(roll) @ _rotation_y(pitch)
         self.wrenches: list[ExternalWrench] = []
         self.energy_used_wh = 0.0
         self.power_w = config.battery.idle_power_w
@@ -203,7 +222,11 @@ class R1Plant:
         rate = (self.base.twist - self._twist_before) / self.model.opt.timestep
         self.base_acceleration = np.array([rate[0] - omega * vy, rate[1] + omega * vx, 0.0])
         self._twist_before = self.base.twist.copy()
-        self.model.opt.gravity[:] = self._gravity - self.base_acceleration
+        self.model.opt.gravity[:] = self.base_orientation().T @ self._gravity - self.base_acceleration
+
+    def base_orientation(self) -> np.ndarray:
+        """``R_wb``: the rotation of ``base_link`` in the world, ``R_floor·R_z(yaw)``."""
+        return self.floor_rotation @ _rotation_z(self.base.yaw)
 
     def _write_kinematic_joints(self) -> None:
         """Steering and wheel joints (on the fixed base, coupled to nothing else) are set kinematically; the
