@@ -23,6 +23,7 @@ from hdas_msg.msg import FeedbackStatus, MotorControl
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
 from r1_wbc_msgs.srv import ApplyWrench, InjectError, SetFeedback
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -149,7 +150,15 @@ class Stack:
 
     def _spin(self) -> None:
         while self._spinning and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except InvalidHandle:
+                # A publisher, subscription or client the test thread destroyed while this thread was building its
+                # wait set (rclpy 7.1 catches that for taking, not for adding an event handler to the wait set).
+                # Uncaught, it ended this thread: every later observation of the module's stack went stale (a
+                # fresh clone saw 10 tests fail behind one "cannot use Destroyable because destruction was
+                # requested").
+                continue
 
     def _on_feedback(self, group: str, msg: JointState) -> None:
         with self.lock:
