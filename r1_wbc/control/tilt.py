@@ -33,7 +33,6 @@ class GravityDirection:
         self.mount = pin.rpy.rpyToMatrix(*config.imu_rpy)  # R_bi
         self.vector = self.upright.copy()
         self.source = "upright" if config.source == "upright" else "upright (no chassis IMU reading yet)"
-        self.tilt = 0.0  # rad: of the latest usable reading (0: none)
 
     def update(self, imu: ImuReading | None, now: float, period: float) -> Event | None:
         """Take the latest IMU reading at ``now`` (s, monotonic), ``period`` s after the last tick; returns an event
@@ -66,5 +65,4 @@ class GravityDirection:
         if tilt > self.config.max_tilt:
             return self.upright, "upright (the chassis IMU beyond tilt.max_tilt)", (
                 f"it reads a tilt of {math.degrees(tilt):.1f}°, beyond {math.degrees(self.config.max_tilt):.1f}°")
-        self.tilt = tilt
         return gravity, "imu_chassis", f"base tilted {math.degrees(tilt):.1f}°"
