@@ -16,21 +16,32 @@ Targets alternate between one hand and both; every one starts from the ready pos
   IPOPT); reached means a configuration within 3 mm and 1.5° that coal finds clear by the margin, inside the joint
   ranges and the torque shares. Each solver solves one target first (its build, and the compiled constraints
   loaded or built), then the timed set.
+- **plan-then-move** (``--move``): each goal of the first solver executed as the controller executes a planned
+  move (:class:`r1_wbc.control.commands.PlannedMove`) in the deterministic in-process rig (``tests/rig.py``: the
+  supervised tick in closed loop with the MuJoCo plant, from its start pose); reached when the *plant's* gripper
+  links are within 3 mm and 1.5° once every group holds. The time column is then the move's duration.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.control.ik import WholeBodyIK
-from r1_wbc.planning.goal import GoalSolver, HandTarget
-from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
-from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from rig import Rig  # noqa: E402
+
+from r1_wbc.control.commands import PlannedMove, PoseTarget  # noqa: E402
+from r1_wbc.control.controller import Mode  # noqa: E402
+from r1_wbc.control.ik import WholeBodyIK  # noqa: E402
+from r1_wbc.planning.goal import GoalSolver, HandTarget  # noqa: E402
+from r1_wbc.planning.sampling import HoldableSampler, ready_configuration  # noqa: E402
+from r1_wbc.robot.config import load_config  # noqa: E402
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel  # noqa: E402
 
 REACH, TURN = 0.003, np.radians(1.5)
 IK_SECONDS = 8.0
@@ -97,6 +108,39 @@ def live_ik(robot: RobotModel, config, start: np.ndarray, targets: list[HandTarg
     return False, time.perf_counter() - began
 
 
+def plan_then_move(robot: RobotModel, goal, targets: list[HandTarget]) -> tuple[bool, float]:
+    """Whether the rig's plant reaches ``targets`` through the planned move to ``goal``'s configuration, and the
+    move's duration (s; its refusal counts as not reached)."""
+    rig = Rig()
+    rig.tick(20)
+    poses = []
+    for target in targets:
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = target.rotation, target.position
+        poses.append(PoseTarget(target.arm, pose, False))
+    outcome = rig.command(PlannedMove({g: robot.get_group(goal.q, g) for g in MOTOR_GROUPS}, tuple(poses)))
+    if not outcome.accepted:
+        print(f"  refused: {outcome.message}")
+        return False, 0.0
+    began = rig.now
+    for _ in range(round(15.0 / rig.period)):
+        rig.tick()
+        if all(rig.controller.modes[g] == Mode.HOLD for g in MOTOR_GROUPS):
+            break
+    duration = rig.now - began
+    rig.tick(round(0.5 / rig.period))  # settled on the plant
+    for target in targets:
+        position, rotation = rig.plant.body_pose(GRIPPER_FRAMES[target.arm])
+        error = (np.linalg.norm(position - target.position), np.linalg.norm(pin.log3(target.rotation.T @ rotation)))
+        if error[0] > REACH or error[1] > TURN:
+            print(f"  {target.arm} missed by {error[0] * 1e3:.1f} mm, {np.degrees(error[1]):.2f}° "
+                  f"({', '.join(f'{g} {m.value}' for g, m in rig.controller.modes.items())})")
+            return False, duration
+    if rig.violations:
+        print(f"  invariant violations: {rig.violations[:3]}")
+    return not rig.violations, duration
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--targets", type=int, default=40, help="targets in the set (default 40)")
@@ -105,6 +149,8 @@ def main() -> int:
                         help="evaluate the constraints in CasADi's virtual machine (no C compiler needed)")
     parser.add_argument("--solvers", nargs="+", default=["sqp/daqp", "sqp/osqp", "ipopt"],
                         help="solver/qp solver pairs to measure (default: sqp/daqp sqp/osqp ipopt)")
+    parser.add_argument("--move", action="store_true",
+                        help="also execute the first solver's goals as planned moves in the in-process rig")
     args = parser.parse_args()
     robot, config = RobotModel(), load_config()
     reference = GoalSolver(robot, config)
@@ -126,6 +172,13 @@ def main() -> int:
         goals = [solver.solve(start, targets) for _, targets in cases]
         rows.append((name, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
                      [kind for kind, _ in cases]))
+        if args.move and name == args.solvers[0]:
+            moved = [plan_then_move(robot, goal, targets) if goal.reached else (False, 0.0)
+                     for goal, (_, targets) in zip(goals, cases)]
+            move_row = ("plan-then-move", [m[0] for m in moved], np.array([m[1] for m in moved]),
+                        [kind for kind, _ in cases])
+    if args.move:
+        rows.append(move_row)
     print(f"{'method':<16} {'reached':>9} " + " ".join(f"{kind:>12}" for kind in KINDS)
           + f" {'p50_ms':>8} {'p90_ms':>8} {'p99_ms':>8} {'max_ms':>8}")
     for name, reached, times, labels in rows:
@@ -134,9 +187,10 @@ def main() -> int:
                   if times is not None else " ".join(f"{'-':>8}" for _ in range(4)))
         print(f"{name:<16} {sum(reached):>4}/{len(reached):<4} " + " ".join(f"{p:>12}" for p in per_kind)
               + f" {timing}")
+    constraints = ("in CasADi's virtual machine" if args.no_compile
+                   else "compiled (bench compiles them once per machine, then loads them from the cache)")
     print("times: planning only, per target over all its starts (the live IK's row has none: it runs at the control "
-          "rate); constraints " + ("in CasADi's virtual machine" if args.no_compile else "compiled (bench compiles "
-                                   "them once per machine, then loads them from the cache)"))
+          f"rate; plan-then-move's is the move's duration, in ms); constraints {constraints}")
     return 0
 
 

@@ -96,7 +96,7 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   torso_posture_weight: 0.0001   # preference for the ready torso pose (small: it must not pull a hand off its target)
   arm_posture_weight: 0.000001   # preference for the ready arm pose (elbows bent, away from singularities)
   torso_motion_weight: 0.5   # cost of moving the torso (per rad^2 per tick): the arms reach first
-  balance_weight: 1.0         # keep the centre of mass (x) where the ready pose has it: the torso folds, not tips
+  balance_weight: 1.0         # keep the centre of mass (x) where it was when the IK started: the torso folds, not tips
   torso_static_torque_share: 0.7  # the IK refuses poses whose gravity load exceeds this share of a torso
   arm_static_torque_share: 0.9    # (or arm) torque limit: the rest is kept for the motion itself
   regularization: 0.001       # damping of the joint step (damped least squares): keeps the QP calm near singularities
@@ -151,6 +151,13 @@ battery:                      # from /hdas/bms (state of charge in %)
                               # hold (never dropped); accepted again once above warning_charge
   warning_period: 60.0        # s
   stale_timeout: 5.0          # s without a report: "stale" in the status (not taken for an empty battery)
+
+planning:                     # one-shot hand targets through the planner (r1-wbc planner), where one is running
+  one_shot_targets: true      # a pose target that starts no stream is planned (whole-body goal, one synchronised
+                              # joint move there); false: every pose target goes to the live IK at once
+  stream_window: 0.5          # s: a pose target differing from one this recent continues a stream (live IK)
+  timeout: 5.0                # s to wait for the planner's answer; then the live IK takes the target
+  time_budget: 0.0            # s for each search (0: the planner's default, 2 s)
 
 publish:                      # rates (Hz) of what the controller publishes besides its motor commands (every tick)
   gripper_rate_hz: 100.0      # position_control_gripper_* stroke set points

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import invariants
 import numpy as np
 import rclpy
 import yaml
@@ -30,7 +31,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from r1_wbc.robot.config import DEFAULT_CONFIG, SIM_HOST_CONFIG, merge, read_yaml
-from r1_wbc.robot.model import GRIPPER_FRAMES, RobotModel
+from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
@@ -328,6 +329,35 @@ def assert_commands_within_limits(stack: Stack, config) -> None:
         t_ff = stack.command_arrays(group, "t_ff")
         worst = np.max(np.abs(t_ff) - limit)
         assert worst <= 1e-4, f"{group}: t_ff exceeded its torque limit by {worst} Nm"
+
+
+CLOCK_JITTER = 2e-5  # s: a command's stamp is read off the ROS clock microseconds after the loop's own clock
+RESTART_GAP = 0.5  # s between two commands: a controller restarted (its first command starts at the measured pose)
+
+
+def assert_invariants(stack: Stack) -> None:
+    """Every command our controller published satisfies the invariants (:mod:`invariants`: the limits read from
+    configs/r1.yaml and the URDF, not from the guard's objects), each |Δp_des| within v_max
+    times the time between the commands' stamps (taken at the start of each tick; gaps from messages the observer
+    missed or from yielding allow their motion). After a gap of :data:`RESTART_GAP` (a restarted controller, or one
+    back from yielding) the motion is checked from the first command on: it starts at the measured pose, which may lie
+    just outside the range it returns into."""
+    for group in MOTOR_GROUPS:
+        limits = invariants.load_limits()[group]
+        with stack.lock:
+            messages = [msg for _t, msg in stack.commands[group] if msg.name == group]
+        previous, previous_stamp = None, None
+        for msg in messages:
+            command = {key: np.array(list(getattr(msg, key)), float) for key in invariants.FIELDS}
+            stamp = stamp_seconds(msg)
+            if previous_stamp is not None and stamp - previous_stamp > RESTART_GAP:
+                # A restart or a return from yielding: the guard restarts at the measured pose, where the first
+                # command starts (the restart test checks that), which may lie just outside the range.
+                previous, previous_stamp = command["p_des"], None
+            period = 0.0 if previous_stamp is None else (stamp - previous_stamp) * 1.0001 + CLOCK_JITTER
+            problems = invariants.violations(limits, command, previous, period)
+            assert not problems, f"{group} at {stamp:.3f}: {problems}"
+            previous, previous_stamp = command["p_des"], stamp
 
 
 def stamp_seconds(msg) -> float:

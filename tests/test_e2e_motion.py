@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from geometry_msgs.msg import PoseStamped
-from harness import COMMANDS, Stack, assert_commands_within_limits, stamp_seconds
+from harness import CLOCK_JITTER, COMMANDS, Stack, assert_commands_within_limits, stamp_seconds
 from ruckig import InputParameter, Ruckig, Trajectory
 from sensor_msgs.msg import JointState
 
@@ -27,7 +27,6 @@ from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_
 CONFIG = load_config()
 READY = {g: np.array(v) for g, v in CONFIG.ready_pose.items()}
 DT = 1.0 / CONFIG.control_rate_hz
-CLOCK_JITTER = 2e-5  # s: a command's stamp is read off the ROS clock microseconds after the loop's own clock
 REACHED_M = 2e-3
 REACHED_RAD = math.radians(1.0)
 

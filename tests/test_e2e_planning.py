@@ -1,8 +1,12 @@
 """The planner over real ROS 2 (``r1-wbc planner``) beside the controller and the simulated R1: ``/r1_wbc/check_reach``
 answers from the controller's ``/joint_states``, its configurations are checked with Pinocchio here, and nothing
-moves while it plans."""
+moves while it plans; one-shot hand targets on the vendor's topic are planned and moved to (a target the live IK
+alone stalls before: tests/test_planned_moves.py), an unreachable one is refused with the planner's answer and
+nothing moves, and a new target during a planned move takes over without a jump."""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import pinocchio as pin
@@ -10,7 +14,7 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from r1_wbc_msgs.srv import CheckReach
 
-from harness import Stack
+from harness import CLOCK_JITTER, Stack, assert_commands_within_limits, assert_invariants, stamp_seconds
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.config import load_config
@@ -19,11 +23,14 @@ from r1_wbc.robot.model import GRIPPER_FRAMES, TORSO_FRAME, RobotModel, matrix_q
 CONFIG = load_config()
 ROBOT = RobotModel()
 TIMEOUT = 60.0  # s for an answer (the planner's first search builds its problem)
+# The controller waits this long for the planner's answers here (the configured 5 s, then the live IK, is for a
+# planner that is gone; the planner's first searches on this loaded machine, with CasADi's virtual machine, are slow).
+PLANNING = {"planning": {"timeout": TIMEOUT}}
 
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    with Stack(tmp_path_factory.mktemp("planning")) as stack:
+    with Stack(tmp_path_factory.mktemp("planning"), config_overrides=PLANNING) as stack:
         stack.wait_for_commands()
         stack.start_process("planner", "planner", "--config", str(stack.config_path), "--no-compile")
         # Synchronised on the planner's state: its service is up before its first /joint_states has arrived (and
@@ -31,6 +38,8 @@ def stack(tmp_path_factory):
         stack.wait_until(lambda: not stack.call(CheckReach, "/r1_wbc/check_reach", CheckReach.Request(),
                                                 timeout=TIMEOUT).message.startswith("no /joint_states yet"),
                          TIMEOUT, "the planner's first /joint_states")
+        stack.wait_until(lambda: stack.controller_status is not None and stack.controller_status.planner == "ready",
+                         TIMEOUT, "the controller's link to the planner")
         yield stack
 
 
@@ -100,3 +109,71 @@ def test_malformed_requests_are_refused_with_what_was_wrong(stack):
     bad.pose.orientation.x = 0.7  # not a unit quaternion
     answer = stack.call(CheckReach, "/r1_wbc/check_reach", CheckReach.Request(right=bad))
     assert answer.message.startswith("refused: right_arm target orientation is not a unit quaternion")
+
+
+def send_pose(stack: Stack, pose: pin.SE3, frame: str = "base_link") -> None:
+    """One pose target on the vendor's topic for the left hand, as a one-shot client sends it."""
+    stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", pose_stamped(pose, frame))
+
+
+def hand_error(stack: Stack, pose: pin.SE3) -> tuple[float, float]:
+    """Position (m) and orientation (rad) error of the left hand (FK of the fed-back joints) against ``pose``."""
+    reached = ROBOT.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"])
+    return (float(np.linalg.norm(reached.translation - pose.translation)),
+            float(np.linalg.norm(pin.log3(pose.rotation.T @ reached.rotation))))
+
+
+def test_an_unreachable_one_shot_target_is_refused_with_the_planners_answer_and_nothing_moves(stack):
+    before = stack.configuration()
+    rejected = stack.controller_status.rejected_count
+    stack.publish(PoseStamped, "/motion_target/target_pose_arm_left",
+                  pose_stamped(pin.SE3(np.eye(3), np.array([1.8, 0.3, 1.0])), "base_link", position_only=True))
+    stack.wait_until(lambda: stack.controller_status.rejected_count > rejected, TIMEOUT, "the planner's refusal")
+    # (the planner may also have spent its budget first: "timed out after … ms (k starts); best: left_arm …")
+    assert stack.last_rejection().split(" ", 1)[1].startswith("left_arm pose target: planner: ")
+    assert "left_arm unreachable by" in stack.last_rejection() and "not moving" in stack.last_rejection()
+    assert np.abs(stack.configuration() - before).max() < 0.01  # the controller holds (sag aside)
+    assert stack.group("left_arm").mode == "hold"
+
+
+def test_a_one_shot_target_behind_is_reached_by_a_planned_move_within_every_limit(stack):
+    pose = hard_target()["left_arm"]
+    send_pose(stack, pose)
+    stack.wait_until(lambda: stack.group("left_arm").mode == "joint_move", TIMEOUT, "the planned move's start")
+    stack.wait_until(lambda: stack.group("left_arm").mode == "hold" and stack.group("torso").mode == "hold", 20.0,
+                     "the planned move's arrival")
+    stack.wait_until(lambda: hand_error(stack, pose)[0] < 0.003 and hand_error(stack, pose)[1] < np.radians(1.5),
+                     5.0, "the left hand at its target (3 mm, 1.5°)")
+    assert "planned move of" in stack.log("controller")
+    assert_invariants(stack)
+    assert_commands_within_limits(stack, CONFIG)
+
+
+def test_a_new_target_during_a_planned_move_takes_over_without_a_jump(stack):
+    """From where the last test left the hand, a one-shot target at the ready pose's hand, and 0.6 s into that move
+    (after the stream window: a one-shot target again) another: the second plan starts from the moving state, so
+    v_des changes by no more than the acceleration limit allows between commands, and the hand arrives there."""
+    ready = ready_configuration(ROBOT, CONFIG)
+    first = ROBOT.frame_pose(ready, GRIPPER_FRAMES["left_arm"])
+    second = pin.SE3(first.rotation, first.translation + np.array([0.05, 0.05, -0.05]))
+    send_pose(stack, first)
+    stack.wait_until(lambda: stack.group("left_arm").mode == "joint_move", TIMEOUT, "the first planned move")
+    started = time.monotonic()
+    stack.wait_until(lambda: time.monotonic() - started > 0.6, 2.0, "0.6 s of the first move")
+    with stack.lock:
+        from_index = len(stack.commands["left_arm"])
+    moves = stack.log("controller").count("planned move of")
+    send_pose(stack, second)
+    stack.wait_until(lambda: stack.log("controller").count("planned move of") > moves, TIMEOUT,
+                     "the second planned move")
+    stack.wait_until(lambda: stack.group("left_arm").mode == "hold" and stack.group("torso").mode == "hold", 20.0,
+                     "the second move's arrival")
+    stack.wait_until(lambda: hand_error(stack, second)[0] < 0.003, 5.0, "the left hand at the second target")
+    with stack.lock:
+        messages = [msg for _t, msg in stack.commands["left_arm"][from_index - 10:] if msg.name == "left_arm"]
+    stamps = np.array([stamp_seconds(msg) for msg in messages])
+    v_des = np.array([list(msg.v_des) for msg in messages])
+    rate = np.abs(np.diff(v_des, axis=0)) / (np.diff(stamps) + CLOCK_JITTER)[:, None]
+    limit = CONFIG.group("left_arm").array("acceleration")
+    assert np.all(rate <= limit * 1.05 + 1e-6), (rate.max(axis=0), limit)
+    assert_invariants(stack)

@@ -16,8 +16,7 @@ import yaml
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
 from rclpy.time import Time
-import invariants
-from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, stamp_seconds
+from harness import STALL_TOLERANT, Stack, assert_commands_within_limits, assert_invariants, stamp_seconds
 from hdas_msg.msg import MotorControl
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -35,7 +34,6 @@ CONFIG = load_config(overrides=OVERRIDES)
 SAFETY = CONFIG.safety
 ALLOWANCE = 3.0  # s: status period, process stalls (up to 1 s seen here), service round trips
 DROP = 0.01      # m: the most a gripper link may fall in any fault
-CLOCK_JITTER = 2e-5  # s: a command's stamp is read off the ROS clock microseconds after the loop's own clock
 
 
 @pytest.fixture(scope="module")
@@ -59,34 +57,6 @@ def reason(stack: Stack, group: str) -> str:
 
 
 TARGET_TOPICS = {"torso": "torso", "left_arm": "arm_left", "right_arm": "arm_right"}
-RESTART_GAP = 0.5  # s between two commands: a controller restarted (its first command starts at the measured pose)
-
-
-def assert_invariants(stack: Stack) -> None:
-    """Every command our controller published satisfies the invariants (:mod:`invariants`: the limits read from
-    configs/r1.yaml and the URDF, not from the guard's objects), each |Δp_des| within v_max
-    times the time between the commands' stamps (taken at the start of each tick; gaps from messages the observer
-    missed or from yielding allow their motion). After a gap of :data:`RESTART_GAP` (a restarted controller, or one
-    back from yielding) the motion is checked from the first command on: it starts at the measured pose, which may lie
-    just outside the range it returns into."""
-    for group in MOTOR_GROUPS:
-        limits = invariants.load_limits()[group]
-        with stack.lock:
-            messages = [msg for _t, msg in stack.commands[group] if msg.name == group]
-        previous, previous_stamp = None, None
-        for msg in messages:
-            command = {key: np.array(list(getattr(msg, key)), float) for key in invariants.FIELDS}
-            stamp = stamp_seconds(msg)
-            if previous_stamp is not None and stamp - previous_stamp > RESTART_GAP:
-                # A restart or a return from yielding: the guard restarts at the measured pose, where the first
-                # command starts (the restart test checks that), which may lie just outside the range.
-                previous, previous_stamp = command["p_des"], None
-            period = 0.0 if previous_stamp is None else (stamp - previous_stamp) * 1.0001 + CLOCK_JITTER
-            problems = invariants.violations(limits, command, previous, period)
-            assert not problems, f"{group} at {stamp:.3f}: {problems}"
-            previous, previous_stamp = command["p_des"], stamp
-
-
 def wait_state(stack: Stack, groups, state: str, deadline: float, what: str) -> float:
     """Wait until every group in ``groups`` reports ``state``; returns the seconds it took."""
     start = time.monotonic()

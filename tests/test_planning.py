@@ -104,7 +104,9 @@ def test_a_compiled_function_gives_the_same_values_and_is_built_once(tmp_path):
 
 @pytest.fixture(scope="module")
 def solver() -> GoalSolver:
-    return GoalSolver(ROBOT, CONFIG, solver="sqp", rng_seed=0)
+    # A budget no run spends: the answers depend on the starts alone, not on the machine's load (with the default
+    # 2 s, beside a soak, the starts were cut short and fewer than 7 of the 8 holdable targets were reached)
+    return GoalSolver(ROBOT, CONFIG, solver="sqp", rng_seed=0, time_budget=60.0)
 
 
 def check_goal(goal, targets: list[HandTarget], solver: GoalSolver) -> None:

@@ -64,6 +64,17 @@ class JointTarget:
 
 
 @dataclass(frozen=True)
+class PlannedMove:
+    """A move the planner found for hand targets: the goal ``positions`` (rad, driver order) of the motor groups that
+    move, reached together along one synchronised jerk-limited joint move, after which they hold there with the
+    ``targets`` (the hand targets it was planned for) as the hands' targets; ``note`` says how it was planned."""
+
+    positions: Mapping[str, np.ndarray]
+    targets: tuple[PoseTarget, ...]
+    note: str = ""
+
+
+@dataclass(frozen=True)
 class TorsoTwist:
     """A velocity of ``torso_link4`` in base_link's axes, in the four directions the torso can move it: forward
     ``vx`` and up ``vz`` (m/s), pitch ``wy`` and yaw ``wz`` (rad/s) (the vendor's ``target_speed_torso``)."""
@@ -170,7 +181,7 @@ class Retune:
     keys: tuple[str, ...]
 
 
-Command = (PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange | BaseTwist
+Command = (PoseRequest | JointTarget | PlannedMove | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange | BaseTwist
            | BaseAccelerationLimits | BaseBrake | RemoteSignal | EmergencyStop | SafetyReset | Retune)
 
 

@@ -4,7 +4,9 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
 
 - **hold**: ``q_c`` fixed (the pose measured on entering hold, or where the last motion ended);
 - **free-drive** (arms): ``q_c`` = the measured pose, ``kp`` = 0, light damping, so the arm floats under a hand;
-- **joint move**: ``q_c`` follows a synchronised, jerk-limited Ruckig trajectory to a joint target;
+- **joint move**: ``q_c`` follows a synchronised, jerk-limited Ruckig trajectory to a joint target; a planned move
+  (:class:`~r1_wbc.control.commands.PlannedMove`, the planner's goal configuration for hand targets) is one such
+  move of several groups that finish together, after which they hold with the hand targets recorded;
 - **ik**: ``q_c`` follows the whole-body IK, which tracks the jerk-limited smoothing of each hand target; the IK's
   joint limits for each step are narrowed to the braking distance, so that it slows down before them. (Its steps
   are not themselves jerk-limited: near the wrist singularity they can turn sharply.) A hand target brings every
@@ -45,8 +47,8 @@ from enum import Enum
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.control.commands import (CommandError, FreeDrive, JointTarget, PayloadChange, PoseRequest, PoseTarget,
-                                     StrokeTarget, TorsoTwist, resolve)
+from r1_wbc.control.commands import (CommandError, FreeDrive, JointTarget, PayloadChange, PlannedMove, PoseRequest,
+                                     PoseTarget, StrokeTarget, TorsoTwist, resolve)
 from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.control.events import Event, Level
@@ -71,6 +73,10 @@ GOAL_TORQUE_SHARE = 0.9
 # other; they are drawn around the links with room to spare) is reported as a warning. Straight joint paths back to
 # ready from poses the IK reached dip 10–33 mm into them, so refusing would leave the arm with no way back.
 JOINT_MOVE_CLEARANCE = -0.03  # m
+# A planned move's joint path may bring no listed pair nearer than this: its goal is clear by ik.collision_margin, and
+# a path into contact is refused (the planner does not route around anything yet: bench/plan.py has 9 of its 39
+# planned moves refused so, and 10 mm into the primitives allowed only one more).
+PLANNED_PATH_CLEARANCE = 0.0  # m
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
@@ -88,6 +94,17 @@ class Mode(str, Enum):
     JOINT_MOVE = "joint_move"
     IK = "ik"
     VELOCITY = "velocity"  # the torso, following a twist of torso_link4 (``target_speed_torso``)
+
+
+@dataclass
+class _HandOver:
+    """The hand targets a planned move of ``groups`` was made for, the hands' targets once every one of the groups
+    has ``arrived`` at its goal; ``following``: targets sent for its arms meanwhile, for the IK from there."""
+
+    groups: frozenset[str]
+    targets: tuple[PoseTarget, ...]
+    arrived: set[str] = field(default_factory=set)
+    following: dict[str, PoseTarget] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -179,6 +196,8 @@ class WholeBodyController:
         self.clamped_joints: set[str] = set()
         self._ik_status: tuple[float, IKStatus] | None = None  # (when, what)
         self._events: list[Event] = []  # raised outside step (apply, the directives), reported by the next step
+        self._hand_over: _HandOver | None = None  # of the planned move under way
+        self._ik_after_stop: set[str] = set()  # arms whose hand target the IK takes once their braked move is at rest
 
     # --- start and user commands ------------------------------------------------------------------------
 
@@ -205,6 +224,8 @@ class WholeBodyController:
             return self._set_hand_target(resolve(self.robot, state.q, command), directives)
         if isinstance(command, JointTarget):
             return self._set_joint_target(command, directives)
+        if isinstance(command, PlannedMove):
+            return self._set_planned_move(command, directives)
         if isinstance(command, TorsoTwist):
             return self._set_torso_twist(command, directives, now)
         if isinstance(command, StrokeTarget):
@@ -233,6 +254,7 @@ class WholeBodyController:
         if arm not in ARMS:
             raise CommandError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
         self._check_accepted(arm, f"{arm} free-drive", directives)
+        self._drop_hand_over(arm)
         previous = self.modes[arm]
         self.hand_targets[arm] = None
         self.frozen.discard(arm)
@@ -258,13 +280,14 @@ class WholeBodyController:
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
         return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
 
-    def _goal_overload(self, target: JointTarget, q: np.ndarray) -> str:
-        """Why a joint target must be refused, or "": at its goal (the other groups where they are commanded) a joint
-        whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is above its load now."""
-        group = target.group
+    def _goal_overload(self, goals: Mapping[str, np.ndarray], q: np.ndarray) -> str:
+        """Why a move to ``goals`` (rad per group) must be refused, or "": at its goal (the other groups where they
+        are commanded, ``q``) a joint whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is
+        above its load now."""
         now_load = np.abs(self.dynamics.gravity(q))
         goal = q.copy()
-        self.robot.set_group(goal, group, np.asarray(target.positions, dtype=float))
+        for group, positions in goals.items():
+            self.robot.set_group(goal, group, np.asarray(positions, dtype=float))
         goal_load = np.abs(self.dynamics.gravity(goal))
         for g in MOTOR_GROUPS:
             index = self.robot.v_index[g]
@@ -274,25 +297,39 @@ class WholeBodyController:
                         f"more than {limit[i]:.1f} Nm ({GOAL_TORQUE_SHARE:.0%} of its torque limit)")
         return ""
 
-    def _path_contact(self, target: JointTarget, q: np.ndarray) -> str:
-        """Where a joint move's planned path (sampled; the other groups where they are commanded) brings a listed
-        collision pair nearer than :data:`JOINT_MOVE_CLEARANCE`, or "". Joint paths are straight in joint space and
-        do not route around anything: this is reported, and routing is the planner's job."""
+    def _synchronised_moves(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray],
+                            caps: Mapping[str, np.ndarray | None]) -> float:
+        """Plan each group's move from its commanded state to its goal in ``motions``, all finishing together (the
+        slowest one's time); returns that duration (s). Raises :class:`TrajectoryError`."""
+        def start(group: str, minimum: float | None = None) -> float:
+            return motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], goals[group],
+                                        caps.get(group), minimum)
+
+        duration = max(start(group) for group in goals)
+        if len(goals) > 1:
+            for group in goals:
+                start(group, duration)
+        return duration
+
+    def _path_contact(self, goals: Mapping[str, np.ndarray], caps: Mapping[str, np.ndarray | None], q: np.ndarray,
+                      clearance: float) -> str:
+        """Where the path of the synchronised moves to ``goals`` (sampled; the other groups where they are
+        commanded, ``q``) brings a listed collision pair nearer than ``clearance`` (m), or "". Joint paths are
+        straight in joint space and do not route around anything."""
         if self.self_collisions is None:
             return ""
-        group = target.group
-        probe = self._probes[group]
         try:
-            duration = probe.start(self.q_c[group], self.v_c[group], self.a_c[group], target.positions,
-                                   target.velocity_cap)
+            duration = self._synchronised_moves(self._probes, goals, caps)
         except TrajectoryError:
             return ""  # the move itself reports it
 
         def set_positions(configuration: np.ndarray, t: float) -> None:
-            self.robot.set_group(configuration, group, np.array(probe.trajectory.at_time(min(t, duration))[0]))
+            for group in goals:
+                sample = self._probes[group].trajectory.at_time(min(t, duration))[0]
+                self.robot.set_group(configuration, group, np.array(sample))
 
-        span = float(np.abs(np.asarray(target.positions) - self.q_c[group]).max())
-        return self.self_collisions.check_move(q, set_positions, duration, span, JOINT_MOVE_CLEARANCE)
+        span = max(float(np.abs(np.asarray(goal) - self.q_c[group]).max()) for group, goal in goals.items())
+        return self.self_collisions.check_move(q, set_positions, duration, span, clearance)
 
     def _set_joint_target(self, target: JointTarget, directives: Mapping[str, Directive]) -> str:
         """Move a group to a joint target along a jerk-limited trajectory."""
@@ -301,12 +338,14 @@ class WholeBodyController:
         if self.modes[group] == Mode.FREE_DRIVE:
             raise CommandError(f"{group} is in free-drive: leave it before sending joint targets")
         q = self.robot.configuration({g: self.q_c[g] for g in MOTOR_GROUPS})  # the commanded configuration
-        refusal = self._goal_overload(target, q)
+        goals, caps = {group: np.asarray(target.positions, float)}, {group: target.velocity_cap}
+        refusal = self._goal_overload(goals, q)
         if refusal:
             raise CommandError(f"{group} joint target refused: {refusal}")
-        contact = self._path_contact(target, q)
+        contact = self._path_contact(goals, caps, q, JOINT_MOVE_CLEARANCE)
         if contact:  # a warning, not a refusal: refusing the way back to ready would leave the arm with no way back
             self._events.append(Event(Level.WARNING, group, f"joint move: {contact}"))
+        self._drop_hand_over(group)
         if group in ARMS:
             self.hand_targets[group] = None
         try:
@@ -320,9 +359,86 @@ class WholeBodyController:
         self.notes[group] = target.note
         return f"{group}: joint move of {duration:.2f} s" + (f" ({target.note})" if target.note else "")
 
+    def _set_planned_move(self, move: PlannedMove, directives: Mapping[str, Directive]) -> str:
+        """Move the groups of ``move`` to its goal together (see :class:`PlannedMove`); refused, with nothing
+        changed, where a group may not move, the goal is outside the operational ranges or overloads a joint, or
+        the straight joint path passes nearer than :data:`PLANNED_PATH_CLEARANCE` between a listed pair."""
+        groups = [g for g in MOTOR_GROUPS if g in move.positions]
+        if not groups or len(groups) != len(move.positions):
+            raise CommandError(f"planned move of {sorted(move.positions)}: expected some of {', '.join(MOTOR_GROUPS)}")
+        goals = {}
+        for group in groups:
+            self._check_accepted(group, f"{group} planned move", directives)
+            if self.modes[group] == Mode.FREE_DRIVE:
+                raise CommandError(f"planned move refused: {group} is in free-drive")
+            limits = self.config.group(group)
+            goal = np.asarray(move.positions[group], float)
+            if (goal.shape != (self.robot.group_size(group),) or not np.isfinite(goal).all()
+                    or np.any(goal < limits.array("position_lower") - 1e-9)
+                    or np.any(goal > limits.array("position_upper") + 1e-9)):
+                raise CommandError(f"planned move refused: {group} goal {np.round(goal, 4).tolist()} is not "
+                                   f"{self.robot.group_size(group)} finite positions inside the operational range")
+            goals[group] = goal
+        try:
+            self._synchronised_moves(self._probes, goals, {})
+        except TrajectoryError as exc:
+            raise CommandError(f"planned move refused: {exc}") from None
+        q = self.commanded_configuration()
+        refusal = self._goal_overload(goals, q) or self._path_contact(goals, {}, q, PLANNED_PATH_CLEARANCE)
+        if refusal:
+            raise CommandError(f"planned move refused: {refusal}")
+        duration = self._synchronised_moves(self.motions, goals, {})  # as the probes: Ruckig is deterministic
+        for group in groups:
+            self._drop_hand_over(group)
+            if group in ARMS:
+                self.hand_targets[group] = None
+            self.modes[group] = Mode.JOINT_MOVE
+            self.stops[group].active = False
+            self.frozen.discard(group)
+            self.notes[group] = move.note
+        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets))
+        return f"planned move of {', '.join(groups)}: {duration:.2f} s" + (f" ({move.note})" if move.note else "")
+
+    def _drop_hand_over(self, group: str) -> None:
+        """A planned move's targets are not recorded once anything else is asked of one of its groups, and a hand
+        target waiting for the group's stop is forgotten."""
+        if self._hand_over is not None and group in self._hand_over.groups:
+            self._hand_over = None
+        self._ik_after_stop.discard(group)
+
+    def _take_target(self, arm: str, target: PoseTarget | None, directives: Mapping[str, Directive]) -> None:
+        """The IK takes a hand target that waited for ``arm``'s joint move to end."""
+        if target is None:
+            return
+        try:
+            self._set_hand_target(target, directives)
+        except CommandError as exc:
+            self._events.append(Event(Level.WARNING, arm, f"hand target after the joint move: {exc}"))
+
+    def _arrive(self, directives: Mapping[str, Directive]) -> None:
+        """Once every group of the planned move has arrived, they hold there, each hand's target recorded as the
+        one it holds; targets sent for its arms meanwhile go to the IK from there. The IK is not asked to polish
+        the plan's residual (under 1 µm in the model): its centre-of-mass task would pull the hand off by
+        millimetres, and through the torso's redundancy further (a drift measured at 20 mm)."""
+        hand_over = self._hand_over
+        if hand_over is None or hand_over.arrived != hand_over.groups:
+            return
+        self._hand_over = None
+        for target in hand_over.targets:
+            self.hand_targets[target.arm] = target
+        self._events.append(Event(Level.INFO, ", ".join(sorted(hand_over.groups)), "planned move arrived"))
+        for arm, target in hand_over.following.items():
+            self._take_target(arm, target, directives)
+
+    @property
+    def planned_targets(self) -> dict[str, PoseTarget]:
+        """The hand targets of the planned move under way, by arm (the hands' targets when it arrives)."""
+        return {} if self._hand_over is None else {t.arm: t for t in self._hand_over.targets}
+
     def _set_torso_twist(self, twist: TorsoTwist, directives: Mapping[str, Directive], now: float) -> str:
         """Move ``torso_link4`` at ``twist`` (velocity mode), continuing from the torso's commanded state."""
         self._check_accepted("torso", "torso twist", directives)
+        self._drop_hand_over("torso")
         if self.modes["torso"] != Mode.VELOCITY:
             self.torso_ramp.start(self.v_c["torso"], self.a_c["torso"])
             self.modes["torso"] = Mode.VELOCITY
@@ -357,6 +473,24 @@ class WholeBodyController:
         self._check_accepted(arm, f"{arm} pose target", directives)
         if self.modes[arm] == Mode.FREE_DRIVE:
             raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
+        where = np.array2string(target.pose[:3, 3], precision=3)
+        hand_over = self._hand_over
+        if hand_over is not None and arm in hand_over.groups and self.modes[arm] == Mode.JOINT_MOVE:
+            # A planned move under way ends first: stopped mid-way, each group along its own stop, the torso ran on
+            # far enough to take the hand 32 cm off the path, where the IK stalled at its torque limit
+            hand_over.following[arm] = target
+            return f"{arm}: pose target {where} m, from where the planned move arrives"
+        moving = max(np.abs(self.v_c[arm]).max(), np.abs(self.a_c[arm]).max()) > AT_REST
+        if arm in self._ik_after_stop or (self.modes[arm] == Mode.JOINT_MOVE and moving):
+            # An arm in a joint move stops along its jerk-limited stop, and the IK takes the target from rest: the IK's
+            # steps are not acceleration-limited, so entered at speed its v_des would jump
+            if arm not in self._ik_after_stop:
+                self._brake(arm)
+            if self.modes[arm] == Mode.JOINT_MOVE:
+                self.hand_targets[arm] = target
+                self._ik_after_stop.add(arm)
+                return f"{arm}: pose target {where} m, once its joint move has stopped"
+        self._drop_hand_over(arm)
         if not any(mode == Mode.IK for mode in self.modes.values()):
             self.ik.reset(self.q_c)
             self._ik_owed = 0.0
@@ -409,6 +543,7 @@ class WholeBodyController:
         """End ``group``'s motion, hand target or free-drive where it is commanded: it comes to rest along its
         jerk-limited stop and holds where that ends."""
         self.frozen.discard(group)
+        self._drop_hand_over(group)
         if group in ARMS:
             self.hand_targets[group] = None
         self.modes[group] = Mode.HOLD
@@ -486,6 +621,7 @@ class WholeBodyController:
 
         A joint move is re-planned to the point where the stop comes to rest (clipped into the joint limits); a
         hand under the IK gets, as its new target, the pose where its smoothed target comes to rest."""
+        self._drop_hand_over(group)
         if self.modes[group] == Mode.JOINT_MOVE:
             limits = self.config.group(group)
             stop = stopping_point(self.q_c[group], self.v_c[group], self.a_c[group], self.accel_limit[group],
@@ -660,6 +796,12 @@ class WholeBodyController:
                 self.v_c[group], self.a_c[group] = sample.velocity, sample.acceleration
                 if sample.finished:
                     self._hold(group, self.q_c[group])
+                    if self._hand_over is not None and group in self._hand_over.groups:
+                        self._hand_over.arrived.add(group)
+        self._arrive(directives)
+        for arm in [arm for arm in self._ik_after_stop if self.modes[arm] != Mode.JOINT_MOVE]:
+            self._ik_after_stop.discard(arm)
+            self._take_target(arm, self.hand_targets[arm], directives)
         if any(mode == Mode.IK for mode in self.modes.values()):
             self._step_ik(period)
         events += self._events

@@ -150,8 +150,11 @@ class WholeBodyIK:
         self.robot.update_kinematics()
 
     def reset(self, positions: dict[str, np.ndarray]) -> None:
-        """Start from ``positions``; every hand holds its current pose."""
+        """Start from ``positions``; every hand holds its current pose, and the balance task keeps the centre of
+        mass (x) where it is there: from a pose the IK did not reach itself (a planned move's goal, a joint move's),
+        pulling it to the ready pose's would swing the whole body at the IK's first step."""
         self.set_positions(positions)
+        self.balance.target_world = self.robot.com_world()
         for arm in ARMS:
             self.clear_hand_target(arm)
 

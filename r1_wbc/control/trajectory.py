@@ -57,8 +57,9 @@ class _RuckigPositionMotion:
         self.finished = True
 
     def plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
-             max_velocity: np.ndarray | None = None) -> float:
-        """Plan from the given state to ``target`` at rest; returns the motion's duration (s).
+             max_velocity: np.ndarray | None = None, minimum_duration: float | None = None) -> float:
+        """Plan from the given state to ``target`` at rest; returns the motion's duration (s), at least
+        ``minimum_duration`` (s) where given (to finish together with another group's move).
 
         A DoF at rest within ``SNAP`` of its target is planned as already there: Ruckig's step 2 can fail on
         differences of 1e-13 (a client re-sending the pose it is resting at)."""
@@ -74,6 +75,7 @@ class _RuckigPositionMotion:
         self.inp.target_acceleration = [0.0] * self.dofs
         limit = self.max_velocity if max_velocity is None else np.minimum(self.max_velocity, max_velocity)
         self.inp.max_velocity = limit.tolist()
+        self.inp.minimum_duration = minimum_duration
         try:
             result = self.otg.calculate(self.inp, self.trajectory)
         except (RuckigError, ValueError) as exc:  # ValueError: a result code the binding's enum lacks (-101)
@@ -117,13 +119,13 @@ class JointMotion(_RuckigPositionMotion):
         self.upper = np.asarray(upper, dtype=float)
 
     def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
-              velocity_cap: np.ndarray | None = None) -> float:
-        """Plan the move; returns its duration (s)."""
-        duration = self.plan(position, velocity, acceleration, target, velocity_cap)
+              velocity_cap: np.ndarray | None = None, minimum_duration: float | None = None) -> float:
+        """Plan the move (lasting at least ``minimum_duration`` s where given); returns its duration (s)."""
+        duration = self.plan(position, velocity, acceleration, target, velocity_cap, minimum_duration)
         extrema = self.trajectory.position_extrema
         if any(e.min < lo - 1e-9 or e.max > hi + 1e-9 for e, lo, hi in zip(extrema, self.lower, self.upper)):
             zeros = np.zeros(self.dofs)
-            duration = self.plan(position, zeros, zeros, target, velocity_cap)
+            duration = self.plan(position, zeros, zeros, target, velocity_cap, minimum_duration)
         return duration
 
 

@@ -100,9 +100,10 @@ class Goal:
 
 @dataclass
 class _Program:
-    """One problem (per set of target arms and kinds): ``solve(x0, q_now, parameters) → (x, cost)``."""
+    """One problem (per set of target arms and kinds): ``solve(x0, q_now, parameters, lower, upper) → (x, cost)``
+    within the bounds ``lower ≤ x ≤ upper``."""
 
-    solve: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, float]]
+    solve: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, float]]
 
 
 class GoalSolver:
@@ -123,6 +124,8 @@ class GoalSolver:
         self.reach_tolerance, self.orientation_tolerance = reach_tolerance, orientation_tolerance
         model = robot.model
         self.index = np.concatenate([robot.q_index[group] for group in MOTOR_GROUPS])
+        sizes = np.cumsum([0] + [robot.group_size(group) for group in MOTOR_GROUPS])
+        self._slices = {group: slice(sizes[k], sizes[k + 1]) for k, group in enumerate(MOTOR_GROUPS)}  # of x
         self.lower = np.concatenate([config.group(g).array("position_lower") for g in MOTOR_GROUPS]) + RANGE_INSET
         self.upper = np.concatenate([config.group(g).array("position_upper") for g in MOTOR_GROUPS]) - RANGE_INSET
         shares = {"torso": config.ik.torso_static_torque_share}
@@ -202,14 +205,16 @@ class GoalSolver:
             problem = {"x": x, "p": ca.vertcat(q_fixed, targets, x_now), "f": ca.sumsqr(residual), "g": g}
             nlp = ca.nlpsol("goal", "ipopt", problem, options)
 
-            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
-                result = nlp(x0=x0, p=np.concatenate([q_now, p]), lbx=self.lower, ubx=self.upper, lbg=lbg, ubg=ubg)
+            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray) -> tuple[np.ndarray, float]:
+                result = nlp(x0=x0, p=np.concatenate([q_now, p]), lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
                 return np.asarray(result["x"], float).ravel(), float(result["f"])
         else:
             residual_function = ca.Function("goal_residual", [x, ca.vertcat(q_fixed, targets, x_now)],
                                             [residual, ca.jacobian(residual, x)])
 
-            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray) -> tuple[np.ndarray, float]:
                 parameters = np.concatenate([q_now, p])
 
                 def linearise(x_k: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -218,7 +223,7 @@ class GoalSolver:
                     return (np.asarray(r, float).ravel(), np.asarray(jacobian, float), np.asarray(g, float).ravel(),
                             np.asarray(constraint_jacobian, float))
 
-                result = self.sqp.solve(linearise, x0, self.lower, self.upper, lbg, ubg)
+                result = self.sqp.solve(linearise, x0, lower, upper, lbg, ubg)
                 return result.x, result.cost
         program = _Program(solve)
         self._programs[signature] = program
@@ -231,10 +236,15 @@ class GoalSolver:
 
     # --- solving -----------------------------------------------------------------------------------------------
 
-    def solve(self, q_now: np.ndarray, targets: Sequence[HandTarget]) -> Goal:
-        """The best goal configuration for ``targets`` from the configuration ``q_now`` (the model's ``nq``)."""
+    def solve(self, q_now: np.ndarray, targets: Sequence[HandTarget], fixed_groups: Sequence[str] = ()) -> Goal:
+        """The best goal configuration for ``targets`` from the configuration ``q_now`` (the model's ``nq``); the
+        motor groups in ``fixed_groups`` keep their joints of ``q_now`` (an arm that holds its pose while the
+        other moves, a torso whose frame the targets are given in)."""
         if not targets:
             raise ValueError("no hand target given")
+        unknown = [g for g in fixed_groups if g not in MOTOR_GROUPS]
+        if unknown:
+            raise ValueError(f"fixed groups {unknown}: expected some of {', '.join(MOTOR_GROUPS)}")
         arms = [t.arm for t in targets]
         if len(set(arms)) != len(arms):
             raise ValueError(f"two targets for one arm: {', '.join(arms)}")
@@ -248,8 +258,12 @@ class GoalSolver:
                                       for t in targets])
         x_now = np.clip(q_now[self.index], self.lower, self.upper)
         parameters = np.concatenate([goal_values, x_now])
+        lower, upper = self.lower.copy(), self.upper.copy()
+        for group in fixed_groups:  # a fixed group's joints are bounded to where they are (inside the ranges)
+            lower[self._slices[group]] = upper[self._slices[group]] = x_now[self._slices[group]]
         starts = [x_now] + ([self.ready] if np.abs(self.ready - x_now).max() > 1e-3 else [])
         starts += self._nearest_seeds(targets)  # (the first call draws the seed bank: see prepare())
+        starts = [np.clip(x0, lower, upper) for x0 in starts]
         start = time.perf_counter()
         best: Goal | None = None
         attempts = 0
@@ -257,7 +271,7 @@ class GoalSolver:
             if attempts and time.perf_counter() - start > self.time_budget:  # the first start always runs
                 break
             attempts += 1
-            candidate = self._descend(q_now, x0, signature, parameters, targets)
+            candidate = self._descend(q_now, x0, signature, parameters, targets, lower, upper)
             if best is None or _better(candidate, best):
                 best = candidate
             if best.reached:
@@ -269,10 +283,10 @@ class GoalSolver:
                     best.clearance_pair, best.torque_share, message, self.solver_name, elapsed, attempts, best.cost)
 
     def _descend(self, q_now: np.ndarray, x0: np.ndarray, signature: tuple[tuple[str, bool], ...],
-                 parameters: np.ndarray, targets: Sequence[HandTarget]) -> Goal:
-        """One start: the program solved from ``x0`` and its solution judged."""
-        x, cost = self._program(signature).solve(x0, q_now, parameters)
-        return self._judge(q_now, np.clip(x, self.lower, self.upper), targets, cost)
+                 parameters: np.ndarray, targets: Sequence[HandTarget], lower: np.ndarray, upper: np.ndarray) -> Goal:
+        """One start: the program solved from ``x0`` within ``lower ≤ x ≤ upper`` and its solution judged."""
+        x, cost = self._program(signature).solve(x0, q_now, parameters, lower, upper)
+        return self._judge(q_now, np.clip(x, lower, upper), targets, cost)
 
     def prepare(self) -> None:
         """Draw the bank of seed configurations now (seconds; else the first :meth:`solve` with seeds does)."""

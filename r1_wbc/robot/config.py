@@ -376,6 +376,23 @@ class TiltConfig(StrictModel):
     filter_time: bounded(ge=0.0, le=2.0) = 0.1
 
 
+class PlanningConfig(StrictModel):
+    """One-shot hand targets through the planner (``r1-wbc planner``). With ``one_shot_targets`` and a planner on
+    the graph, a pose target on ``/motion_target/target_pose_arm_*`` that does not continue a stream (none for that
+    arm in the last ``stream_window`` s, or the same pose repeated) is sent to the planner; the hand keeps what it
+    is doing meanwhile, and then moves along the planned whole-body joint move (synchronised, jerk-limited, its path
+    checked for self-collision) and holds there, or, when the planner finds no way, not at all, the planner's
+    answer in the status. A target that
+    differs from one less than ``stream_window`` s before it is a stream: the live IK tracks it at once. No answer
+    within ``timeout`` s, or no planner running: the live IK tracks the target, as without planning.
+    ``time_budget``: s for each search (0: the planner's own default)."""
+
+    one_shot_targets: bool = True
+    stream_window: bounded(ge=0.0, le=5.0) = 0.5
+    timeout: bounded(gt=0.0, le=60.0) = 5.0
+    time_budget: bounded(ge=0.0, le=30.0) = 0.0
+
+
 class PublishConfig(StrictModel):
     """Rates (Hz) of what the controller publishes besides its motor commands, which go out every control tick."""
 
@@ -424,6 +441,7 @@ class R1Config(StrictModel):
     qos: QoSConfig = Field(default_factory=QoSConfig)
     clocks: ClocksConfig = Field(default_factory=ClocksConfig)
     tilt: TiltConfig = Field(default_factory=TiltConfig)
+    planning: PlanningConfig = Field(default_factory=PlanningConfig)
     payloads: dict[Literal["left_arm", "right_arm"], PayloadConfig] = Field(
         default_factory=lambda: {"left_arm": PayloadConfig(), "right_arm": PayloadConfig()})
     ready_pose: dict[Literal["torso", "left_arm", "right_arm"], list[FiniteFloat]]

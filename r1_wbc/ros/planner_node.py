@@ -4,9 +4,12 @@ A process of its own, so that a search of tens to hundreds of milliseconds never
 its GIL. It keeps the latest ``/joint_states`` (the controller publishes every joint of the model there) as the
 current configuration, and answers ``/r1_wbc/check_reach`` (r1_wbc_msgs/CheckReach): whether the hands can reach
 the given poses from where the base is, with the residual, the configuration and what stands in the way
-(:class:`r1_wbc.planning.goal.GoalSolver`). Nothing moves. At start, in a background thread, it draws the solver's
-bank of seed configurations (seconds) and loads (or, the first time on a machine, compiles: about 30 s) the
-solver's constraints as machine code; until then it answers with CasADi's virtual machine, a few times slower.
+(:class:`r1_wbc.planning.goal.GoalSolver`), from the start configuration the request gives (the controller sends
+its commanded one) or the latest ``/joint_states``, the request's ``fixed_groups`` kept where they are. Nothing
+moves: the controller moves to the answers it asked for itself (:mod:`r1_wbc.ros.plan_link`). At start, in a
+background thread, it draws the solver's bank of seed configurations (seconds) and loads (or, the first time on a
+machine, compiles: about 30 s) the solver's constraints as machine code; until then it answers with CasADi's
+virtual machine, a few times slower.
 """
 
 from __future__ import annotations
@@ -59,9 +62,13 @@ class PlannerNode(Node):
             self.get_logger().warning(f"goal solver constraints not compiled ({exc}); using CasADi's virtual machine")
 
     def _on_joint_states(self, msg: JointState) -> None:
-        q = self.robot.neutral() if self._q is None else self._q.copy()
+        self._q = self._with_positions(self.robot.neutral() if self._q is None else self._q, msg.name, msg.position)
+
+    def _with_positions(self, q: np.ndarray, names, positions) -> np.ndarray:
+        """``q`` with the named joints at ``positions`` (rad; unknown names and non-finite values skipped)."""
+        q = q.copy()
         model = self.robot.model
-        for name, position in zip(msg.name, msg.position):
+        for name, position in zip(names, positions):
             joint = self._names.get(name)
             if joint is None or not np.isfinite(position):
                 continue
@@ -70,7 +77,7 @@ class PlannerNode(Node):
                 q[index], q[index + 1] = np.cos(position), np.sin(position)
             else:
                 q[index] = position
-        self._q = q
+        return q
 
     def _target(self, arm: str, pose: PoseStamped, q: np.ndarray) -> HandTarget:
         """``pose`` as a target in base_link (a torso_link4 pose is taken at the current configuration)."""
@@ -99,18 +106,30 @@ class PlannerNode(Node):
             response.message = "no /joint_states yet: is the controller running?"
             return response
         try:
+            if len(request.start_joint_names) != len(request.start_positions):
+                raise ValueError(f"{len(request.start_joint_names)} start_joint_names but "
+                                 f"{len(request.start_positions)} start_positions")
+            unknown = [name for name in request.start_joint_names if name not in self._names]
+            if unknown:
+                raise ValueError(f"start_joint_names {unknown} are not joints of the model")
+            q = self._with_positions(q, request.start_joint_names, request.start_positions)
             targets = [self._target(arm, getattr(request, side), q) for side, arm in SIDES.items()
                        if getattr(request, side).header.frame_id]
             if not targets:
                 raise ValueError("no target: give a pose (with its frame_id) for left, right or both")
             if not (np.isfinite(request.time_budget) and 0.0 <= request.time_budget <= 30.0):
                 raise ValueError(f"time_budget {request.time_budget} s: expected 0 (the default) to 30 s")
+            fixed = list(request.fixed_groups)
+            if any(group not in MOTOR_GROUPS for group in fixed):
+                raise ValueError(f"fixed_groups {fixed}: expected some of {', '.join(MOTOR_GROUPS)}")
+            if any(t.arm in fixed for t in targets):
+                raise ValueError(f"fixed_groups {fixed} include an arm that has a target")
         except ValueError as exc:
             response.message = f"refused: {exc}"
             return response
         budget, self.solver.time_budget = self.solver.time_budget, request.time_budget or self.solver.time_budget
         try:
-            goal = self.solver.solve(q, targets)
+            goal = self.solver.solve(q, targets, fixed)
         finally:
             self.solver.time_budget = budget
         response.reachable, response.message = goal.reached, goal.message

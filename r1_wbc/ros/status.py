@@ -54,7 +54,7 @@ def loop_status(report: LoopReport) -> LoopStatus:
 class NodeReport:
     """What the node itself keeps for the status: who it is and when it started (s, wall clock), the latest
     rejections (newest last) and their count,
-    the latest clamped twists and guard corrections, the clock offsets it saw (s)."""
+    the latest clamped twists and guard corrections, the clock offsets it saw (s), and the planner link's state."""
 
     controller_id: str
     started_at: float
@@ -64,6 +64,7 @@ class NodeReport:
     guard_reports: Sequence[str]
     driver_clock_offset: float
     client_clock_offset: float
+    planner: str = "off"
 
 
 def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp: float, loop: LoopReport,
@@ -72,6 +73,7 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
     tick (it may compute every collision pair's distance)."""
     battery = tick.supervisor.battery.status
     msg = ControllerStatus(controller_id=node.controller_id, started_at=node.started_at, commanding=tick.started,
+                           planner=node.planner,
                            missing=state.missing(),
                            driver_clock_offset=node.driver_clock_offset, client_clock_offset=node.client_clock_offset,
                            loop=loop_status(loop), estop=tick.supervisor.estop, guard_checked=tick.guard.checked,

@@ -19,3 +19,6 @@ float64 min_collision_distance    # m, over the checked collision pairs
 string closest_pair
 uint64 rejected_count             # commands rejected since start
 string[] rejected                 # the latest rejections with their reasons (newest last)
+string planner                    # one-shot hand targets: "off" (planning.one_shot_targets false), "no planner" (none
+                                  # serves /r1_wbc/check_reach: the live IK takes every target), "ready", or
+                                  # "planning left_arm" while a question is out
