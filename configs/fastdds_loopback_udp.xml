@@ -30,4 +30,15 @@
       </builtin>
     </rtps>
   </participant>
+  <!-- Service response writers (rmw_fastrtps takes the publisher profile named "service" for them, ros2/rmw_fastrtps
+       #704): a response waits up to max_blocking_time for the client's response reader. With the default 100 ms, a
+       simulator under load executed /sim/apply_wrench and then logged "failed to send response (timeout): client will
+       not receive response", and the demo's push step timed out (two fresh-clone runs). -->
+  <publisher profile_name="service">
+    <qos>
+      <reliability>
+        <max_blocking_time><sec>2</sec></max_blocking_time>
+      </reliability>
+    </qos>
+  </publisher>
 </profiles>
