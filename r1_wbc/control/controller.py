@@ -322,6 +322,13 @@ class WholeBodyController:
             duration = self._synchronised_moves(self._probes, goals, caps)
         except TrajectoryError:
             return ""  # the move itself reports it
+        return self._probed_contact(goals, duration, q, clearance)
+
+    def _probed_contact(self, goals: Mapping[str, np.ndarray], duration: float, q: np.ndarray,
+                        clearance: float) -> str:
+        """:meth:`_path_contact` along the moves to ``goals`` already planned in the probes (``duration`` s)."""
+        if self.self_collisions is None:
+            return ""
 
         def set_positions(configuration: np.ndarray, t: float) -> None:
             for group in goals:
@@ -380,11 +387,11 @@ class WholeBodyController:
                                    f"{self.robot.group_size(group)} finite positions inside the operational range")
             goals[group] = goal
         try:
-            self._synchronised_moves(self._probes, goals, {})
+            duration = self._synchronised_moves(self._probes, goals, {})
         except TrajectoryError as exc:
             raise CommandError(f"planned move refused: {exc}") from None
         q = self.commanded_configuration()
-        refusal = self._goal_overload(goals, q) or self._path_contact(goals, {}, q, PLANNED_PATH_CLEARANCE)
+        refusal = self._goal_overload(goals, q) or self._probed_contact(goals, duration, q, PLANNED_PATH_CLEARANCE)
         if refusal:
             raise CommandError(f"planned move refused: {refusal}")
         duration = self._synchronised_moves(self.motions, goals, {})  # as the probes: Ruckig is deterministic
@@ -510,7 +517,7 @@ class WholeBodyController:
             self._safe_hold(arm)
             raise CommandError(f"{arm} pose target: {exc}; holding") from None
         self._settled_time = 0.0
-        return f"{arm}: pose target {np.array2string(target.pose[:3, 3], precision=3)} m"
+        return f"{arm}: pose target {where} m"
 
     # --- the supervisor's directives --------------------------------------------------------------------
 

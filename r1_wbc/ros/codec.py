@@ -19,13 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from hdas_msg.msg import FeedbackStatus, FeedbackStatusDetail, MotorControl
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float32
 
 from r1_wbc.control.state import ChassisCommand, ChassisFeedback, JointFeedback, MotorCommand, StatusReport
+from r1_wbc.robot.model import matrix_quaternion
 
 # Driver layouts: entries per JointState field, and what they are.
 ARM_FEEDBACK_LAYOUT = "[J1..J6, gripper_joint]"
@@ -426,3 +427,16 @@ def _check_stroke(stroke_mm: float, what: str) -> float:
     if not np.isfinite(value) or not low <= value <= high:
         raise CodecError(f"{what}: {value} mm is outside [{low:g}, {high:g}] mm")
     return value
+
+
+def encode_pose_stamped(pose: np.ndarray, frame: str, stamp: float = 0.0, position_only: bool = False) -> PoseStamped:
+    """``pose`` (4×4, m) in ``frame`` as a PoseStamped stamped ``stamp`` (s, ROS time; 0: unstamped);
+    ``position_only``: the all-zero orientation that asks hand targets and the planner for the position only."""
+    msg = PoseStamped()
+    msg.header.stamp = seconds_to_stamp(stamp)
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in pose[:3, 3])
+    orientation = msg.pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = (
+        (0.0, 0.0, 0.0, 0.0) if position_only else matrix_quaternion(pose[:3, :3]))
+    return msg

@@ -64,15 +64,14 @@ from std_srvs.srv import SetBool, Trigger
 
 from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
                                      FreeDrive, PayloadChange, PlannedMove, RemoteSignal, Retune, SafetyReset,
-                                     StrokeTarget,
-                                     TorsoTwist, check_age, joint_target, pose_request)
+                                     StrokeTarget, TorsoTwist, check_age, joint_target, pose_request)
 from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
 from r1_wbc.control.state import BatteryReading, ImuReading, RobotState
 from r1_wbc.robot.config import STICK_AXES, R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel, matrix_quaternion
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
 from r1_wbc.ros.plan_link import PlannerLink
@@ -685,9 +684,9 @@ class ControllerNode(Node):
         poses = self.robot.frame_poses(self.state.q, [TORSO_FRAME, *GRIPPER_FRAMES.values()], BASE_FRAME)
         torso = poses[TORSO_FRAME]
         for arm in ARMS:
-            self.pose_pubs[arm].publish(_pose_stamped((torso.actInv(poses[GRIPPER_FRAMES[arm]])).homogeneous,
-                                                      TORSO_FRAME, stamp))
-        self.floating_base_pub.publish(_pose_stamped(torso.homogeneous, BASE_FRAME, stamp))
+            hand = torso.actInv(poses[GRIPPER_FRAMES[arm]]).homogeneous
+            self.pose_pubs[arm].publish(codec.encode_pose_stamped(hand, TORSO_FRAME, stamp))
+        self.floating_base_pub.publish(codec.encode_pose_stamped(torso.homogeneous, BASE_FRAME, stamp))
 
     def _publish_odometry(self) -> None:
         odometry = self.core.chassis.odometry
@@ -714,15 +713,3 @@ class _Rejected:
 
     def __init__(self, reason: str) -> None:
         self.reason = reason
-
-
-
-
-def _pose_stamped(pose: np.ndarray, frame: str, stamp: float) -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.stamp = codec.seconds_to_stamp(stamp)
-    msg.header.frame_id = frame
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in pose[:3, 3])
-    orientation = msg.pose.orientation
-    orientation.x, orientation.y, orientation.z, orientation.w = matrix_quaternion(pose[:3, :3])
-    return msg

@@ -18,7 +18,6 @@ from concurrent.futures import Future
 from dataclasses import dataclass
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from r1_wbc_msgs.srv import CheckReach
 from rclpy.node import Node
 
@@ -26,7 +25,8 @@ from r1_wbc.control.commands import Command, PlannedMove, PoseRequest, PoseTarge
 from r1_wbc.control.controller import WholeBodyController
 from r1_wbc.planning.one_shot import OneShotTargets, Route
 from r1_wbc.robot.config import PlanningConfig
-from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel, matrix_quaternion
+from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.ros import codec
 
 SERVICE = "/r1_wbc/check_reach"
 SIDE_FIELDS = {"left_arm": "left", "right_arm": "right"}
@@ -39,17 +39,6 @@ class _Call:
     future: object
     targets: dict[str, PoseTarget]
     fixed: tuple[str, ...]
-
-
-def pose_stamped(target: PoseTarget) -> PoseStamped:
-    """``target`` as the planner's request field (a position-only target: all-zero orientation)."""
-    msg = PoseStamped()
-    msg.header.frame_id = target.frame
-    p = msg.pose.position
-    p.x, p.y, p.z = (float(v) for v in target.pose[:3, 3])
-    o = msg.pose.orientation
-    o.x, o.y, o.z, o.w = (0.0, 0.0, 0.0, 0.0) if target.position_only else matrix_quaternion(target.pose[:3, :3])
-    return msg
 
 
 class PlannerLink:
@@ -73,7 +62,8 @@ class PlannerLink:
         """This tick's commands with the one-shot pose targets taken out (asked of the planner), and the planner's
         answers that arrived (as planned moves) and the questions given up (their targets) put in; ``q``: the
         measured configuration (frames other than base_link and torso_link4 are fixed at it)."""
-        ready = self.client.service_is_ready()
+        # (asked of the graph only in a tick that has a pose target: not at every tick of the loop)
+        ready = any(isinstance(c, PoseRequest) for c in commands) and self.client.service_is_ready()
         kept: list[Command] = []
         kept_replies: list[Future | None] = []
         for command, reply in zip(commands, replies):
@@ -112,7 +102,8 @@ class PlannerLink:
             fixed.insert(0, "torso")
         question = CheckReach.Request()
         for arm, target in targets.items():
-            setattr(question, SIDE_FIELDS[arm], pose_stamped(target))
+            setattr(question, SIDE_FIELDS[arm], codec.encode_pose_stamped(target.pose, target.frame,
+                                                                        position_only=target.position_only))
         question.time_budget = float(self.config.time_budget)
         question.fixed_groups = fixed
         question.start_joint_names = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
