@@ -122,6 +122,20 @@ def robot_pixels(path: Path, box: dict) -> tuple[int, int, int]:
     return colours, int(orange.sum()), int(dark.sum())
 
 
+def drawn_robot(page, box: dict, path: Path, timeout_s: float) -> tuple[int, int, int]:
+    """``robot_pixels`` of screenshots taken until one shows the robot drawn in full, or of the last one when
+    ``timeout_s`` passes first. Software WebGL under load draws the scene late: a screenshot 3 s after the page was
+    up once caught the meshes faded (light grey base, no orange gripper) and failed the test."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        page.screenshot(path=path, timeout=SHOT_TIMEOUT_MS)
+        shutil.copy(path, SHOT)
+        colours, orange, dark = robot_pixels(path, box)
+        if (colours > 200 and orange > 100 and dark > 3000) or time.monotonic() > deadline:
+            return colours, orange, dark
+        time.sleep(0.5)
+
+
 def test_operator_page_shows_and_commands_the_robot(tmp_path):
     with Stack(tmp_path) as stack:
         stack.wait_for_commands(timeout=90.0)
@@ -157,13 +171,10 @@ def test_operator_page_shows_and_commands_the_robot(tmp_path):
             page.goto(url)
             page.get_by_role("button", name="Free-drive left", exact=True).wait_for(timeout=60_000)
             page.get_by_text("mode: hold").first.wait_for(timeout=60_000)
-            time.sleep(3.0)  # let software WebGL draw a few frames
             box = page.evaluate(LARGEST_CANVAS)
 
             # The robot is drawn.
-            page.screenshot(path=tmp_path / "ui.png", timeout=SHOT_TIMEOUT_MS)
-            shutil.copy(tmp_path / "ui.png", SHOT)
-            colours, orange, dark = robot_pixels(tmp_path / "ui.png", box)
+            colours, orange, dark = drawn_robot(page, box, tmp_path / "ui.png", timeout_s=90.0)
             assert colours > 200, f"screenshot looks blank: {colours} distinct colours"
             assert orange > 100, f"no gripper drawn: {orange} accent-orange pixels"
             assert dark > 3000, f"no base drawn: {dark} dark pixels"
