@@ -97,8 +97,8 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   arm_posture_weight: 0.000001   # preference for the ready arm pose (elbows bent, away from singularities)
   torso_motion_weight: 0.5   # cost of moving the torso (per rad^2 per tick): the arms reach first
   balance_weight: 1.0         # keep the centre of mass (x) where it was when the IK started: the torso folds, not tips
-  torso_static_torque_share: 0.7  # the IK refuses poses whose gravity load exceeds this share of a torso
-  arm_static_torque_share: 0.9    # (or arm) torque limit: the rest is kept for the motion itself
+  torso_static_torque_share: 0.7  # the IK refuses steps into poses whose gravity load exceeds this share of a torso
+  arm_static_torque_share: 0.9    # (or arm) torque limit (its braking may go 5 % of it beyond): the rest is for motion
   regularization: 0.001       # damping of the joint step (damped least squares): keeps the QP calm near singularities
   collision_margin: 0.02      # m kept between the listed collision primitives (hard constraint)
   collision_trigger: 0.08     # m below which a pair enters the QP and the approach slows (velocity damper)

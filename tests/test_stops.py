@@ -25,7 +25,12 @@ FAST = 0.3  # rad/s: the motion a transition interrupts is at least this fast
 # Open in issue 14: the IK's own steps are not jerk-limited, and the torso under the IK steps v_des by up to 19 ×
 # a_max·period where a constraint or a paused arm turns it. A Ruckig tracker after the IK was tried and withdrawn:
 # a follower under the same limits fell up to 1.3 rad behind the IK near the wrist singularity, so the commands
-# left the path the IK had checked for collisions and torque (the torso then fell against its torque limit).
+# left the path the IK had checked for collisions and torque (the torso then fell against its torque limit). A hard
+# acceleration and jerk box on each step of the IK's QP was tried and withdrawn too: these cases then pass, but a
+# one-step QP that carries momentum overshoots and wanders where the wrist nears its singularity (the ready pose's
+# J5 = 0): a 14 cm hand move swung the wrist at 3.3 rad/s and ended in an infeasible QP at a collision margin, and
+# the streamed circle of test_controller lost its target (lag 0.26 m). It needs a horizon (MPC) or an
+# acceleration-level IK with task-space damping.
 IK_NOT_JERK_LIMITED = pytest.mark.xfail(strict=True, reason="issue 14: the IK's own steps are not jerk-limited")
 
 
@@ -141,6 +146,28 @@ def test_the_ik_stopped_by_a_limit_slows_down_jerk_limited(overrides, cause):
     assert_smooth(rig, start, cause)
     lower = rig.config.left_arm.position_lower
     assert min(c.p_des[0] for c in rig.sent["left_arm"][start["left_arm"]:]) >= lower[0] - 1e-9
+
+
+def test_a_refused_ik_step_brakes_at_the_acceleration_limit():
+    """The reach of the refused-IK-step case: in every tick whose IK step the static torque guard refuses, the
+    groups the IK moves change their velocity by at most a_max·period (they brake), where they used to stop in one
+    tick (42 × a_max·period on the left arm, 19 on the torso)."""
+    rig = Rig(_reach_config(LOW_TORQUE_SHARE))
+    rig.tick(20)
+    target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [0.8, 0.0, 0.0]
+    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
+    refused = 0
+    for _ in range(round(2.5 / DT)):
+        before = {group: rig.controller.v_c[group].copy() for group in MOTOR_GROUPS}
+        rig.tick(1)
+        if not rig.controller.torque_limited:
+            continue
+        refused += 1
+        for group in MOTOR_GROUPS:
+            change = np.abs(rig.controller.v_c[group] - before[group])
+            ratio = float((change / (rig.config.group(group).array("acceleration") * DT)).max())
+            assert ratio <= ALLOWANCE, f"{group}: a refused step changed v_des by {ratio:.2f} × a_max·period"
+    assert refused > 20, f"the guard refused only {refused} steps: not the case this test is about"
 
 
 @IK_NOT_JERK_LIMITED

@@ -6,7 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from r1_wbc.control.trajectory import JointMotion, PoseSmoother
+from ruckig import ControlInterface, InputParameter, Ruckig, Synchronization, Trajectory
+
+from r1_wbc.control.trajectory import JointMotion, PoseSmoother, position_range
 
 DT = 0.005
 V = np.array([3.0, 3.0, 3.0, 5.0, 5.0, 5.0])
@@ -57,6 +59,55 @@ def test_a_move_started_at_speed_never_overshoots_a_limit():
     positions = np.array([s.position[0] for s in _run(motion)])
     assert positions.max() <= 2.0 + 1e-9
     assert positions[-1] == pytest.approx(1.9)
+
+
+def test_synchronised_moves_started_at_speed_never_leave_the_range():
+    """200 random 6-joint moves started at speed near the range's edges, sampled at 2 ms: none leaves
+    [lower, upper]. With Ruckig's own position_extrema deciding whether to re-plan from rest, 20 of them did (its
+    extrema of synchronised profiles are wrong, pantor/ruckig#215)."""
+    rng = np.random.default_rng(7)
+    jerk = 10.0 * A
+    for _ in range(200):
+        motion = JointMotion(6, V, A, jerk, LOWER, UPPER)
+        motion.start(rng.uniform(-1.9, 1.9, 6), rng.uniform(-0.8, 0.8, 6) * V, rng.uniform(-0.5, 0.5, 6) * A,
+                     rng.uniform(-1.95, 1.95, 6))
+        positions = []
+        for _ in range(4000):
+            sample = motion.step(0.002)
+            positions.append(sample.position)
+            if sample.finished:
+                break
+        positions = np.array(positions)
+        assert positions.min() >= LOWER[0] - 1e-9 and positions.max() <= UPPER[0] + 1e-9
+
+
+@pytest.mark.parametrize("interface", ["position", "velocity, synchronised", "velocity, each on its own"])
+def test_position_range_is_the_range_the_trajectory_samples(interface):
+    """The exact range from the constant-jerk segments holds every position sampled at 0.25 ms and comes within
+    the sampling's resolution of the sampled extremes, for one Trajectory reused over 60 random 6-DoF plans (as
+    the controller's moves and stops reuse theirs)."""
+    rng = np.random.default_rng(3)
+    otg, trajectory = Ruckig(6), Trajectory(6)
+    for _ in range(60):
+        inp = InputParameter(6)
+        inp.current_position = rng.uniform(-2.0, 2.0, 6).tolist()
+        inp.current_velocity = rng.uniform(-3.0, 3.0, 6).tolist()
+        inp.current_acceleration = rng.uniform(-6.0, 6.0, 6).tolist()  # beyond A: Ruckig's brake segments
+        if interface == "position":
+            inp.target_position = rng.uniform(-2.0, 2.0, 6).tolist()
+        else:
+            inp.control_interface = ControlInterface.Velocity
+            inp.target_velocity, inp.target_acceleration = [0.0] * 6, [0.0] * 6
+            if interface.endswith("own"):
+                inp.synchronization = Synchronization.No
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [3.0] * 6, [4.5] * 6, [45.0] * 6
+        otg.calculate(inp, trajectory)
+        times = np.arange(0.0, trajectory.duration, 2.5e-4).tolist() + [trajectory.duration]
+        sampled = np.array([trajectory.at_time(t)[0] for t in times])
+        low, high = position_range(trajectory)
+        assert np.all(sampled >= low - 1e-9) and np.all(sampled <= high + 1e-9)
+        np.testing.assert_allclose(low, sampled.min(axis=0), atol=1e-5)
+        np.testing.assert_allclose(high, sampled.max(axis=0), atol=1e-5)
 
 
 def _pose(rotation_vector, position):

@@ -55,6 +55,7 @@ from r1_wbc.control.events import Event, Level
 from r1_wbc.control.ik import IKStatus, WholeBodyIK
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.control.state import MotorCommand, RobotState
+from r1_wbc.control.step_limits import braking_acceleration
 from r1_wbc.control.tilt import GravityDirection
 from r1_wbc.control.tracking import JointStop, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
@@ -79,6 +80,7 @@ JOINT_MOVE_CLEARANCE = -0.03  # m
 PLANNED_PATH_CLEARANCE = 0.0  # m
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
+OVERLOAD_BAND = 0.05        # share of the static torque share a braking may carry a joint beyond it
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
 TORSO_TWIST_ROWS = (0, 2, 4, 5)  # of a frame Jacobian: vx, vz, ωy, ωz, the directions the torso moves its top in
 TORSO_DAMPING = 0.05      # λ of the torso's damped least squares (m or rad)
@@ -868,7 +870,8 @@ class WholeBodyController:
                 self.smoothers[arm].step(dt)
                 self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only, target.frame)
             try:
-                solved = self._solve_ik()
+                solved = self._solve_ik({group: (self._v_ik[group], self._a_ik[group]) for group in MOTOR_GROUPS
+                                         if self.modes[group] == Mode.IK and group not in self.frozen})
             except RuntimeError as exc:  # an infeasible QP: stop from the commanded state
                 for group in MOTOR_GROUPS:
                     if self.modes[group] == Mode.IK and group not in self.frozen:
@@ -936,39 +939,63 @@ class WholeBodyController:
         self._v_ik[group] = self.v_c[group].copy()
         self._a_ik[group] = self.a_c[group].copy()
 
-    def _solve_ik(self) -> dict[str, np.ndarray]:
-        """One IK step under the static torque guard: a step that overloads a joint is tried again with the torso
-        held; if that overloads too, every group keeps its commanded positions."""
+    def _solve_ik(self, motion: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+        """One IK step under the static torque guard; ``motion`` holds the velocity and acceleration of the last
+        step of each group the IK moves. A step that overloads a joint is tried again with the torso held where the
+        IK had it; if that overloads too, every group the IK moves brakes (its fastest jerk-limited slow-down,
+        :func:`~r1_wbc.control.step_limits.braking_acceleration`): the motion that led into the overload ends as
+        fast as the limits allow, not in one step as it did (42 × a_max·period on an arm). The torso braking in the
+        retry instead ran further into the overload, and the IK's next free step swung it (0.13 rad/s in one tick,
+        at a planned move's goal)."""
+        before = {group: (self._q_ik[group] if group in motion else self.q_c[group]) for group in MOTOR_GROUPS}
         solved = self.ik.step()
-        overloaded = self._overloaded(solved)
-        if overloaded and self.modes["torso"] == Mode.IK:
+        overloaded = self._overloaded(solved, before)
+        if overloaded and "torso" in motion:
             self.ik.set_external("torso", self._q_ik["torso"])
             try:
                 solved = self.ik.step()
             finally:
                 self.ik.set_external("torso", None)
-            overloaded = self._overloaded(solved)
+            overloaded = self._overloaded(solved, before)
         self.torque_limited = overloaded
-        if overloaded:  # back to where the IK was
-            solved = {group: (self._q_ik[group] if self.modes[group] == Mode.IK and group not in self.frozen
-                              else self.q_c[group]).copy() for group in MOTOR_GROUPS}
+        if overloaded:
+            solved = {group: (self._braked(motion, group) if group in motion else self.q_c[group]).copy()
+                      for group in MOTOR_GROUPS}
             self.ik.set_positions(solved)
         return solved
 
-    def _overloaded(self, positions: dict[str, np.ndarray]) -> list[str]:
-        """Joints whose static gravity load at ``positions`` exceeds the configured share of their torque limit.
+    def _braked(self, motion: dict[str, tuple[np.ndarray, np.ndarray]], group: str) -> np.ndarray:
+        """``group``'s positions after one IK step of its fastest jerk-limited slow-down from ``motion``. The IK's
+        own steps are not acceleration-limited, so an acceleration along the motion is dropped rather than ramped
+        out (the velocity stays continuous): ramped out at the jerk limit, it carried the torso 0.11 rad/s further
+        into the overload that the braking is for."""
+        velocity, acceleration = motion[group]
+        limit, dt = self.accel_limit[group], self.nominal_period
+        acceleration = np.where(acceleration * velocity > 0.0, 0.0, np.clip(acceleration, -limit, limit))
+        braking = braking_acceleration(velocity, acceleration, dt, limit, self.jerk_limit[group])
+        return self._q_ik[group] + (velocity + braking * dt) * dt
 
-        The IK knows no torques: a step into such a pose is refused (the torso is frozen for that tick and the
-        arms go on alone), so that the robot never bends into a pose its motors cannot hold with a margin left
-        for the motion itself."""
-        for group, values in positions.items():
-            self.robot.set_group(self._q_plan, group, values)
-        gravity = self.dynamics.gravity(self._q_plan)
+    def _overloaded(self, positions: dict[str, np.ndarray], before: dict[str, np.ndarray]) -> list[str]:
+        """Joints a step from ``before`` (the IK's positions) to ``positions`` would overload: whose static gravity
+        load there exceeds the configured share of their torque limit while it did not before the step, or exceeds
+        it by more than :data:`OVERLOAD_BAND`.
+
+        The IK knows no torques: a step into such a pose is refused, so that the robot never bends into a pose its
+        motors cannot hold with a margin left for the motion itself. A refused step brakes (jerk-limited), which
+        carries a joint a little beyond the share; within the band, steps are taken from there (refusing every
+        step that raised the load held a hand 8 mm short of a target the share allows)."""
+        loads = []
+        for pose in (positions, before):
+            for group, values in pose.items():
+                self.robot.set_group(self._q_plan, group, values)
+            gravity = self.dynamics.gravity(self._q_plan)
+            loads.append({group: np.abs(gravity[self.robot.v_index[group]]) for group in MOTOR_GROUPS})
         names = []
         for group in MOTOR_GROUPS:
-            load = np.abs(gravity[self.robot.v_index[group]])
-            for i in np.flatnonzero(load > self.static_share[group] * self.dynamics.torque_limits[group]):
-                names.append(GROUP_JOINTS[group][i])
+            share = self.static_share[group] * self.dynamics.torque_limits[group]
+            load, previous = loads[0][group], loads[1][group]
+            over = ((load > share) & (previous <= share)) | (load > (1.0 + OVERLOAD_BAND) * share)
+            names.extend(GROUP_JOINTS[group][i] for i in np.flatnonzero(over))
         return names
 
     def _motor_commands(self, state: RobotState) -> tuple[dict[str, MotorCommand | None],

@@ -18,13 +18,18 @@ from ruckig import (
     Result,
     Ruckig,
     RuckigError,
+    Synchronization,
     Trajectory,
 )
 
-from r1_wbc.control.trajectory import MotionSample, TrajectoryError
+from r1_wbc.control.trajectory import MotionSample, TrajectoryError, position_range
 
 AT_REFERENCE = 1e-7     # rad, rad/s: a tracker this close to a reference at rest has arrived
-STOP_JERK_BOOST = (1.0, 4.0, 16.0)  # jerk limit multiples tried, in order, for a stop that would leave the limits
+# The stops tried, in order, until one stays inside the limits: the joints together (the group keeps its path),
+# each on its own time-optimal stop (a joint that approached its limit as closely as its own stop allows would
+# pass it when slowed down to the group's time), then with the jerk limit raised.
+STOP_ATTEMPTS = ((Synchronization.Time, 1.0), (Synchronization.No, 1.0), (Synchronization.No, 4.0),
+                 (Synchronization.No, 16.0))
 
 
 def braking_speed(distance: float | np.ndarray, max_acceleration: float | np.ndarray,
@@ -69,9 +74,9 @@ class JointStop:
 
     Ruckig's velocity interface to zero velocity and acceleration, all joints synchronised to come to rest
     together (so the group keeps to its path), sampled at the stop's own time. A stop whose path would leave
-    ``[lower, upper]`` is planned again with a higher jerk limit (:data:`STOP_JERK_BOOST`; the acceleration limit
-    holds): stopping sooner is safer than running into the limit. Positions are clipped into the limits as a last
-    resort (:attr:`clipped` says so)."""
+    ``[lower, upper]`` is planned again with each joint on its own stop, then with a higher jerk limit
+    (:data:`STOP_ATTEMPTS`; the acceleration limit holds): stopping sooner is safer than running into the limit.
+    Positions are clipped into the limits as a last resort (:attr:`clipped` says so)."""
 
     def __init__(self, dofs: int, max_acceleration: np.ndarray, max_jerk: np.ndarray, lower: np.ndarray,
                  upper: np.ndarray) -> None:
@@ -102,7 +107,8 @@ class JointStop:
         self.inp.target_acceleration = [0.0] * self.dofs
         lower, upper = np.minimum(self.lower, position), np.maximum(self.upper, position)  # no further out
         self._bounds = (lower, upper)
-        for boost in STOP_JERK_BOOST:
+        for synchronization, boost in STOP_ATTEMPTS:
+            self.inp.synchronization = synchronization
             self.inp.max_jerk = (boost * self.max_jerk).tolist()
             try:
                 result = self.otg.calculate(self.inp, self.trajectory)
@@ -110,8 +116,8 @@ class JointStop:
                 raise TrajectoryError(f"Ruckig failed to plan the stop: {exc}") from None
             if result not in (Result.Working, Result.Finished):
                 raise TrajectoryError(f"Ruckig failed to plan the stop: {result.name}")
-            extrema = self.trajectory.position_extrema
-            self.clipped = any(e.min < lo - 1e-9 or e.max > hi + 1e-9 for e, lo, hi in zip(extrema, lower, upper))
+            low, high = position_range(self.trajectory)
+            self.clipped = bool(np.any(low < lower - 1e-9) or np.any(high > upper + 1e-9))
             if not self.clipped:
                 break
         self.time, self.duration = 0.0, float(self.trajectory.duration)

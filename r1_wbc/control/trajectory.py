@@ -9,6 +9,7 @@ instead of stretching it. Ruckig's community edition ignores position limits, so
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,40 @@ class MotionSample:
 
 
 SNAP = 1e-9  # m, rad (and per second, per second²): below this a DoF counts as at its target and at rest
+
+
+def position_range(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """The exact lowest and highest position of each DoF over ``trajectory`` (its units), from its constant-jerk
+    segments (the brake before each profile and the profile's seven phases): on a segment from ``(p, v, a)`` with
+    jerk j the position is a cubic, whose extremes lie at its ends or where ``v + a·t + j·t²/2 = 0``.
+
+    Not Ruckig's ``position_extrema``: in the community edition (0.19) they are wrong for synchronised profiles, by
+    up to 0.9 rad in 200 random 6-DoF moves of ours (pantor/ruckig#215), and stale for the velocity interface on a
+    reused :class:`Trajectory`."""
+    dofs = trajectory.degrees_of_freedom
+    low, high = np.full(dofs, np.inf), np.full(dofs, -np.inf)
+    for section in trajectory.profiles:
+        for dof, profile in enumerate(section):
+            brake = profile.brake
+            segments = [(brake.p[k], brake.v[k], brake.a[k], brake.j[k], brake.t[k]) for k in range(2)
+                        if brake.duration > 0.0 and brake.t[k] > 0.0]
+            segments += [(profile.p[k], profile.v[k], profile.a[k], profile.j[k], profile.t[k]) for k in range(7)]
+            values = [profile.p[7]]
+            for p, v, a, j, duration in segments:
+                values.append(p)
+                times = [duration]
+                if j != 0.0:
+                    disc = a * a - 2.0 * j * v
+                    if disc >= 0.0:
+                        root = math.sqrt(disc)
+                        times += [(-a - root) / j, (-a + root) / j]
+                elif a != 0.0:
+                    times.append(-v / a)
+                for t in times:
+                    if 0.0 < t <= duration:
+                        values.append(p + v * t + a * t * t / 2.0 + j * t ** 3 / 6.0)
+            low[dof], high[dof] = min(low[dof], *values), max(high[dof], *values)
+    return low, high
 
 
 class _RuckigPositionMotion:
@@ -122,8 +157,8 @@ class JointMotion(_RuckigPositionMotion):
               velocity_cap: np.ndarray | None = None, minimum_duration: float | None = None) -> float:
         """Plan the move (lasting at least ``minimum_duration`` s where given); returns its duration (s)."""
         duration = self.plan(position, velocity, acceleration, target, velocity_cap, minimum_duration)
-        extrema = self.trajectory.position_extrema
-        if any(e.min < lo - 1e-9 or e.max > hi + 1e-9 for e, lo, hi in zip(extrema, self.lower, self.upper)):
+        low, high = position_range(self.trajectory)
+        if np.any(low < self.lower - 1e-9) or np.any(high > self.upper + 1e-9):
             zeros = np.zeros(self.dofs)
             duration = self.plan(position, zeros, zeros, target, velocity_cap, minimum_duration)
         return duration
