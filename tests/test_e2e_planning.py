@@ -12,13 +12,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from geometry_msgs.msg import PoseStamped
-from r1_wbc_msgs.srv import CheckReach
+from r1_wbc_msgs.srv import CheckReach, PlanHands
 
 from harness import CLOCK_JITTER, Stack, assert_commands_within_limits, assert_invariants, stamp_seconds
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GRIPPER_FRAMES, TORSO_FRAME, RobotModel, matrix_quaternion
+from r1_wbc.tasks.schema import TASKS_DIR
 
 CONFIG = load_config()
 ROBOT = RobotModel()
@@ -177,3 +178,73 @@ def test_a_new_target_during_a_planned_move_takes_over_without_a_jump(stack):
     limit = CONFIG.group("left_arm").array("acceleration")
     assert np.all(rate <= limit * 1.05 + 1e-6), (rate.max(axis=0), limit)
     assert_invariants(stack)
+
+
+def plan_hands(stack: Stack, **poses: PoseStamped) -> PlanHands.Response:
+    return stack.call(PlanHands, "/r1_wbc/plan_hands", PlanHands.Request(**poses), timeout=TIMEOUT + 5.0)
+
+
+def test_plan_hands_refuses_bad_and_unreachable_requests_and_nothing_moves(stack):
+    before = stack.configuration()
+    answer = plan_hands(stack)
+    assert not answer.success and answer.message == (
+        "plan hands: no pose given (an empty frame_id is no target, for both hands); not moving")
+    bad = pose_stamped(pin.SE3(np.eye(3), np.array([0.4, 0.2, 1.0])), "base_link")
+    bad.pose.position.y = float("nan")
+    answer = plan_hands(stack, right=bad)
+    assert not answer.success and answer.message.startswith("plan hands: right_arm pose target: non-finite value")
+    answer = plan_hands(stack, left=pose_stamped(pin.SE3(np.eye(3), np.array([0.4, 0.2, 1.0])), "map"))
+    assert not answer.success and "unknown frame 'map'" in answer.message
+    far = pin.SE3(np.eye(3), np.array([1.8, 0.3, 1.0]))
+    answer = plan_hands(stack, left=pose_stamped(far, "base_link", position_only=True))
+    assert not answer.success and answer.message.startswith("plan hands: planner: ")
+    assert "left_arm unreachable by" in answer.message and answer.message.endswith("not moving")
+    assert np.abs(stack.configuration() - before).max() < 0.01  # the controller holds (sag aside)
+    assert stack.group("left_arm").mode == "hold" and stack.group("right_arm").mode == "hold"
+
+
+def test_plan_hands_moves_both_hands_to_a_planned_goal_and_answers_as_the_move_starts(stack):
+    """Both hands of the hard target at once (from the ready pose: the tests before left the hand elsewhere): the
+    service answers once the planned move has started, and both hands arrive (FK of the fed-back joints)."""
+    ready = ready_configuration(ROBOT, CONFIG)
+    back = {arm: ROBOT.frame_pose(ready, frame) for arm, frame in GRIPPER_FRAMES.items()}
+    answer = plan_hands(stack, left=pose_stamped(back["left_arm"], "base_link"),
+                        right=pose_stamped(back["right_arm"], "base_link"))
+    assert answer.success, answer.message
+    stack.wait_until(lambda: stack.group("left_arm").mode == "hold" and stack.group("torso").mode == "hold", 20.0,
+                     "the move back to the ready pose's hands")
+    poses = hard_target()
+    answer = plan_hands(stack, left=pose_stamped(poses["left_arm"], "base_link"),
+                        right=pose_stamped(poses["right_arm"], "base_link"))
+    assert answer.success, answer.message
+    assert answer.message.startswith("planned move of ") and "planned for left_arm, right_arm" in answer.message, (
+        answer.message)
+    stack.wait_until(lambda: all(stack.group(group).mode == "hold" for group in ("torso", "left_arm", "right_arm")),
+                     20.0, "the planned move's arrival")
+
+    def at_targets() -> bool:
+        q = stack.configuration()
+        for arm, goal in poses.items():
+            reached = ROBOT.frame_pose(q, GRIPPER_FRAMES[arm])
+            if (np.linalg.norm(reached.translation - goal.translation) >= 0.003
+                    or np.linalg.norm(pin.log3(goal.rotation.T @ reached.rotation)) >= np.radians(1.5)):
+                return False
+        return True
+
+    stack.wait_until(at_targets, 5.0, "both hands at their targets (3 mm, 1.5°)")
+    assert_invariants(stack)
+    assert_commands_within_limits(stack, CONFIG)
+
+
+def test_a_task_file_with_planned_hand_steps_runs_through_plan_hands(stack, tmp_path):
+    """``r1-wbc task tasks/plan_reach.yaml`` against this module's controller and planner: its planned steps (the
+    left hand behind the shoulder, then back) pass, each measured on the fed-back joints by the task runner."""
+    task = stack.start_process("task", "task", str(TASKS_DIR / "plan_reach.yaml"), "--config", str(stack.config_path),
+                               "--runs-dir", str(tmp_path), "--no-record")
+    stack.wait_until(lambda: task.poll() is not None, 300.0, "the task's end (task.log: " + str(stack.tmp_path) + ")")
+    log = stack.log("task")
+    assert task.returncode == 0, log[-3000:]
+    assert "[2/4] left hand behind the shoulder, right hand high: passed" in log, log[-3000:]
+    assert "[3/4] back to the ready pose's hands: passed" in log, log[-3000:]
+    assert_invariants(stack)
+    assert_commands_within_limits(stack, CONFIG)

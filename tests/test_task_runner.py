@@ -62,6 +62,9 @@ class FakeLink:
         self.events: list[tuple[float, callable]] = []
         self.twists: list[tuple[float, np.ndarray]] = []  # every twist sent (time, twist)
         self.free_drive_calls: list[tuple[str, bool]] = []
+        self.plan_calls: list[dict] = []
+        self.plan_refusal = ""
+        self.hand_targets_sent = 0
         self.lost: dict[str, int] = {}  # group → how many of its next targets the transport loses (best-effort)
 
     # --- the world ----------------------------------------------------------------------------------------
@@ -178,8 +181,20 @@ class FakeLink:
         return False
 
     def send_hand_target(self, arm, frame, position, quaternion_xyzw) -> None:
+        self.hand_targets_sent += 1
         if self._lose(arm) or self._refused(arm, f"{arm} pose target"):
             return
+        self._set_hand_goal(arm, frame, position, quaternion_xyzw)
+
+    def plan_hands(self, targets) -> str:
+        self.plan_calls.append(targets)
+        if self.plan_refusal:
+            return self.plan_refusal
+        for arm, (frame, position, quaternion) in targets.items():
+            self._set_hand_goal(arm, frame, position, quaternion)
+        return ""
+
+    def _set_hand_goal(self, arm, frame, position, quaternion_xyzw) -> None:
         position_only = not np.any(quaternion_xyzw)
         x, y, z, w = (0.0, 0.0, 0.0, 1.0) if position_only else quaternion_xyzw
         in_frame = pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), np.asarray(position, float))
@@ -490,6 +505,31 @@ steps:
 """, config, robot))
     assert not result.passed and result.message.startswith("timed out after 3 s: "), result.message
     assert "left_arm limited by reach (the target is 0.4 m beyond the arm)" in result.message
+
+
+PLANNED = """
+name: planned reach
+steps:
+  - move_hands: {frame: base_link, plan: true, left: {offset: [-0.05, 0.0, 0.05]}, right: {offset: [0.0, 0.0, 0.05]}}
+"""
+
+
+def test_a_planned_hand_step_asks_for_one_planned_move_and_is_measured_like_any(link, robot, config):
+    start = {arm: hand_position(robot, link, arm) for arm in ("left_arm", "right_arm")}
+    (result,) = Run(link, robot, config)(task(PLANNED, config, robot))
+    assert result.passed, result.message
+    assert len(link.plan_calls) == 1 and link.hand_targets_sent == 0
+    (call,) = link.plan_calls
+    assert sorted(call) == ["left_arm", "right_arm"] and call["left_arm"][0] == "base_link"
+    np.testing.assert_allclose(call["left_arm"][1], start["left_arm"] + [-0.05, 0.0, 0.05], atol=1e-9)
+    assert result.measurement.value <= 0.005
+
+
+def test_a_planned_hand_step_the_planner_refuses_fails_with_its_answer(link, robot, config):
+    link.plan_refusal = "plan hands: planner: left_arm unreachable by 120 mm; not moving"
+    (result,) = Run(link, robot, config)(task(PLANNED, config, robot))
+    assert not result.passed and result.message == link.plan_refusal
+    assert link.hand_targets_sent == 0
 
 
 # --- free_drive ---------------------------------------------------------------------------------------------

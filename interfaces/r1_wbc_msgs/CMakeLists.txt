@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SetSticks.srv"
   "srv/SetBattery.srv"
   "srv/CheckReach.srv"
+  "srv/PlanHands.srv"
   DEPENDENCIES geometry_msgs std_msgs
 )
 

@@ -26,11 +26,12 @@ base twists (``/motion_target/target_speed_chassis`` and ``/cmd_vel``, Twist), `
 chassis path from its sticks), ``/hdas/bms`` (the battery: warnings, and a stop at a critical charge), the e-stop
 (``/r1_wbc/emergency_stop``, Bool). Out: measured hand poses (``/motion_control/pose_ee_arm_*``, frame
 ``torso_link4``), ``/odom``, ``/r1_wbc/status`` (r1_wbc_msgs/ControllerStatus) and ``/diagnostics``. Services:
-``/r1_wbc/free_drive_{left,right}`` (SetBool), ``/r1_wbc/estop`` and ``/r1_wbc/reset`` (Trigger). Parameters
+``/r1_wbc/free_drive_{left,right}`` (SetBool), ``/r1_wbc/estop`` and ``/r1_wbc/reset`` (Trigger),
+``/r1_wbc/plan_hands`` (r1_wbc_msgs/PlanHands, on a node and executor thread of its own). Parameters
 ``payload_{left,right}_mass`` (kg) and ``payload_{left,right}_com`` (m, gripper frame) change the hand payloads live.
 Rejected commands are logged with their reason, reported in the status, and change nothing. With
-``planning.one_shot_targets`` and a planner running, one-shot hand targets go through it
-(:mod:`r1_wbc.ros.plan_link`).
+``planning.one_shot_targets`` and a planner running, one-shot hand targets go through it, as plan_hands requests
+always do (:mod:`r1_wbc.ros.plan_link`).
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ from r1_wbc.robot.config import STICK_AXES, R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
-from r1_wbc.ros.plan_link import PlannerLink
+from r1_wbc.ros.plan_link import PlanHandsServer, PlannerLink
 from r1_wbc.ros.robot_state import RobotStatePublisher
 from r1_wbc.ros.status import NodeReport, controller_status, diagnostics
 from r1_wbc.safety.supervisor import CHASSIS
@@ -233,10 +234,10 @@ class ControllerNode(Node):
         self.robot_state = RobotStatePublisher(self, robot, config) if publish.robot_state else None
         self.config_parameters = ConfigParameters(self, robot, config, self._queue, self.robot_state)
         self.create_timer(publish.graph_check_period, self._manage_motor_topics)
-        # One-shot hand targets through the planner, where one runs (r1_wbc.ros.plan_link).
-        self.planner = (PlannerLink(self, robot, config.planning, self._note_rejection,
-                                    lambda text: self.get_logger().warning(text))
-                        if config.planning.one_shot_targets else None)
+        # One-shot hand targets and /r1_wbc/plan_hands through the planner, where one runs (r1_wbc.ros.plan_link).
+        self.planner = PlannerLink(self, robot, config.planning, self._note_rejection,
+                                   lambda text: self.get_logger().warning(text))
+        self.plan_hands = PlanHandsServer(robot, self._queue, config.planning.timeout + SERVICE_TIMEOUT)
         self._status: ControllerStatus | None = None  # built by the loop, published by these timers
         self._sent_status: ControllerStatus | None = None
         self.create_timer(1.0 / publish.status_rate_hz, self._send_status)
@@ -260,8 +261,9 @@ class ControllerNode(Node):
         self.loop.start()
 
     def stop(self) -> None:
-        """Stop the control loop after its current tick."""
+        """Stop the control loop after its current tick, and the plan_hands service."""
         self.loop.stop()
+        self.plan_hands.close()
 
     # --- callbacks: store, never compute --------------------------------------------------------------
 
@@ -592,8 +594,7 @@ class ControllerNode(Node):
             if arrived:
                 self.get_logger().info(f"feedback from {', '.join(arrived)}: commanding it")
         self._missing = missing
-        if self.planner is not None:
-            commands, replies = self.planner.route(commands, replies, now, core.controller, self.state.q)
+        commands, replies = self.planner.route(commands, replies, now, core.controller, self.state.q)
         output = core.step(self.state, now, period, commands, self._foreign)
         commanding = {group for group, command in output.commands.items() if command is not None}
         if output.chassis is not None or output.directives.get(CHASSIS, RUN).action != Action.YIELD:
@@ -665,7 +666,7 @@ class ControllerNode(Node):
             report = NodeReport(self.controller_id, self.started_at, list(self._rejected), self._rejected_count,
                                 list(self._chassis_warnings), list(self._guard_reports),
                                 min(self._driver_offsets, default=0.0), self._client_offset,
-                                "off" if self.planner is None else self.planner.state())
+                                self.planner.state())
             self._status = controller_status(self.core, self.state, now, stamp, self.loop.timing.report(), report)
 
     def _send_status(self) -> None:

@@ -1,9 +1,10 @@
 """The task runner's link to a controller over ROS 2 (:class:`r1_wbc.tasks.runner.RobotLink`).
 
 It listens to the driver's feedback (arms, torso, grippers), ``/odom`` and ``/r1_wbc/status``, publishes on the
-controller's user topics (``/motion_target/*``, ``/r1_wbc/target_gripper_*``), calls the free-drive services and,
-when a simulator is on the graph, ``/sim/apply_wrench``. Only the controller's public interface is used, so a task
-runs the same against the simulated R1 and a real one. A node of its own spins in a background thread.
+controller's user topics (``/motion_target/*``, ``/r1_wbc/target_gripper_*``), calls the free-drive and
+plan-hands services and, when a simulator is on the graph, ``/sim/apply_wrench``. Only the controller's public
+interface is used, so a task runs the same against the simulated R1 and a real one. A node of its own spins in a
+background thread.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, Vector3
 from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
-from r1_wbc_msgs.srv import ApplyWrench
+from r1_wbc_msgs.srv import ApplyWrench, PlanHands
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -33,6 +34,7 @@ FEEDBACK_KEYS = {"left_arm": "feedback_arm_left", "right_arm": "feedback_arm_rig
 JOINT_TARGET_KEYS = {"left_arm": "target_joint_state_arm_left", "right_arm": "target_joint_state_arm_right",
                      "torso": "target_joint_state_torso"}
 SERVICE_TIMEOUT = 5.0  # s
+PLAN_HANDS = "/r1_wbc/plan_hands"
 
 
 class LinkError(RuntimeError):
@@ -70,6 +72,9 @@ class RosRobotLink:
         self.free_drive = {arm: self.node.create_client(SetBool, f"/r1_wbc/free_drive_{arm.split('_')[0]}")
                            for arm in ("left_arm", "right_arm")}
         self.apply_wrench = self.node.create_client(ApplyWrench, "/sim/apply_wrench")
+        self.plan_hands_client = self.node.create_client(PlanHands, PLAN_HANDS)
+        # the controller answers within its planning.timeout (then the control loop's tick)
+        self.plan_timeout = config.planning.timeout + 2.0 * SERVICE_TIMEOUT
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._spinning = True
@@ -189,12 +194,8 @@ class RosRobotLink:
         return groups[arm].limited_by if arm in groups else ""
 
     def send_hand_target(self, arm: str, frame: str, position: np.ndarray, quaternion_xyzw: np.ndarray) -> None:
-        msg = PoseStamped()
+        msg = _pose_stamped(frame, position, quaternion_xyzw)
         msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.header.frame_id = frame
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in quaternion_xyzw)
         self.pose_pubs[arm].publish(msg)
 
     def send_joint_target(self, group: str, positions: np.ndarray) -> None:
@@ -209,14 +210,14 @@ class RosRobotLink:
         self.twist_pub.publish(codec.encode_chassis_twist(twist, self.node.get_clock().now().nanoseconds * 1e-9,
                                                           self.twist_type))
 
-    def _call(self, client, request, what: str):
+    def _call(self, client, request, what: str, timeout: float = SERVICE_TIMEOUT):
         if not client.wait_for_service(timeout_sec=SERVICE_TIMEOUT):
             return None
         future = client.call_async(request)
-        deadline = time.monotonic() + SERVICE_TIMEOUT
+        deadline = time.monotonic() + timeout
         while not future.done():
             if time.monotonic() > deadline:
-                raise LinkError(f"{what} did not answer within {SERVICE_TIMEOUT:g} s")
+                raise LinkError(f"{what} did not answer within {timeout:g} s")
             time.sleep(0.01)
         return future.result()
 
@@ -225,6 +226,15 @@ class RosRobotLink:
         response = self._call(self.free_drive[arm], SetBool.Request(data=enabled), name)
         if response is None:
             return f"{name} is not available"
+        return "" if response.success else response.message
+
+    def plan_hands(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> str:
+        request = PlanHands.Request()
+        for arm, (frame, position, quaternion) in targets.items():
+            setattr(request, arm.split("_")[0], _pose_stamped(frame, position, quaternion))
+        response = self._call(self.plan_hands_client, request, PLAN_HANDS, self.plan_timeout)
+        if response is None:
+            return f"{PLAN_HANDS} is not available (is r1-wbc run up?)"
         return "" if response.success else response.message
 
     def push(self, link: str, force: np.ndarray, duration: float) -> bool:
@@ -236,3 +246,13 @@ class RosRobotLink:
         if response is None or not response.success:
             raise LinkError(f"/sim/apply_wrench refused: {response.message if response else 'not available'}")
         return True
+
+
+def _pose_stamped(frame: str, position: np.ndarray, quaternion_xyzw: np.ndarray) -> PoseStamped:
+    """A hand target as the controller takes it (quaternion x, y, z, w; all zeros: the position only), unstamped."""
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion_xyzw)
+    return msg

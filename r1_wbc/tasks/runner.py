@@ -47,6 +47,9 @@ class RobotLink(Protocol):
     def send_stroke(self, gripper: str, stroke_mm: float) -> None: ...
     def send_twist(self, twist: np.ndarray) -> None: ...
     def set_free_drive(self, arm: str, enabled: bool) -> str: ...  # "" or why it failed
+    # hand targets by arm, (frame, position, quaternion x, y, z, w; zeros: position only), planned and moved to:
+    # "" once the move has started, or why not
+    def plan_hands(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> str: ...
     def push(self, link: str, force: np.ndarray, duration: float) -> bool: ...  # False: no simulator
 
 
@@ -243,10 +246,18 @@ class TaskRunner:
             except CommandError as exc:
                 raise StepFailed(str(exc)) from None
             sent[arm] = (position, quaternion)
-            self.link.send_hand_target(arm, step.frame, position, quaternion)
-        # (An arm already tracking an earlier target shows no mode change: its target is sent again regardless.)
-        resend = self._resender(dict.fromkeys(sent),
-                                lambda arm: self.link.send_hand_target(arm, step.frame, *sent[arm]))
+            if not step.plan:
+                self.link.send_hand_target(arm, step.frame, position, quaternion)
+        if step.plan:  # one planned move, answered as it starts: nothing to send again
+            refusal = self.link.plan_hands({arm: (step.frame, *target) for arm, target in sent.items()})
+            if refusal:
+                raise StepFailed(refusal)
+
+            def resend(_reached: bool) -> list[str]:
+                return []
+        else:  # (an arm already tracking an earlier target shows no mode change: its target is sent again regardless)
+            resend = self._resender(dict.fromkeys(sent),
+                                    lambda arm: self.link.send_hand_target(arm, step.frame, *sent[arm]))
 
         def measure() -> Measurement:
             q_now = self.link.configuration()

@@ -6,7 +6,9 @@ one-key mapping ``{kind: {parameters}}``. The kinds (units: m, rad, s, mm, N):
 - ``move_hands``: ``left`` / ``right`` hand goals in ``frame`` (default ``torso_link4``): ``position`` [x, y, z] or
   ``offset`` [dx, dy, dz] from the hand's measured position (frame axes), and ``orientation`` [x, y, z, w] (omitted:
   keep the measured orientation; ``position_only: true``: any orientation). Passes when every hand is within
-  ``tolerance_m`` and ``tolerance_rad`` for ``settle_s``.
+  ``tolerance_m`` and ``tolerance_rad`` for ``settle_s``. ``plan: true`` sends the goals to the controller's
+  ``/r1_wbc/plan_hands`` (a planner must run: ``r1-wbc planner``): torso and arms move there in one planned,
+  synchronised joint move, for goals the live IK stalls before; the planner's refusal fails the step.
 - ``move_joints``: ``pose`` (a named pose of the config, ``ready``) or per-group positions (``torso`` 4 values,
   ``left_arm``/``right_arm`` 6, driver order). Passes when every joint is within ``tolerance_rad`` for ``settle_s``.
 - ``gripper``: ``left`` / ``right`` stroke (mm, 0–100). Passes within ``tolerance_mm`` for ``settle_s``.
@@ -108,6 +110,7 @@ class MoveHands(Step):
     right: HandGoal | None = None
     tolerance_m: bounded(gt=0.0, le=0.1) = 0.005
     tolerance_rad: bounded(gt=0.0, le=1.0) = 0.05
+    plan: bool = False
 
     @model_validator(mode="after")
     def _some_hand(self) -> MoveHands:
