@@ -20,6 +20,9 @@ Targets alternate between one hand and both; every one starts from the ready pos
   move (:class:`r1_wbc.control.commands.PlannedMove`) in the deterministic in-process rig (``tests/rig.py``: the
   supervised tick in closed loop with the MuJoCo plant, from its start pose); reached when the *plant's* gripper
   links are within 3 mm and 1.5° once every group holds. The time column is then the move's duration.
+- **base free** (``--base``): the same targets seen from a base displaced by a random planar shift (0.4–1.0 m,
+  yaw ±0.6 rad), out of the arms' reach from where the base is; the first solver with the base fixed (the
+  baseline) and with its pose free (``move_base``), reached when the hands are, seen from where the base stood.
 """
 
 from __future__ import annotations
@@ -141,6 +144,25 @@ def plan_then_move(robot: RobotModel, goal, targets: list[HandTarget]) -> tuple[
     return not rig.violations, duration
 
 
+def base_rows(solver: GoalSolver, start: np.ndarray, cases, seed: int) -> list:
+    """The ``--base`` rows: ``cases``' targets shifted by a random planar base displacement, solved with the base
+    fixed and with it free."""
+    rng = np.random.default_rng(seed + 1)
+    shifted = []
+    for kind, targets in cases:
+        distance, heading, yaw = rng.uniform(0.4, 1.0), rng.uniform(-np.pi, np.pi), rng.uniform(-0.6, 0.6)
+        shift = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), distance * np.array([np.cos(heading), np.sin(heading), 0]))
+        shifted.append((kind, [HandTarget(t.arm, shift.act(t.position),
+                                          None if t.rotation is None else shift.rotation @ t.rotation)
+                               for t in targets]))
+    rows = []
+    for label, move_base in (("base fixed", False), ("base free", True)):
+        goals = [solver.solve(start, targets, move_base=move_base) for _, targets in shifted]
+        rows.append((label, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
+                     [kind for kind, _ in shifted]))
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--targets", type=int, default=40, help="targets in the set (default 40)")
@@ -151,6 +173,9 @@ def main() -> int:
                         help="solver/qp solver pairs to measure (default: sqp/daqp sqp/osqp ipopt)")
     parser.add_argument("--move", action="store_true",
                         help="also execute the first solver's goals as planned moves in the in-process rig")
+    parser.add_argument("--base", action="store_true",
+                        help="also the targets seen from a displaced base: the first solver with the base fixed and "
+                             "with its pose free")
     args = parser.parse_args()
     robot, config = RobotModel(), load_config()
     reference = GoalSolver(robot, config)
@@ -177,6 +202,8 @@ def main() -> int:
                      for goal, (_, targets) in zip(goals, cases)]
             move_row = ("plan-then-move", [m[0] for m in moved], np.array([m[1] for m in moved]),
                         [kind for kind, _ in cases])
+        if args.base and name == args.solvers[0]:
+            rows += base_rows(solver, start, cases, args.seed)
     if args.move:
         rows.append(move_row)
     print(f"{'method':<16} {'reached':>9} " + " ".join(f"{kind:>12}" for kind in KINDS)

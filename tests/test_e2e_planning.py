@@ -93,11 +93,17 @@ def test_check_reach_answers_with_a_configuration_that_reaches_and_nothing_moves
 
 def test_an_unreachable_target_is_answered_with_its_residual(stack):
     far = pin.SE3(np.eye(3), np.array([2.5, 0.3, 1.0]))
+    # (a budget no run spends: the search from a moved base is what is asked about, not this machine's load)
     answer = stack.call(CheckReach, "/r1_wbc/check_reach",
-                        CheckReach.Request(left=pose_stamped(far, "base_link", position_only=True)), timeout=TIMEOUT)
+                        CheckReach.Request(left=pose_stamped(far, "base_link", position_only=True), time_budget=30.0),
+                        timeout=TIMEOUT)
     assert not answer.reachable
     assert "left_arm unreachable by" in answer.message and answer.position_error[0] > 1.0
     assert len(answer.positions) == 16  # the nearest configuration found
+    # from where it would be reached: the base over a metre forward (the rig checks such answers with Pinocchio:
+    # tests/test_planning.py)
+    assert "; reachable with the base moved by (+" in answer.message, answer.message
+    assert len(answer.base_displacement) == 3 and 1.0 < answer.base_displacement[0] < 3.0
 
 
 def test_malformed_requests_are_refused_with_what_was_wrong(stack):

@@ -110,12 +110,15 @@ def solver() -> GoalSolver:
 
 
 def check_goal(goal, targets: list[HandTarget], solver: GoalSolver) -> None:
-    """The answer checked with Pinocchio and coal, against the configured limits."""
+    """The answer checked with Pinocchio and coal, against the configured limits; the hands seen from where the
+    base stood before its reported displacement (``goal.base``: x, y, yaw)."""
     q = goal.q
     data = ROBOT.model.createData()
     pin.framesForwardKinematics(ROBOT.model, data, q)
+    moved = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, goal.base[2]), np.array([goal.base[0], goal.base[1], 0.0]))
+    base = data.oMf[ROBOT.model.getFrameId("base_link")]
     for target in targets:
-        pose = data.oMf[ROBOT.model.getFrameId(GRIPPER_FRAMES[target.arm])]
+        pose = moved * base.actInv(data.oMf[ROBOT.model.getFrameId(GRIPPER_FRAMES[target.arm])])
         assert np.linalg.norm(pose.translation - target.position) <= 0.003
         if target.rotation is not None:
             assert np.linalg.norm(pin.log3(target.rotation.T @ pose.rotation)) <= np.radians(1.5)
@@ -195,3 +198,24 @@ def test_malformed_targets_are_refused_with_what_was_wrong(solver):
         solver.solve(start, [HandTarget("left_arm", [0.3, 0.2, 1.0]), HandTarget("left_arm", [0.3, 0.2, 1.1])])
     with pytest.raises(ValueError, match="solver 'newton'"):
         GoalSolver(ROBOT, CONFIG, solver="newton")
+
+
+@pytest.mark.parametrize("kind", ["sqp", "ipopt"])
+def test_with_the_base_free_a_target_beyond_reach_is_reached_and_the_base_displacement_reported(solver, kind):
+    """Both hands of a holdable configuration, seen from a base 0.9 m back, 0.3 m aside and turned 0.5 rad: from
+    where the base is they are out of reach; with the base's pose free they are reached, and the reported base
+    displacement composed with the configuration's forward kinematics (Pinocchio) puts the hands on the targets."""
+    each = solver if kind == "sqp" else GoalSolver(ROBOT, CONFIG, solver="ipopt", rng_seed=0, time_budget=30.0)
+    sampler = HoldableSampler(ROBOT, CONFIG, solver.exact)
+    start = ready_configuration(ROBOT, CONFIG)
+    poses = ROBOT.frame_poses(sampler.draw(np.random.default_rng(2), start), list(GRIPPER_FRAMES.values()))
+    shift = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, 0.5), np.array([0.9, 0.3, 0.0]))
+    targets = [HandTarget(arm, (shift * poses[GRIPPER_FRAMES[arm]]).translation,
+                          (shift * poses[GRIPPER_FRAMES[arm]]).rotation) for arm in ARMS]
+    fixed = each.solve(start, targets)
+    assert not fixed.reached and "unreachable by" in fixed.message
+    assert np.all(fixed.base == 0.0)
+    goal = each.solve(start, targets, move_base=True)
+    assert goal.reached, goal.message
+    check_goal(goal, targets, each)
+    assert np.linalg.norm(goal.base[:2]) > 0.3, goal.base  # the base, not a stretch, makes up the distance

@@ -95,7 +95,9 @@ def test_in_mode_2_the_sticks_drive_the_chassis_path_and_host_twists_are_refused
     assert rig.chassis.driven_by == "remote sticks" and rig.core.remote_mode == 2
     outcome = rig.command(BaseTwist(0.0, 0.5, 0.0, "/cmd_vel"))
     assert not outcome.accepted and "host twist ignored" in outcome.message
-    # The sticks fall silent: the base ramps to zero after the twist timeout, as on any twist.
+    # The sticks fall silent: the base ramps to zero after the twist timeout, as on any twist, and is at rest
+    # within the timeout + 0.5 s of the last report (tests/test_e2e_remote.py checks the same on the simulated R1,
+    # loosely: its delays are the loaded machine's).
     rig.tick(round(CONFIG.chassis.command_timeout / DT) - 10)
     assert rig.chassis.ramped_twist[0] == pytest.approx(REMOTE.vx.full_scale)
     rig.tick(round(0.5 / DT))

@@ -13,6 +13,10 @@ arm joints ``x`` (16 rad, the model's order) that minimise
 - self-collision clearances of the IK's listed pairs, and of the two arms against each other, above
   ``ik.collision_margin`` (smooth covers: :mod:`r1_wbc.planning.clearance`).
 
+With ``move_base``, the base's planar pose ``b = (x, y, ψ)`` relative to where it is joins ``x``: a hand's pose is
+then ``T(b)·T_h(x)`` (``T(b)``: the rotation ψ about z and the translation (x, y, 0)), and
+``w_b·(x² + y²) + w_ψ·ψ²`` joins the cost; the torques and clearances do not depend on it (a level floor).
+
 The kinematics and gravity are CasADi expressions generated from our URDF (:mod:`r1_wbc.planning.symbolic`).
 The pose error is a cost, not a constraint, so that an unreachable target still gives the nearest configuration and
 its residual. The solver is IPOPT (interior point) or a Gauss–Newton SQP whose QPs go to OSQP through qpsolvers
@@ -50,6 +54,9 @@ ORIENTATION_WEIGHT = 1e2  # per rad² (small angles): 1° costs 0.03
 COMFORT_WEIGHT = 1e-3     # per rad² from the ready pose
 NEAR_WEIGHT = 1e-3        # per rad² from the current configuration
 RANGE_INSET = 1e-3        # rad kept inside the operational ranges (the guard clips at them)
+BASE_WEIGHT = 1.0         # per m² of base displacement: 10 cm costs as much as 1 mm of hand error
+BASE_YAW_WEIGHT = 1.0     # per rad² of base rotation
+BASE_RANGE = 3.0          # m the base may be moved by in x and y (its yaw: ±π)
 ARM_LINKS = ("arm_link3", "arm_link4", "arm_link5", "gripper_link")  # checked against the other arm's
 
 
@@ -82,7 +89,8 @@ class Goal:
     anything); ``reached``: it reaches every target and is clear of self-collision; per arm the position error (m)
     and orientation error (rad); ``clearance``: coal's smallest distance (m) between the checked pairs and that
     pair; ``torque_share``: the largest static torque as a share of its joint's limit; ``message``: what happened,
-    in words; ``solve_time`` (s) over ``attempts`` starts."""
+    in words; ``solve_time`` (s) over ``attempts`` starts; ``base``: where the base would stand, relative to where it
+    is (zeros unless the base was allowed to move)."""
 
     reached: bool
     q: np.ndarray | None
@@ -96,6 +104,7 @@ class Goal:
     solve_time: float
     attempts: int
     cost: float = field(default=float("inf"))
+    base: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (x m, y m, yaw rad): the base displacement
 
 
 @dataclass
@@ -176,20 +185,31 @@ class GoalSolver:
         first time on a machine, then loaded from its cache); the SQP's iterations get several times faster."""
         self.constraints = compile_function(self.constraints)
 
-    def _program(self, signature: tuple[tuple[str, bool], ...]) -> _Program:
-        """The problem for targets of these ``(arm, with orientation)``, built once."""
-        if signature in self._programs:
-            return self._programs[signature]
+    def _program(self, signature: tuple[tuple[str, bool], ...], move_base: bool) -> _Program:
+        """The problem for targets of these ``(arm, with orientation)``, with the base's pose as variables or not,
+        built once."""
+        if (signature, move_base) in self._programs:
+            return self._programs[(signature, move_base)]
         model = self.robot.model
-        x = ca.SX.sym("x", len(self.index))
+        joints = len(self.index)
+        z = ca.SX.sym("z", joints + (3 if move_base else 0))  # the joints x, then the base's (x, y, yaw)
+        x = z[:joints]
         q_fixed = ca.SX.sym("q", model.nq)  # the joints that do not move (wheels, steering, fingers) and x's slots
         targets = ca.SX.sym("targets", 12 * len(signature))
-        x_now = ca.SX.sym("x_now", len(self.index))
+        x_now = ca.SX.sym("x_now", joints)
         q = self._configuration(x, q_fixed)
         placements = self.symbolic.joint_placements(q)
         residuals = [np.sqrt(COMFORT_WEIGHT) * (x - self.ready), np.sqrt(NEAR_WEIGHT) * (x - x_now)]
+        if move_base:
+            yaw = z[joints + 2]
+            cosine, sine = ca.cos(yaw), ca.sin(yaw)
+            base_rotation = ca.vertcat(ca.horzcat(cosine, -sine, 0), ca.horzcat(sine, cosine, 0), ca.horzcat(0, 0, 1))
+            base_position = ca.vertcat(z[joints], z[joints + 1], 0)
+            residuals += [np.sqrt(BASE_WEIGHT) * z[joints:joints + 2], np.sqrt(BASE_YAW_WEIGHT) * yaw]
         for k, (arm, oriented) in enumerate(signature):
             rotation, position = self.symbolic.frame_pose(q, self._frames[arm], placements)
+            if move_base:
+                rotation, position = base_rotation @ rotation, base_rotation @ position + base_position
             residuals.append(np.sqrt(POSITION_WEIGHT) * (position - targets[12 * k: 12 * k + 3]))
             if oriented:  # ‖R − R*‖²_F = 2·(3 − tr(R*ᵀR))
                 goal_rotation = ca.reshape(targets[12 * k + 3: 12 * k + 12], 3, 3)
@@ -202,7 +222,7 @@ class GoalSolver:
                        "ipopt.mu_strategy": "adaptive", "ipopt.max_cpu_time": self.time_budget,
                        "ipopt.hessian_approximation": "limited-memory"}
             g = self.constraints_expression(x, q_fixed, placements)
-            problem = {"x": x, "p": ca.vertcat(q_fixed, targets, x_now), "f": ca.sumsqr(residual), "g": g}
+            problem = {"x": z, "p": ca.vertcat(q_fixed, targets, x_now), "f": ca.sumsqr(residual), "g": g}
             nlp = ca.nlpsol("goal", "ipopt", problem, options)
 
             def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray,
@@ -210,23 +230,28 @@ class GoalSolver:
                 result = nlp(x0=x0, p=np.concatenate([q_now, p]), lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
                 return np.asarray(result["x"], float).ravel(), float(result["f"])
         else:
-            residual_function = ca.Function("goal_residual", [x, ca.vertcat(q_fixed, targets, x_now)],
-                                            [residual, ca.jacobian(residual, x)])
+            residual_function = ca.Function("goal_residual", [z, ca.vertcat(q_fixed, targets, x_now)],
+                                            [residual, ca.jacobian(residual, z)])
+            base_columns = z.shape[0] - joints  # the constraints do not depend on the base's pose
 
             def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray,
                       upper: np.ndarray) -> tuple[np.ndarray, float]:
                 parameters = np.concatenate([q_now, p])
 
-                def linearise(x_k: np.ndarray) -> tuple[np.ndarray, ...]:
-                    r, jacobian = residual_function(x_k, parameters)
-                    g, constraint_jacobian = self.constraints(x_k, q_now)
+                def linearise(z_k: np.ndarray) -> tuple[np.ndarray, ...]:
+                    r, jacobian = residual_function(z_k, parameters)
+                    g, constraint_jacobian = self.constraints(z_k[:joints], q_now)
+                    constraint_jacobian = np.asarray(constraint_jacobian, float)
+                    if base_columns:
+                        constraint_jacobian = np.hstack([constraint_jacobian,
+                                                         np.zeros((constraint_jacobian.shape[0], base_columns))])
                     return (np.asarray(r, float).ravel(), np.asarray(jacobian, float), np.asarray(g, float).ravel(),
-                            np.asarray(constraint_jacobian, float))
+                            constraint_jacobian)
 
                 result = self.sqp.solve(linearise, x0, lower, upper, lbg, ubg)
                 return result.x, result.cost
         program = _Program(solve)
-        self._programs[signature] = program
+        self._programs[(signature, move_base)] = program
         return program
 
     def constraints_expression(self, x: ca.SX, q_fixed: ca.SX, placements: list) -> ca.SX:
@@ -236,10 +261,12 @@ class GoalSolver:
 
     # --- solving -----------------------------------------------------------------------------------------------
 
-    def solve(self, q_now: np.ndarray, targets: Sequence[HandTarget], fixed_groups: Sequence[str] = ()) -> Goal:
+    def solve(self, q_now: np.ndarray, targets: Sequence[HandTarget], fixed_groups: Sequence[str] = (),
+              move_base: bool = False) -> Goal:
         """The best goal configuration for ``targets`` from the configuration ``q_now`` (the model's ``nq``); the
         motor groups in ``fixed_groups`` keep their joints of ``q_now`` (an arm that holds its pose while the
-        other moves, a torso whose frame the targets are given in)."""
+        other moves, a torso whose frame the targets are given in); with ``move_base`` the base's planar pose is a
+        variable too (:attr:`Goal.base`), within :data:`BASE_RANGE`."""
         if not targets:
             raise ValueError("no hand target given")
         unknown = [g for g in fixed_groups if g not in MOTOR_GROUPS]
@@ -263,6 +290,12 @@ class GoalSolver:
             lower[self._slices[group]] = upper[self._slices[group]] = x_now[self._slices[group]]
         starts = [x_now] + ([self.ready] if np.abs(self.ready - x_now).max() > 1e-3 else [])
         starts += self._nearest_seeds(targets)  # (the first call draws the seed bank: see prepare())
+        if move_base:  # each start with the base moved by the hands' mean distance to their targets (in x, y)
+            lower = np.concatenate([lower, [-BASE_RANGE, -BASE_RANGE, -np.pi]])
+            upper = np.concatenate([upper, [BASE_RANGE, BASE_RANGE, np.pi]])
+            hands = self.robot.frame_poses(q_now, [self._frames[t.arm] for t in targets])
+            shift = np.mean([t.position - hands[self._frames[t.arm]].translation for t in targets], axis=0)
+            starts = [np.concatenate([x0, [shift[0], shift[1], 0.0]]) for x0 in starts]
         starts = [np.clip(x0, lower, upper) for x0 in starts]
         start = time.perf_counter()
         best: Goal | None = None
@@ -271,7 +304,7 @@ class GoalSolver:
             if attempts and time.perf_counter() - start > self.time_budget:  # the first start always runs
                 break
             attempts += 1
-            candidate = self._descend(q_now, x0, signature, parameters, targets, lower, upper)
+            candidate = self._descend(q_now, x0, (signature, move_base), parameters, targets, lower, upper)
             if best is None or _better(candidate, best):
                 best = candidate
             if best.reached:
@@ -280,13 +313,17 @@ class GoalSolver:
         message = best.message if best.reached or attempts == len(starts) else \
             f"timed out after {elapsed * 1e3:.0f} ms ({attempts} starts); best: {best.message}"
         return Goal(best.reached, best.q, best.position_error, best.orientation_error, best.clearance,
-                    best.clearance_pair, best.torque_share, message, self.solver_name, elapsed, attempts, best.cost)
+                    best.clearance_pair, best.torque_share, message, self.solver_name, elapsed, attempts, best.cost,
+                    best.base)
 
-    def _descend(self, q_now: np.ndarray, x0: np.ndarray, signature: tuple[tuple[str, bool], ...],
+    def _descend(self, q_now: np.ndarray, x0: np.ndarray, kind: tuple[tuple[tuple[str, bool], ...], bool],
                  parameters: np.ndarray, targets: Sequence[HandTarget], lower: np.ndarray, upper: np.ndarray) -> Goal:
-        """One start: the program solved from ``x0`` within ``lower ≤ x ≤ upper`` and its solution judged."""
-        x, cost = self._program(signature).solve(x0, q_now, parameters, lower, upper)
-        return self._judge(q_now, np.clip(x, lower, upper), targets, cost)
+        """One start: the program of ``kind`` (signature, move_base) solved from ``x0`` within the bounds and its
+        solution judged."""
+        z, cost = self._program(*kind).solve(x0, q_now, parameters, lower, upper)
+        z = np.clip(z, lower, upper)
+        joints = len(self.index)
+        return self._judge(q_now, z[:joints], targets, cost, z[joints:] if kind[1] else np.zeros(3))
 
     def prepare(self) -> None:
         """Draw the bank of seed configurations now (seconds; else the first :meth:`solve` with seeds does)."""
@@ -323,13 +360,17 @@ class GoalSolver:
                 score += 0.1 * np.arccos(np.clip(cosine, -1.0, 1.0))
         return [rows[i] for i in np.argsort(score)[:self.seeds]]
 
-    def _judge(self, q_now: np.ndarray, x: np.ndarray, targets: Sequence[HandTarget], cost: float) -> Goal:
-        """The errors, exact clearance and torque share of the configuration with ``x``, and the verdict."""
+    def _judge(self, q_now: np.ndarray, x: np.ndarray, targets: Sequence[HandTarget], cost: float,
+               base_move: np.ndarray) -> Goal:
+        """The errors, exact clearance and torque share of the configuration with ``x`` on the base moved by
+        ``base_move`` (x, y, yaw), and the verdict."""
         q = q_now.copy()
         q[self.index] = x
         model, data = self.robot.model, self._data
         pin.framesForwardKinematics(model, data, q)
-        base = data.oMf[model.getFrameId(BASE_FRAME)]
+        moved = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, float(base_move[2])),
+                        np.array([base_move[0], base_move[1], 0.0]))
+        base = data.oMf[model.getFrameId(BASE_FRAME)] * moved.inverse()  # the hands as seen from the base's start
         position_error, orientation_error = {}, {}
         for target in targets:
             pose = base.actInv(data.oMf[model.getFrameId(self._frames[target.arm])])
@@ -352,7 +393,7 @@ class GoalSolver:
         else:
             message = "reached"
         return Goal(message == "reached", q, position_error, orientation_error, clearance, pair, torque_share,
-                    message, self.solver_name, 0.0, 1, cost)
+                    message, self.solver_name, 0.0, 1, cost, np.array(base_move, float))
 
 
 def _better(candidate: Goal, best: Goal) -> bool:

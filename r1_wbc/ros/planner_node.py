@@ -6,7 +6,9 @@ current configuration, and answers ``/r1_wbc/check_reach`` (r1_wbc_msgs/CheckRea
 the given poses from where the base is, with the residual, the configuration and what stands in the way
 (:class:`r1_wbc.planning.goal.GoalSolver`), from the start configuration the request gives (the controller sends
 its commanded one) or the latest ``/joint_states``, the request's ``fixed_groups`` kept where they are. Nothing
-moves: the controller moves to the answers it asked for itself (:mod:`r1_wbc.ros.plan_link`). At start, in a
+moves: the controller moves to the answers it asked for itself (:mod:`r1_wbc.ros.plan_link`). Where the hands are
+out of reach from where the base is, a second search with the base's planar pose free says where it would have to
+stand (``base_displacement``; ``move_base`` asks for that search alone). At start, in a
 background thread, it draws the solver's bank of seed configurations (seconds) and loads (or, the first time on a
 machine, compiles: about 30 s) the solver's constraints as machine code; until then it answers with CasADi's
 virtual machine, a few times slower.
@@ -129,10 +131,21 @@ class PlannerNode(Node):
             return response
         budget, self.solver.time_budget = self.solver.time_budget, request.time_budget or self.solver.time_budget
         try:
-            goal = self.solver.solve(q, targets, fixed)
+            goal = self.solver.solve(q, targets, fixed, move_base=request.move_base)
+            message = goal.message
+            if request.move_base:
+                response.base_displacement = [float(v) for v in goal.base]
+            elif not goal.reached:  # from where could they be reached?
+                elsewhere = self.solver.solve(q, targets, fixed, move_base=True)
+                if elsewhere.reached:
+                    response.base_displacement = [float(v) for v in elsewhere.base]
+                    x, y, yaw = elsewhere.base
+                    message += f"; reachable with the base moved by ({x:+.2f} m, {y:+.2f} m, {yaw:+.2f} rad)"
+                else:
+                    message += "; not with the base moved either"
         finally:
             self.solver.time_budget = budget
-        response.reachable, response.message = goal.reached, goal.message
+        response.reachable, response.message = goal.reached, message
         response.arms = [t.arm for t in targets]
         response.position_error = [goal.position_error[t.arm] for t in targets]
         response.orientation_error = [goal.orientation_error[t.arm] for t in targets]
@@ -141,6 +154,6 @@ class PlannerNode(Node):
             response.positions = [float(v) for group in MOTOR_GROUPS for v in self.robot.get_group(goal.q, group)]
         response.clearance, response.torque_share = goal.clearance, goal.torque_share
         response.solve_time = goal.solve_time
-        self.get_logger().info(f"check_reach {', '.join(response.arms)}: {goal.message} "
+        self.get_logger().info(f"check_reach {', '.join(response.arms)}: {message} "
                                f"({goal.solve_time * 1e3:.0f} ms, {goal.attempts} starts)")
         return response
