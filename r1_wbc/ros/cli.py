@@ -188,8 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--sim-config", type=Path, default=DEFAULT_SIM_CONFIG,
                      help="simulator config (default: %(default)s)")
     run = sub.add_parser("run", help="run the controller against the driver on the ROS graph (Ctrl-C stops it)")
-    planner = sub.add_parser("planner", help="serve /r1_wbc/check_reach: can the hands reach these poses? With it "
-                             "running, the controller plans one-shot hand targets (Ctrl-C stops it)")
+    planner = sub.add_parser("planner", help="serve /r1_wbc/check_reach: can the hands reach these poses (and from "
+                             "where)? With it running, the controller plans one-shot hand targets and serves "
+                             "/r1_wbc/plan_hands (Ctrl-C stops it)")
     planner.add_argument("--no-compile", action="store_true",
                          help="do not compile the solver's constraints to machine code (needs no C compiler; slower)")
     for command, func in ((sim, _sim), (run, _run), (planner, _planner)):
