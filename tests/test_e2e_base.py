@@ -84,6 +84,11 @@ class BaseWatch:
         with self.lock:
             return np.array(getattr(self, which)[-1][1:])
 
+    def sim_time(self) -> float:
+        """The stamp (s, the simulator's clock) of the latest true pose."""
+        with self.lock:
+            return float(self.truth[-1][0])
+
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
@@ -212,9 +217,22 @@ def test_bad_twists_are_rejected_and_over_limit_twists_clamped(base):
     assert np.abs(watch.true_twist(0.3)).max() < 1e-3
     drive(stack, (50.0, 0.0, 0.0), 0.3)
     stack.wait_until(lambda: "absurd" in stack.last_rejection(), 2.0, "the rejection")
-    drive(stack, (2.5, 0.0, 0.0), 2.5)
-    assert watch.true_twist(0.5)[0] == pytest.approx(1.5, rel=0.02)
-    assert "clamped" in " ".join(stack.controller_status.chassis.warnings)
+    # 2.5 m/s asked, streamed until the base drives steadily (synchronised on the true twist, not on a fixed 2.5 s:
+    # a safety pause of a loaded machine once left it at 1.23 m/s then): it drives the documented 1.5, no more.
+    done = threading.Event()
+    streamer = threading.Thread(target=drive, args=(stack, (2.5, 0.0, 0.0), 20.0, "/cmd_vel", done))
+    streamer.start()
+    try:
+        stack.wait_until(lambda: watch.true_twist(0.5)[0] == pytest.approx(1.5, rel=0.02), 15.0,
+                         "the base at the clamped 1.5 m/s")
+        assert "clamped" in " ".join(stack.controller_status.chassis.warnings)
+        reached = watch.sim_time()  # then a second more on the simulator's clock: still 1.5, not more
+        stack.wait_until(lambda: watch.sim_time() >= reached + 1.0, 10.0, "a second of driving")
+        speed = float(np.hypot(*watch.true_twist(0.5)[:2]))
+        assert speed <= 1.5 * 1.02, f"the base drove {speed:.3f} m/s, over the 1.5 m/s limit"
+    finally:
+        done.set()
+        streamer.join()
     stop(stack, watch)
 
 
