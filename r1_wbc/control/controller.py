@@ -948,15 +948,16 @@ class WholeBodyController:
         retry instead ran further into the overload, and the IK's next free step swung it (0.13 rad/s in one tick,
         at a planned move's goal)."""
         before = {group: (self._q_ik[group] if group in motion else self.q_c[group]) for group in MOTOR_GROUPS}
+        previous: list[dict[str, np.ndarray]] = []  # the static loads at ``before``, computed once, if needed
         solved = self.ik.step()
-        overloaded = self._overloaded(solved, before)
+        overloaded = self._overloaded(solved, before, previous)
         if overloaded and "torso" in motion:
             self.ik.set_external("torso", self._q_ik["torso"])
             try:
                 solved = self.ik.step()
             finally:
                 self.ik.set_external("torso", None)
-            overloaded = self._overloaded(solved, before)
+            overloaded = self._overloaded(solved, before, previous)
         self.torque_limited = overloaded
         if overloaded:
             solved = {group: (self._braked(motion, group) if group in motion else self.q_c[group]).copy()
@@ -975,28 +976,36 @@ class WholeBodyController:
         braking = braking_acceleration(velocity, acceleration, dt, limit, self.jerk_limit[group])
         return self._q_ik[group] + (velocity + braking * dt) * dt
 
-    def _overloaded(self, positions: dict[str, np.ndarray], before: dict[str, np.ndarray]) -> list[str]:
+    def _overloaded(self, positions: dict[str, np.ndarray], before: dict[str, np.ndarray],
+                    previous: list[dict[str, np.ndarray]]) -> list[str]:
         """Joints a step from ``before`` (the IK's positions) to ``positions`` would overload: whose static gravity
         load there exceeds the configured share of their torque limit while it did not before the step, or exceeds
-        it by more than :data:`OVERLOAD_BAND`.
+        it by more than :data:`OVERLOAD_BAND`. The loads at ``before`` are computed only where a load exceeds the
+        share, once per IK step: ``previous`` holds them for the step's retry.
 
         The IK knows no torques: a step into such a pose is refused, so that the robot never bends into a pose its
         motors cannot hold with a margin left for the motion itself. A refused step brakes (jerk-limited), which
         carries a joint a little beyond the share; within the band, steps are taken from there (refusing every
         step that raised the load held a hand 8 mm short of a target the share allows)."""
-        loads = []
-        for pose in (positions, before):
-            for group, values in pose.items():
-                self.robot.set_group(self._q_plan, group, values)
-            gravity = self.dynamics.gravity(self._q_plan)
-            loads.append({group: np.abs(gravity[self.robot.v_index[group]]) for group in MOTOR_GROUPS})
+        loads = self._static_loads(positions)
         names = []
         for group in MOTOR_GROUPS:
             share = self.static_share[group] * self.dynamics.torque_limits[group]
-            load, previous = loads[0][group], loads[1][group]
-            over = ((load > share) & (previous <= share)) | (load > (1.0 + OVERLOAD_BAND) * share)
+            load = loads[group]
+            if not np.any(load > share):
+                continue
+            if not previous:
+                previous.append(self._static_loads(before))
+            over = ((load > share) & (previous[0][group] <= share)) | (load > (1.0 + OVERLOAD_BAND) * share)
             names.extend(GROUP_JOINTS[group][i] for i in np.flatnonzero(over))
         return names
+
+    def _static_loads(self, positions: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """|g(q)| per motor group (N·m) with the groups at ``positions`` (every motor group)."""
+        for group, values in positions.items():
+            self.robot.set_group(self._q_plan, group, values)
+        gravity = self.dynamics.gravity(self._q_plan)
+        return {group: np.abs(gravity[self.robot.v_index[group]]) for group in MOTOR_GROUPS}
 
     def _motor_commands(self, state: RobotState) -> tuple[dict[str, MotorCommand | None],
                                                           dict[str, tuple[float, float]]]:
