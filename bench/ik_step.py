@@ -5,7 +5,10 @@ Run: ``.venv/bin/python bench/ik_step.py [--ticks N]``. Prints p50 and p99 per t
 Both solve the same QP each tick on the R1 (26 joints; the steering, wheel and finger joints held): two hand
 frame tasks (position weight 1, orientation 0.5) tracking a moving target, a posture task, joint position and
 velocity limits. The r1_wbc line "full tick" adds what our controller really does each tick: self-collision
-constraints over the 83 listed primitive pairs, the velocity damper, the balance and torso-motion tasks.
+constraints over the 83 listed primitive pairs, the velocity damper, the balance and torso-motion tasks. The
+line "full tick, base in the IK" is the same with the base's planar motion in the QP (``set_base_free``): the left
+hand's target in odom drifts forward at 0.3 m/s besides its circle, the base moves as the IK asks, and each tick
+re-expresses the targets in base_link (``rebase``), as the controller does with its odometry.
 """
 
 from __future__ import annotations
@@ -37,19 +40,40 @@ def percentiles(samples: list[float]) -> tuple[float, float]:
     return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
 
-def bench_placo(robot: RobotModel, config, ticks: int, full: bool) -> list[float]:
+def planar(displacement: np.ndarray) -> np.ndarray:
+    """The 4×4 of a planar displacement (x, y m, yaw rad)."""
+    x, y, yaw = displacement
+    pose = np.eye(4)
+    pose[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    pose[:2, 3] = x, y
+    return pose
+
+
+def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = False) -> list[float]:
     same_as_pink = {"torso_motion_weight": 0.0, "balance_weight": 0.0, "self_collisions": False}
     cfg = config if full else config.model_copy(update={"ik": config.ik.model_copy(update=same_as_pink)})
     ik = WholeBodyIK(robot, cfg, 1.0 / config.control_rate_hz)
     ik.reset({g: np.array(v) for g, v in config.ready_pose.items()})
     start = {arm: ik.hand_pose(arm).copy() for arm in ARMS}
+    base_pose = np.eye(4)  # base_link in odom, moved as the IK asks
+    if base:
+        ik.set_base_free(True)
     times = []
     for k in range(ticks):
-        for arm, pose in moving_targets(start, k, ik.solver.dt).items():
-            ik.set_hand_target(arm, pose)
+        targets = moving_targets(start, k, ik.solver.dt)
         begin = time.perf_counter()
+        if base:
+            ik.rebase()
+            targets["left_arm"][0, 3] += 0.3 * k * ik.solver.dt
+            ik.set_hand_target("left_arm", np.linalg.inv(base_pose) @ targets["left_arm"], frame="odom")
+            ik.set_hand_target("right_arm", targets["right_arm"])
+        else:
+            for arm, pose in targets.items():
+                ik.set_hand_target(arm, pose)
         ik.step()
         times.append(time.perf_counter() - begin)
+        if base:
+            base_pose = base_pose @ planar(ik.base_displacement())
     return times
 
 
@@ -105,12 +129,14 @@ def main() -> int:
     placo_same = percentiles(bench_placo(robot, config, args.ticks, full=False))
     pink_same = percentiles(bench_pink(robot, config, args.ticks))
     placo_full = percentiles(bench_placo(robot, config, args.ticks, full=True))
+    placo_base = percentiles(bench_placo(robot, config, args.ticks, full=True, base=True))
     print(f"two-hand IK tick, {args.ticks} ticks each (µs)        p50      p99")
     print(f"  r1_wbc / placo, same task as pink          {placo_same[0]:8.1f} {placo_same[1]:8.1f}")
     print(f"  pink 4 / DAQP                              {pink_same[0]:8.1f} {pink_same[1]:8.1f}")
     print(f"  ratio pink / placo                         {pink_same[0] / placo_same[0]:8.2f} "
           f"{pink_same[1] / placo_same[1]:8.2f}")
     print(f"  r1_wbc full tick (83 collision pairs, damper, balance)  {placo_full[0]:8.1f} {placo_full[1]:8.1f}")
+    print(f"  r1_wbc full tick, base in the IK (odom target)         {placo_base[0]:8.1f} {placo_base[1]:8.1f}")
     return 0
 
 

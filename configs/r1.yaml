@@ -88,7 +88,11 @@ chassis:
   torque_share: 0.9           # of each torso/arm joint's torque limit that gravity and the base's acceleration may
                               # ask for together (the rest is for the joints' own motion): bounds the base's
                               # acceleration in the current pose, (0, 1]
-  command_timeout: 0.5        # s without a twist before the base ramps to zero
+  command_timeout: 0.5        # s without a twist before the base ramps to zero (also without hand targets in odom,
+                              # for the base motion they ask for)
+  follows_hands: false        # /r1_wbc/base_follows_hands at start: hand targets in odom may move the base
+  hands_linear_speed: 0.5     # m/s per axis: the most a hand target asks of the base (the limits above apply too)
+  hands_angular_speed: 0.2    # rad/s
 
 ik:                           # whole-body QP IK (placo), weights are dimensionless
   position_weight: 1.0        # hand position task
@@ -96,6 +100,9 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   torso_posture_weight: 0.0001   # preference for the ready torso pose (small: it must not pull a hand off its target)
   arm_posture_weight: 0.000001   # preference for the ready arm pose (elbows bent, away from singularities)
   torso_motion_weight: 0.5   # cost of moving the torso (per rad^2 per tick): the arms reach first
+  base_motion_weight: 2.0    # cost of moving the base for a hand target (per m^2 or rad^2 per tick): the base last
+  reach_weight: 0.1          # pull of a hand with a target in odom back within 15 cm of its ready-pose place in
+                             # base_link, which the base moves for (while the base follows hands)
   balance_weight: 1.0         # keep the centre of mass (x) where it was when the IK started: the torso folds, not tips
   torso_static_torque_share: 0.7  # the IK refuses steps into poses whose gravity load exceeds this share of a torso
   arm_static_torque_share: 0.9    # (or arm) torque limit (its braking may go 5 % of it beyond): the rest is for motion

@@ -253,11 +253,12 @@ class ChassisController:
         return limits * max(reserve / peak, MIN_RAMP_SCALE), True
 
     def step(self, measured: ChassisFeedback, now: float, period: float, directive: Directive = RUN,
-             configuration: np.ndarray | None = None) -> ChassisCommand | None:
+             configuration: np.ndarray | None = None, limit: tuple[float, str] = (1.0, "")) -> ChassisCommand | None:
         """Module set points for this tick, ``period`` s after the last one; None while the remote controller drives
         the chassis (without :attr:`follows_sticks`) or the supervisor yields it to another node. ``configuration``:
         the measured configuration
-        (Pinocchio layout) whose tip-over margin applies from now on (None: the last one's)."""
+        (Pinocchio layout) whose tip-over margin applies from now on (None: the last one's); ``limit``: the share of
+        the requested twist the ramp may head for (a hand held in the world that falls behind) and why."""
         self._obey(directive)
         if configuration is not None:
             self.margin = self.tip_over.margin(configuration)
@@ -273,12 +274,14 @@ class ChassisController:
         if self.last_command is not None and now - self.last_command > self.config.command_timeout:
             self.target = np.zeros(3)
             self.timed_out = True
-        self.goal, turning = self._within_margin(self.target)
+        share, reason = limit
+        self.goal, turning = self._within_margin(self.target * share)
         limits, slowed = self._ramp_acceleration(self.goal)
         self.ramp.set_target(self.goal)
         self.ramp.set_max_acceleration(limits)
         velocity, _acceleration = self.ramp.step(period)
-        self.limited_by = self._margin_in_words if turning or slowed else ""
+        held_back = share < 1.0 and self.target.any()
+        self.limited_by = self._margin_in_words if turning or slowed else (reason if held_back else "")
         at_rest = bool((np.abs(velocity) < AT_REST).all() and not self.goal.any())
         if at_rest and (self.brake or not velocity.any()):
             self.delivered, self.steering_targets = np.zeros(3), None

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from r1_wbc.base.swerve import ChassisSpeeds
 
 MAX_GAP = 0.1  # s: a longer gap in the feedback is not integrated as motion
@@ -24,6 +26,11 @@ class Odometry:
     twist: ChassisSpeeds = field(default_factory=ChassisSpeeds)
     slip: float = 0.0        # m/s: residual of the least-squares twist
     stamp: float | None = None
+
+    def pose(self) -> np.ndarray:
+        """``base_link``'s pose in ``odom`` (4×4, m): a rotation by ``yaw`` about z and ``(x, y, 0)``."""
+        cos, sin = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([[cos, -sin, 0.0, self.x], [sin, cos, 0.0, self.y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
     def integrate(self, twist: ChassisSpeeds, stamp: float, slip: float = 0.0) -> None:
         """Advance to ``stamp`` (s) under ``twist``, held since the previous stamp."""

@@ -17,11 +17,12 @@ import numpy as np
 import pinocchio as pin
 
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import (BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, TORSO_FRAME,
+                                RobotModel)
 
 QUATERNION_TOLERANCE = 1e-3
 MAX_TARGET_DISTANCE = 5.0  # m from the target frame's origin: farther is a malformed target, not one out of reach
-TRACKED_FRAMES = (BASE_FRAME, TORSO_FRAME)  # hand targets in these frames are tracked in them
+TRACKED_FRAMES = (BASE_FRAME, TORSO_FRAME, ODOM_FRAME)  # hand targets in these frames are tracked in them
 
 
 class CommandError(ValueError):
@@ -30,8 +31,9 @@ class CommandError(ValueError):
 
 @dataclass(frozen=True)
 class PoseTarget:
-    """A hand target: 4×4 pose (m) in ``frame``, the frame it is tracked in (``base_link``, or ``torso_link4``,
-    where it stays while the torso moves), and whether only its position counts."""
+    """A hand target: 4×4 pose (m) in ``frame``, the frame it is tracked in (``base_link``; ``torso_link4``,
+    where it stays while the torso moves; or ``odom``, where it stays while the base moves), and whether only its
+    position counts."""
 
     arm: str
     pose: np.ndarray
@@ -97,6 +99,21 @@ class StrokeTarget:
 
     gripper: str
     stroke_mm: float
+
+
+@dataclass(frozen=True)
+class HoldInWorld:
+    """Keep ``arm``'s hand where it is in odom while the base moves (``enabled``), or where it is in base_link."""
+
+    arm: str
+    enabled: bool
+
+
+@dataclass(frozen=True)
+class BaseFollowsHands:
+    """Let hand targets in odom move the base (``enabled``), or keep it where the base commands have it."""
+
+    enabled: bool
 
 
 @dataclass(frozen=True)
@@ -181,8 +198,9 @@ class Retune:
     keys: tuple[str, ...]
 
 
-Command = (PoseRequest | JointTarget | PlannedMove | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange | BaseTwist
-           | BaseAccelerationLimits | BaseBrake | RemoteSignal | EmergencyStop | SafetyReset | Retune)
+Command = (PoseRequest | JointTarget | PlannedMove | TorsoTwist | StrokeTarget | FreeDrive | HoldInWorld | PayloadChange
+           | BaseTwist | BaseAccelerationLimits | BaseBrake | BaseFollowsHands | RemoteSignal | EmergencyStop
+           | SafetyReset | Retune)
 
 
 def check_age(stamp: float, now: float, max_age: float, what: str) -> None:
@@ -215,9 +233,9 @@ def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
         raise CommandError(f"{what}: position {distance:.6g} m from its frame's origin is out of range (at most "
                            f"{MAX_TARGET_DISTANCE:g} m; the arms reach about 1 m)")
     frame = frame or TORSO_FRAME
-    if not robot.model.existFrame(frame):
-        raise CommandError(f"{what}: unknown frame {frame!r} (use a frame of the model, e.g. base_link, "
-                           f"{TORSO_FRAME})")
+    if frame != ODOM_FRAME and not robot.model.existFrame(frame):
+        raise CommandError(f"{what}: unknown frame {frame!r} (use {ODOM_FRAME} or a frame of the model, e.g. "
+                           f"base_link, {TORSO_FRAME})")
     position_only = not np.any(quaternion)
     if position_only:
         rotation = np.eye(3)
@@ -234,9 +252,9 @@ def pose_request(robot: RobotModel, arm: str, frame: str, position: np.ndarray,
 
 
 def resolve(robot: RobotModel, q: np.ndarray, request: PoseRequest) -> PoseTarget:
-    """The frame ``request`` is tracked in: ``torso_link4`` (the vendor's frame for hand targets) and ``base_link``
-    as given; any other frame fixed in ``base_link`` at configuration ``q``, ``T_base_target = T_base_frame(q) ·
-    T_frame_target`` (a position-only target keeps the identity orientation)."""
+    """The frame ``request`` is tracked in: ``torso_link4`` (the vendor's frame for hand targets), ``base_link`` and
+    ``odom`` as given; any other frame fixed in ``base_link`` at configuration ``q``, ``T_base_target =
+    T_base_frame(q) · T_frame_target`` (a position-only target keeps the identity orientation)."""
     if request.frame in TRACKED_FRAMES:
         return PoseTarget(request.arm, request.pose.copy(), request.position_only, request.frame)
     pose = robot.frame_pose(q, request.frame).homogeneous @ request.pose
@@ -245,10 +263,15 @@ def resolve(robot: RobotModel, q: np.ndarray, request: PoseRequest) -> PoseTarge
     return PoseTarget(request.arm, pose, request.position_only, BASE_FRAME)
 
 
-def in_base(robot: RobotModel, q: np.ndarray, target: PoseTarget) -> np.ndarray:
-    """``target``'s pose in ``base_link`` at configuration ``q`` (4×4)."""
+def in_base(robot: RobotModel, q: np.ndarray, target: PoseTarget, base_pose: np.ndarray | None = None) -> np.ndarray:
+    """``target``'s pose in ``base_link`` at configuration ``q`` (4×4), with ``base_link`` at ``base_pose`` in odom
+    (4×4; needed for a target in odom)."""
     if target.frame == BASE_FRAME:
         return target.pose
+    if target.frame == ODOM_FRAME:
+        if base_pose is None:
+            raise ValueError(f"{target.arm} target in {ODOM_FRAME}: no base pose to express it in base_link")
+        return np.linalg.inv(base_pose) @ target.pose
     return robot.frame_pose(q, target.frame).homogeneous @ target.pose
 
 

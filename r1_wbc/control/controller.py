@@ -11,7 +11,12 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
   joint limits for each step are narrowed to the braking distance, so that it slows down before them. (Its steps
   are not themselves jerk-limited: near the wrist singularity they can turn sharply.) A hand target brings every
   group that is not in free-drive or a joint move under the IK, so the torso joins in and the other hand keeps its
-  pose; once every hand has settled, those groups return to hold where they are.
+  pose; once every hand has settled, those groups return to hold where they are. A target in ``odom`` stays where
+  it is in the world while the base moves (the step's ``base_pose`` expresses it in base_link each tick), and the IK
+  keeps tracking it; while hand targets in odom keep arriving (within ``chassis.command_timeout``) and the caller lets
+  the base follow them, the base is part of the IK's QP and :class:`ControlOutput` carries the twist it asks for. A
+  hand held in the world (:class:`~r1_wbc.control.commands.HoldInWorld`) has its current pose in odom as its target;
+  the output's ``base_limit`` then slows the base as the hand falls behind that pose.
 - **velocity** (torso): ``q_c`` integrates the joint velocities that realise a twist of ``torso_link4``,
   ``q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·t`` with ``J`` the rows (vx, vz, ωy, ωz) of its Jacobian, each joint's speed bounded by
   its limit and by the braking speed at a distance ``d`` from its position limit, through a jerk-limited ramp; a
@@ -47,8 +52,8 @@ from enum import Enum
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.control.commands import (CommandError, FreeDrive, JointTarget, PayloadChange, PlannedMove, PoseRequest,
-                                     PoseTarget, StrokeTarget, TorsoTwist, resolve)
+from r1_wbc.control.commands import (CommandError, FreeDrive, HoldInWorld, JointTarget, PayloadChange, PlannedMove,
+                                     PoseRequest, PoseTarget, StrokeTarget, TorsoTwist, resolve)
 from r1_wbc.control.directives import RUN, Action, Directive
 from r1_wbc.control.dynamics import Payload, RigidBodyDynamics
 from r1_wbc.control.events import Event, Level
@@ -57,10 +62,11 @@ from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.control.state import MotorCommand, RobotState
 from r1_wbc.control.step_limits import braking_acceleration
 from r1_wbc.control.tilt import GravityDirection
-from r1_wbc.control.tracking import JointStop, braking_speed, stopping_point
+from r1_wbc.control.tracking import JointStop, braking_distance, braking_speed, stopping_point
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, TORSO_FRAME,
+                                RobotModel)
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TIME (what remains is slow posture drift in the null space, not worth the motion).
@@ -80,13 +86,19 @@ JOINT_MOVE_CLEARANCE = -0.03  # m
 PLANNED_PATH_CLEARANCE = 0.0  # m
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
-OVERLOAD_BAND = 0.05        # share of the static torque share a braking may carry a joint beyond it
+OVERLOAD_BAND = 0.05        # share of the static torque share an IK step may take a joint beyond it
 MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
 TORSO_TWIST_ROWS = (0, 2, 4, 5)  # of a frame Jacobian: vx, vz, ωy, ωz, the directions the torso moves its top in
 TORSO_DAMPING = 0.05      # λ of the torso's damped least squares (m or rad)
 AT_REST = 1e-6            # rad/s
 SPEED_RESERVE = 0.999     # share of the speed limit a jerk-limited continuation of the IK's state may reach
 IDLE_STATUS_PERIOD = 1.0  # s between IK status updates while no hand has a target
+TORSO_DYNAMIC_SHARE = 0.5       # of the torque a torso joint's static load leaves, for the torso's own acceleration
+TORSO_ACCELERATION_FLOOR = 0.2  # share of the configured torso acceleration that is always allowed (it must stop)
+# A hand held in the world this far behind its pose slows the base (full speed below the first, none beyond the second)
+HOLD_SLOW = (2e-3, np.radians(0.3))   # m, rad
+HOLD_STOP = (6e-3, np.radians(1.0))   # m, rad
+BASE_CREEP = (5e-3, 1e-2)  # m/s, rad/s: a base twist the IK asks below both of these is none
 GRIPPERS: tuple[str, ...] = ("left_gripper", "right_gripper")
 
 
@@ -112,12 +124,15 @@ class _HandOver:
 @dataclass(frozen=True)
 class ControlOutput:
     """One tick's result: motor commands per group in driver order (None: yielded, send nothing), gripper strokes
-    (mm), the feedforward clamps (joint → (asked, sent) Nm) and the tick's events."""
+    (mm), the feedforward clamps (joint → (asked, sent) Nm), the tick's events, the twist the IK asks of the base
+    while it follows hand targets, and the share of the base's twist a hand held in the world allows."""
 
     commands: dict[str, MotorCommand | None]
     strokes_mm: dict[str, float]
     clamped: dict[str, tuple[float, float]] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
+    base_twist: np.ndarray | None = None   # (vx, vy, ω) in base_link the hand targets ask of the base (None: none)
+    base_limit: tuple[float, str] = (1.0, "")  # share of its twist the base may take (1: all), and why less
 
 
 class WholeBodyController:
@@ -194,12 +209,19 @@ class WholeBodyController:
         self._v_ik = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self._a_ik = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self._ik_owed = 0.0
+        self._q_sent = {g: np.zeros(robot.group_size(g)) for g in MOTOR_GROUPS}
         self._reported_modes: dict[str, Mode] = dict(self.modes)
         self.clamped_joints: set[str] = set()
         self._ik_status: tuple[float, IKStatus] | None = None  # (when, what)
         self._events: list[Event] = []  # raised outside step (apply, the directives), reported by the next step
         self._hand_over: _HandOver | None = None  # of the planned move under way
         self._ik_after_stop: set[str] = set()  # arms whose hand target the IK takes once their braked move is at rest
+        self.base_pose = np.eye(4)      # base_link in odom at this tick (4×4), from the caller's odometry
+        self._ik_world = np.eye(4)      # base_link in odom where the IK's world was put (its last rebase)
+        self.held_in_world: set[str] = set()  # arms whose hand keeps its pose in odom (HoldInWorld)
+        self._odom_target_at = {arm: -np.inf for arm in ARMS}  # when each arm's latest target in odom came (s)
+        self.base_twist: np.ndarray | None = None  # what the IK asks of the base this tick (None: nothing)
+        self._asked_of_base = np.zeros(3)
 
     # --- start and user commands ------------------------------------------------------------------------
 
@@ -216,14 +238,23 @@ class WholeBodyController:
             if gripper not in self.stroke_mm:
                 self.stroke_mm[gripper] = self.stroke_target_mm[gripper] = stroke
 
-    def apply(self, command: PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | PayloadChange,
-              state: RobotState, directives: Mapping[str, Directive], now: float) -> str:
-        """Apply a user command at ``now`` (s; ``state`` assembled, ``directives`` of this tick); returns a sentence
-        for the log. Raises :class:`CommandError` (nothing changes) when the command is refused."""
+    def apply(self, command: PoseRequest | JointTarget | TorsoTwist | StrokeTarget | FreeDrive | HoldInWorld
+              | PayloadChange, state: RobotState, directives: Mapping[str, Directive], now: float,
+              base_pose: np.ndarray | None = None) -> str:
+        """Apply a user command at ``now`` (s; ``state`` assembled, ``directives`` of this tick, ``base_pose`` the
+        base's pose in odom, 4×4: none, where it was last); returns a sentence for the log. Raises
+        :class:`CommandError` (nothing changes) when the command is refused."""
         if not self.started:
             raise CommandError("not commanding yet: waiting for driver feedback")
+        if base_pose is not None:
+            self.base_pose = base_pose
         if isinstance(command, PoseRequest):
-            return self._set_hand_target(resolve(self.robot, state.q, command), directives)
+            message = self._set_hand_target(resolve(self.robot, state.q, command), directives)
+            if command.frame == ODOM_FRAME:
+                self._odom_target_at[command.arm] = now
+            return message
+        if isinstance(command, HoldInWorld):
+            return self._set_hold_in_world(command, directives)
         if isinstance(command, JointTarget):
             return self._set_joint_target(command, directives)
         if isinstance(command, PlannedMove):
@@ -482,6 +513,7 @@ class WholeBodyController:
         self._check_accepted(arm, f"{arm} pose target", directives)
         if self.modes[arm] == Mode.FREE_DRIVE:
             raise CommandError(f"{arm} is in free-drive: leave it before sending pose targets")
+        self.held_in_world.discard(arm)
         where = np.array2string(target.pose[:3, 3], precision=3)
         hand_over = self._hand_over
         if hand_over is not None and arm in hand_over.groups and self.modes[arm] == Mode.JOINT_MOVE:
@@ -502,6 +534,7 @@ class WholeBodyController:
         self._drop_hand_over(arm)
         if not any(mode == Mode.IK for mode in self.modes.values()):
             self.ik.reset(self.q_c)
+            self._ik_world = self.base_pose.copy()
             self._ik_owed = 0.0
         for group in MOTOR_GROUPS:
             accepted = not directives.get(group, RUN).refuse
@@ -520,6 +553,22 @@ class WholeBodyController:
             raise CommandError(f"{arm} pose target: {exc}; holding") from None
         self._settled_time = 0.0
         return f"{arm}: pose target {where} m"
+
+    def _set_hold_in_world(self, command: HoldInWorld, directives: Mapping[str, Directive]) -> str:
+        """Hold ``command.arm``'s hand where it is commanded now, in odom (the base may move under it), or, ended,
+        where it is in base_link; the IK tracks either."""
+        arm = command.arm
+        if arm not in ARMS:
+            raise CommandError(f"unknown arm {arm!r}; arms: {', '.join(ARMS)}")
+        if not command.enabled and arm not in self.held_in_world:
+            return f"{arm}: not held in the world"
+        hand = self.robot.frame_pose(self.commanded_configuration(), GRIPPER_FRAMES[arm]).homogeneous
+        if command.enabled:
+            message = self._set_hand_target(PoseTarget(arm, self.base_pose @ hand, False, ODOM_FRAME), directives)
+            self.held_in_world.add(arm)
+            return f"{message}: held in {ODOM_FRAME} while the base moves"
+        message = self._set_hand_target(PoseTarget(arm, hand, False, BASE_FRAME), directives)
+        return f"{message}: no longer held in the world, held in {BASE_FRAME}"
 
     # --- the supervisor's directives --------------------------------------------------------------------
 
@@ -555,6 +604,7 @@ class WholeBodyController:
         self._drop_hand_over(group)
         if group in ARMS:
             self.hand_targets[group] = None
+            self.held_in_world.discard(group)
         self.modes[group] = Mode.HOLD
         self._come_to_rest(group)
 
@@ -751,14 +801,20 @@ class WholeBodyController:
     # --- the tick ---------------------------------------------------------------------------------------
 
     def step(self, state: RobotState, now: float, period: float, directives: Mapping[str, Directive],
-             base_acceleration: np.ndarray | None = None) -> ControlOutput:
+             base_acceleration: np.ndarray | None = None, base_pose: np.ndarray | None = None,
+             base_free: bool = False) -> ControlOutput:
         """Motor commands for the measured ``state`` (assembled) at ``now`` (s), ``period`` s after the last tick,
         under the supervisor's ``directives`` (a group without one runs); ``base_acceleration`` (m/s², base_link)
-        is the base's commanded acceleration, which the feedforward compensates (none: at rest)."""
+        is the base's commanded acceleration, which the feedforward compensates (none: at rest); ``base_pose``
+        base_link's pose in odom (4×4, the odometry's; none: where it was); ``base_free``: whether hand targets in
+        odom may move the base this tick."""
         if not self.started:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
         period = min(max(period, 0.0), MAX_PERIOD)
         self._base_acceleration = base_acceleration
+        if base_pose is not None:
+            self.base_pose = base_pose
+        self._q_sent = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}  # the p_des of the last tick
         events, self._events = self._events, []
         tilt_event = self.gravity_direction.update(state.imu, now, period)
         if tilt_event is not None:
@@ -811,8 +867,11 @@ class WholeBodyController:
         for arm in [arm for arm in self._ik_after_stop if self.modes[arm] != Mode.JOINT_MOVE]:
             self._ik_after_stop.discard(arm)
             self._take_target(arm, self.hand_targets[arm], directives)
+        self.base_twist = None
         if any(mode == Mode.IK for mode in self.modes.values()):
-            self._step_ik(period)
+            self._step_ik(period, base_free and self._hands_lead_base(now))
+        else:
+            self.ik.set_base_free(False)
         events += self._events
         self._events = []
         step_mm = self.config.gripper.stroke_rate_mm_s * period
@@ -827,7 +886,32 @@ class WholeBodyController:
                 events.append(Event(Level.WARNING, joint, f"feedforward {asked:.2f} Nm beyond the torque limit, "
                                                           f"sent {sent:.2f}"))
         self.clamped_joints = set(clamped)
-        return ControlOutput(commands, dict(self.stroke_mm), clamped, tuple(events))
+        return ControlOutput(commands, dict(self.stroke_mm), clamped, tuple(events), self.base_twist,
+                             self._hold_limit())
+
+    def _hands_lead_base(self, now: float) -> bool:
+        """Whether an arm under the IK tracks a target in odom that came within ``chassis.command_timeout`` (a hand
+        held in the world does not move the base)."""
+        timeout = self.config.chassis.command_timeout
+        return any(self.modes[arm] == Mode.IK and arm not in self.frozen and arm not in self.held_in_world
+                   and target is not None and target.frame == ODOM_FRAME and now - self._odom_target_at[arm] <= timeout
+                   for arm, target in self.hand_targets.items())
+
+    def _hold_limit(self) -> tuple[float, str]:
+        """The share of its twist the base may take while hands are held in the world: 1 while each held hand is
+        within :data:`HOLD_SLOW` of its pose, falling linearly to 0 at :data:`HOLD_STOP`; and why."""
+        share, reason = 1.0, ""
+        for arm in sorted(self.held_in_world):
+            if self.modes[arm] != Mode.IK:
+                continue
+            errors = self.ik.hand_error(arm)
+            allowed = min(float(np.clip((stop - error) / (stop - slow), 0.0, 1.0))
+                          for error, slow, stop in zip(errors, HOLD_SLOW, HOLD_STOP))
+            if allowed < share:
+                share = allowed
+                reason = (f"hold in world: {arm} {errors[0] * 1e3:.1f} mm and {np.degrees(errors[1]):.2f} deg off "
+                          f"its pose in {ODOM_FRAME}")
+        return share, reason
 
     def _step_stop(self, group: str, period: float) -> None:
         """``period`` s further along ``group``'s stop; at its end the group stands still there."""
@@ -841,7 +925,7 @@ class WholeBodyController:
         if self.stops[group].active:
             self._step_stop(group, period)
 
-    def _step_ik(self, period: float) -> None:
+    def _step_ik(self, period: float, base_free: bool = False) -> None:
         """The IK groups over ``period``. The IK is a discrete integrator whose per-step costs depend on the step,
         so it always steps by the nominal period ``dt``: as many steps as the time owed holds (a late tick takes
         several, at most :data:`MAX_IK_STEPS`; an early one may take none), and the command is the parabola through the
@@ -852,7 +936,11 @@ class WholeBodyController:
 
         A jerk-limited tracker between the IK and the commands was tried and withdrawn: where the IK turns sharply
         (the wrist singularity) a follower under the same limits falls up to a radian behind, so the commands
-        leave the path the IK checked for collisions and torque."""
+        leave the path the IK checked for collisions and torque.
+
+        The IK's world is base_link where the base stands at the tick's start; targets in odom are expressed there.
+        With ``base_free`` the QP moves the base too, and :attr:`base_twist` is its displacement over the tick's
+        steps divided by their time (the chassis path realises it, under its own limits)."""
         dt = self.nominal_period
         self._ik_owed += period
         steps = int(self._ik_owed / dt + 1e-6)
@@ -862,16 +950,32 @@ class WholeBodyController:
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK or group in self.frozen:
                 self.ik.set_external(group, self.q_c[group])
+        in_world = any(target is not None and target.frame == ODOM_FRAME and self.modes[arm] == Mode.IK
+                       for arm, target in self.hand_targets.items())
+        self.ik.set_base_free(base_free)
+        self.ik.rebase()
+        to_world = np.linalg.inv(self.base_pose)
+        # The base's turn since the last tick, which the torso's yaw takes back while a hand keeps a pose in odom
+        turned = (to_world @ self._ik_world)[:2, :2]
+        lead = float(np.arctan2(turned[1, 0], turned[0, 0])) / max(steps, 1) if in_world and not base_free else 0.0
+        self._ik_world = self.base_pose.copy()
+        for arm in ARMS:  # a hand without a target turns with the torso while the other keeps its pose in odom
+            if self.hand_targets[arm] is None and self.modes[arm] == Mode.IK and arm not in self.frozen:
+                frame = TORSO_FRAME if in_world else BASE_FRAME
+                if self.ik.target_frame[arm] != frame:
+                    self.ik.clear_hand_target(arm, frame)
         for _ in range(steps):
             for arm in ARMS:
                 target = self.hand_targets[arm]
                 if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
                     continue
                 self.smoothers[arm].step(dt)
-                self.ik.set_hand_target(arm, self.smoothers[arm].pose(), target.position_only, target.frame)
+                pose = self.smoothers[arm].pose()
+                self.ik.set_hand_target(arm, to_world @ pose if target.frame == ODOM_FRAME else pose,
+                                        target.position_only, target.frame)
             try:
                 solved = self._solve_ik({group: (self._v_ik[group], self._a_ik[group]) for group in MOTOR_GROUPS
-                                         if self.modes[group] == Mode.IK and group not in self.frozen})
+                                         if self.modes[group] == Mode.IK and group not in self.frozen}, lead)
             except RuntimeError as exc:  # an infeasible QP: stop from the commanded state
                 for group in MOTOR_GROUPS:
                     if self.modes[group] == Mode.IK and group not in self.frozen:
@@ -884,7 +988,15 @@ class WholeBodyController:
                 velocity = (solved[group] - self._q_ik[group]) / dt  # over the step: at its middle
                 self._a_ik[group] = (velocity - self._v_ik[group]) / dt
                 self._q_ik[group], self._v_ik[group] = solved[group], velocity
-        settled = True
+        if base_free:  # a tick without a step (early) asks what the last one did
+            twist = self.ik.base_displacement() / (steps * dt) if steps else self._asked_of_base
+            # The last millimetres per second are the arms': the soft pull back within reach would otherwise
+            # creep the base on for tens of seconds (1 mm/s) after the hand is there
+            if np.hypot(twist[0], twist[1]) < BASE_CREEP[0] and abs(twist[2]) < BASE_CREEP[1]:
+                twist = np.zeros(3)
+            self.base_twist = self._asked_of_base = twist
+        # A target in odom is tracked while the base may move: it never settles into hold
+        settled = not any(target is not None and target.frame == ODOM_FRAME for target in self.hand_targets.values())
         owed = self._ik_owed
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK:
@@ -899,11 +1011,13 @@ class WholeBodyController:
                                self.velocity_limit[group])
             limits = self.config.group(group)
             position = self._q_ik[group] + (self._v_ik[group] + 0.5 * acceleration * (dt + owed)) * owed
-            # No further than the speed limit allows over this tick's real period: the IK steps by the nominal
-            # period and the parabola's acceleration term adds to it, so a short tick after a long one (jitter)
-            # would otherwise step beyond v_max·period (the output guard's bound, which then had to clip it)
+            # No further from the last tick's p_des than the speed limit allows over this tick's real period: the IK
+            # steps by the nominal period and the parabola's acceleration term adds to it, so a short tick after a
+            # long one (jitter) would otherwise step beyond v_max·period (the output guard's bound, which then had to
+            # clip it); and a group whose joint move ended this tick, and whose hand target the IK took in the same
+            # tick, had already stepped once (a 60-minute soak: one correction in 4.3 million commands)
             reach = self.velocity_limit[group] * period
-            position = np.clip(position, self.q_c[group] - reach, self.q_c[group] + reach)
+            position = np.clip(position, self._q_sent[group] - reach, self._q_sent[group] + reach)
             self.q_c[group] = np.clip(position, np.minimum(limits.position_lower, self.q_c[group]),
                                       np.maximum(limits.position_upper, self.q_c[group]))
             # Near the speed limit, no more acceleration towards it than ramping it out at the jerk limit leaves
@@ -927,8 +1041,10 @@ class WholeBodyController:
                     self._come_to_rest(group)
 
     def _reset_smoother(self, arm: str, frame: str) -> None:
-        """``arm``'s smoothing at rest at the hand's current IK pose in ``frame``."""
-        self.smoothers[arm].reset(self.ik.hand_pose(arm, frame))
+        """``arm``'s smoothing at rest at the hand's current IK pose in ``frame`` (odom: the IK's world placed where
+        the odometry had the base at its last rebase)."""
+        pose = self.ik.hand_pose(arm, frame)
+        self.smoothers[arm].reset(self._ik_world @ pose if frame == ODOM_FRAME else pose)
         self.smoother_frames[arm] = frame
 
     def _enter_ik(self, group: str) -> None:
@@ -939,31 +1055,59 @@ class WholeBodyController:
         self._v_ik[group] = self.v_c[group].copy()
         self._a_ik[group] = self.a_c[group].copy()
 
-    def _solve_ik(self, motion: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+    def _solve_ik(self, motion: dict[str, tuple[np.ndarray, np.ndarray]],
+                  torso_yaw_lead: float = 0.0) -> dict[str, np.ndarray]:
         """One IK step under the static torque guard; ``motion`` holds the velocity and acceleration of the last
-        step of each group the IK moves. A step that overloads a joint is tried again with the torso held where the
-        IK had it; if that overloads too, every group the IK moves brakes (its fastest jerk-limited slow-down,
-        :func:`~r1_wbc.control.step_limits.braking_acceleration`): the motion that led into the overload ends as
-        fast as the limits allow, not in one step as it did (42 × a_max·period on an arm). The torso braking in the
-        retry instead ran further into the overload, and the IK's next free step swung it (0.13 rad/s in one tick,
-        at a planned move's goal)."""
+        step of each group the IK moves (``torso_yaw_lead``: :meth:`WholeBodyIK.step`'s; the torso's step stays
+        within ``a_max·dt`` of its last velocity). A step that overloads a joint is tried again with the torso
+        braking (its fastest jerk-limited slow-down, :func:`~r1_wbc.control.step_limits.braking_acceleration`); if
+        that overloads too, every group the IK moves brakes: the motion that led into the overload ends as fast as
+        the limits allow, not in one step as it did (42 × a_max·period on an arm). The retry held the torso where
+        the IK had it, a one-tick stop: on a two-handed reach its v_des fell from 1.3 rad/s to 0, the feedforward
+        asked -117 Nm of torso_joint1 (limit 100), and the simulated R1's torso fell to its joint limit."""
         before = {group: (self._q_ik[group] if group in motion else self.q_c[group]) for group in MOTOR_GROUPS}
         previous: list[dict[str, np.ndarray]] = []  # the static loads at ``before``, computed once, if needed
-        solved = self.ik.step()
-        overloaded = self._overloaded(solved, before, previous)
+        torso = motion["torso"][0] if "torso" in motion else None
+        # The torso's braking as its motors can do it now: where its motion could come to rest, for the guard
+        reach = self._torso_acceleration(before) if torso is not None else None
+        base = self.ik.base_displacement()  # the base's (when it is free) is undone with a step not taken
+        solved = self.ik.step(torso_yaw_lead, torso)
+        overloaded = self._overloaded(solved, before, previous, reach)
         if overloaded and "torso" in motion:
-            self.ik.set_external("torso", self._q_ik["torso"])
+            self.ik.set_external("torso", self._braked(motion, "torso"))
+            self.ik.set_base_displacement(base)
             try:
                 solved = self.ik.step()
             finally:
                 self.ik.set_external("torso", None)
-            overloaded = self._overloaded(solved, before, previous)
+            overloaded = self._overloaded(solved, before, previous, reach)
         self.torque_limited = overloaded
         if overloaded:
             solved = {group: (self._braked(motion, group) if group in motion else self.q_c[group]).copy()
                       for group in MOTOR_GROUPS}
             self.ik.set_positions(solved)
+            self.ik.set_base_displacement(base)
         return solved
+
+    def _torso_acceleration(self, positions: dict[str, np.ndarray]) -> np.ndarray:
+        """The torso's acceleration bounds (rad/s²) with every motor group at ``positions``, as the static torque
+        guard assumes them for its braking distance: the configured limits scaled by one share ``s``, the largest with
+        ``Σ_j |M_ij(q)|·s·a_max,j ≤ TORSO_DYNAMIC_SHARE·(τ_max,i − |g_i(q)|)`` for every torso joint ``i`` (of the
+        torque its static load leaves, half for the torso's own acceleration), within
+        :data:`TORSO_ACCELERATION_FLOOR` and 1. With the configured limits there, a two-handed reach still asked
+        for the torque limit of torso_joint1 in 17 ticks; bounding the IK's torso steps by these instead of the
+        configured limits turned a one-handed reach into a local minimum 26 cm short."""
+        for group, values in positions.items():
+            self.robot.set_group(self._q_plan, group, values)
+        index = self.robot.v_index["torso"]
+        load = np.abs(self.dynamics.gravity(self._q_plan)[index])
+        inertia = np.abs(self.dynamics.mass_matrix(self._q_plan)[np.ix_(index, index)])
+        headroom = np.maximum(self.dynamics.torque_limits["torso"] - load, 0.0)
+        limit = self.accel_limit["torso"]
+        # One share of the limits for all four joints: their pitch axes are parallel, so one joint's acceleration
+        # loads the others (|τ_i| ≤ Σ_j |M_ij|·s·a_max,j)
+        share = float(np.min(TORSO_DYNAMIC_SHARE * headroom / (inertia @ limit)))
+        return limit * min(max(share, TORSO_ACCELERATION_FLOOR), 1.0)
 
     def _braked(self, motion: dict[str, tuple[np.ndarray, np.ndarray]], group: str) -> np.ndarray:
         """``group``'s positions after one IK step of its fastest jerk-limited slow-down from ``motion``. The IK's
@@ -977,26 +1121,36 @@ class WholeBodyController:
         return self._q_ik[group] + (velocity + braking * dt) * dt
 
     def _overloaded(self, positions: dict[str, np.ndarray], before: dict[str, np.ndarray],
-                    previous: list[dict[str, np.ndarray]]) -> list[str]:
+                    previous: list[dict[str, np.ndarray]], torso_acceleration: np.ndarray | None = None) -> list[str]:
         """Joints a step from ``before`` (the IK's positions) to ``positions`` would overload: whose static gravity
-        load there exceeds the configured share of their torque limit while it did not before the step, or exceeds
-        it by more than :data:`OVERLOAD_BAND`. The loads at ``before`` are computed only where a load exceeds the
-        share, once per IK step: ``previous`` holds them for the step's retry.
+        load exceeds the configured share of their torque limit by more than :data:`OVERLOAD_BAND` at the step's end
+        or where the torso's motion could come to rest (its braking distance ahead under ``torso_acceleration``,
+        :func:`braking_distance`; none given: the torso does not move), and exceeds its load at ``before`` (a step
+        that lowers an overload is taken: refused, a torso braked into the band stayed there, 24 cm short). The
+        loads at ``before`` are computed only where needed, once per IK step: ``previous`` holds them for its tries.
 
         The IK knows no torques: a step into such a pose is refused, so that the robot never bends into a pose its
-        motors cannot hold with a margin left for the motion itself. A refused step brakes (jerk-limited), which
-        carries a joint a little beyond the share; within the band, steps are taken from there (refusing every
-        step that raised the load held a hand 8 mm short of a target the share allows)."""
-        loads = self._static_loads(positions)
+        motors cannot hold with a margin left for the motion itself. Judged at the step's end only, the torso ran
+        0.3 rad beyond the share while it braked from 1.3 rad/s (a two-handed reach): its load reached 104 Nm of 100,
+        and it fell in the simulated R1. (A step that crossed into the share was refused too, and the braking that
+        followed carried the load into the band; with the look-ahead nothing crosses any more, and that rule held a
+        one-handed reach 24 cm short of a pose the band allows.)"""
+        at_end = self._static_loads(positions)
+        at_rest = at_end
+        if torso_acceleration is not None:
+            velocity = (positions["torso"] - before["torso"]) / self.nominal_period
+            ahead = dict(positions, torso=positions["torso"] + braking_distance(velocity, torso_acceleration,
+                                                                               self.jerk_limit["torso"]))
+            at_rest = self._static_loads(ahead)
         names = []
         for group in MOTOR_GROUPS:
-            share = self.static_share[group] * self.dynamics.torque_limits[group]
-            load = loads[group]
-            if not np.any(load > share):
+            limit = (1.0 + OVERLOAD_BAND) * self.static_share[group] * self.dynamics.torque_limits[group]
+            load = np.maximum(at_end[group], at_rest[group])
+            if not np.any(load > limit):
                 continue
             if not previous:
                 previous.append(self._static_loads(before))
-            over = ((load > share) & (previous[0][group] <= share)) | (load > (1.0 + OVERLOAD_BAND) * share)
+            over = (load > limit) & (load > previous[0][group])
             names.extend(GROUP_JOINTS[group][i] for i in np.flatnonzero(over))
         return names
 

@@ -82,6 +82,11 @@ class RigidBodyDynamics:
         """g(q): joint torques (Nm, or N for prismatic joints) that hold ``q`` against gravity; ``nv`` entries."""
         return pin.computeGeneralizedGravity(self.model, self.data, q)
 
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (kg·m², the rotors' inertia on its diagonal): ``nv × nv``, symmetric."""
+        upper = pin.crba(self.model, self.data, q)
+        return np.triu(upper) + np.triu(upper, 1).T
+
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray,
                          felt_gravity: np.ndarray | None = None) -> np.ndarray:
         """τ = M(q)·a + C(q, v)·v + g'(q) (Nm); ``v`` in rad/s, ``a`` in rad/s², ``nv`` entries each. ``g'`` is the

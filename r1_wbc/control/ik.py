@@ -13,6 +13,21 @@ every listed pair of collision
 primitives, ``d(q) + J_d·Δq ≥ margin`` (hard constraints), then integrates ``q ← q + Δq``. Frames are
 ``base_link``'s: the floating base of placo's model is masked, and so are the steering, wheel and finger joints.
 
+**The base in the QP.** Placo's model has a planar base in front of ``base_link`` (:func:`planar_base_urdf`: prismatic
+x, prismatic y, revolute yaw from ``odom``), masked unless :meth:`WholeBodyIK.set_base_free`. The IK's world is
+``base_link`` where it stands at the tick's start (:meth:`WholeBodyIK.rebase` puts the base joints back to zero), so
+with the base masked nothing differs from a fixed base. With it free, the QP also finds the base's step
+``(Δx, Δy, Δψ)`` (in that frame), at most the configured hand-driven base speeds times ``dt``, costed
+``w_b·|Δbase|²`` (``ik.base_motion_weight``), and a hand whose target is in odom keeps within
+:data:`REACH_RADIUS` of where the ready pose has it in base_link, softly (``ik.reach_weight``, a relative position
+task whose target is the nearest point of that sphere: zero cost inside it). So the arms and torso take small
+corrections and the base large ones, until the hand is back within that reach;
+targets in ``base_link`` are then tracked relative to it (they move with the base), targets in ``odom`` in the IK's
+world (the caller expresses them there from its odometry), and the balance task is off: placo's centre-of-mass task
+is in the world, and the QP served it by rolling the base back under an arm reaching forward (with the base's last
+step added to its target, the base ran backwards at full speed while the arm stretched to hold its target; the static
+torque guard still refuses steps into poses the torso cannot hold).
+
 The torso joins in through the same least squares. Its motion costs more than the arms' (``w_m``): it carries
 the whole upper body, whose dynamic loads its 100 Nm motors must bear, and it moves a hand a long way per radian.
 So the arms do what they can, and a hand target below or far in front of the shoulders is reached by bending the
@@ -34,8 +49,8 @@ import placo
 
 from r1_wbc.control.tracking import braking_speed
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, TORSO_FRAME,
-                                RobotModel)
+from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, REPO_ROOT,
+                                TORSO_FRAME, RobotModel)
 
 MASKED_GROUPS = ("steering", "wheels", "left_gripper", "right_gripper")
 REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as there
@@ -44,6 +59,23 @@ AT_LIMIT = 1e-3              # rad: a joint this close to a limit counts as at i
 APPROACH_FLOOR = 0.05        # share of the velocity limits left at the collision margin
 COLLISION_NEAR = 5e-3        # m beyond the margin within which a pair counts as what stops a hand
 RECOVERY_SPEED = 0.02        # m/s at which a pair found closer than the margin is moved out to it
+BASE_JOINTS = ("base_x", "base_y", "base_yaw")  # the planar base in placo's model: odom -> base_link
+BASE_RANGE = 1e3             # m and rad: the base joints' range (none in practice)
+REACH_RADIUS = 0.15          # m around its ready-pose place in base_link within which a hand costs the base nothing
+
+
+def planar_base_urdf(urdf_path: Path) -> str:
+    """The text of the URDF at ``urdf_path`` with a planar base in front of its root ``base_link``: ``odom`` →
+    prismatic ``base_x`` → prismatic ``base_y`` → revolute ``base_yaw`` → ``base_link`` (massless links)."""
+    text = urdf_path.read_text()
+    links = "".join(f'  <link name="{name}"/>\n' for name in (ODOM_FRAME, "base_x_link", "base_y_link"))
+    chain = ((ODOM_FRAME, "base_x_link", "prismatic", "1 0 0"), ("base_x_link", "base_y_link", "prismatic", "0 1 0"),
+             ("base_y_link", BASE_FRAME, "revolute", "0 0 1"))
+    joints = "".join(f'  <joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+                     f'<axis xyz="{axis}"/><limit lower="{-BASE_RANGE}" upper="{BASE_RANGE}" velocity="1" '
+                     f'effort="1"/></joint>\n' for name, (parent, child, kind, axis) in zip(BASE_JOINTS, chain))
+    start = text.index("<link ")
+    return text[:start] + links + joints + "  " + text[start:]
 
 
 @dataclass
@@ -69,7 +101,7 @@ class WholeBodyIK:
     def __init__(self, robot: RobotModel, config: R1Config, dt: float) -> None:
         ik = config.ik
         self.config = config
-        self.robot = placo.RobotWrapper(str(robot.urdf_path), 0)
+        self.robot = placo.RobotWrapper(str(robot.urdf_path.parent), 0, planar_base_urdf(robot.urdf_path))
         pairs = Path(ik.collision_pairs)
         self.collision_pairs = pairs if pairs.is_absolute() else REPO_ROOT / pairs  # the pairs kept apart
         self.robot.load_collision_pairs(str(self.collision_pairs))
@@ -79,6 +111,13 @@ class WholeBodyIK:
         for group in MASKED_GROUPS:
             for joint in GROUP_JOINTS[group]:
                 self.solver.mask_dof(joint)
+        chassis = config.chassis
+        for joint, speed in zip(BASE_JOINTS, (chassis.hands_linear_speed, chassis.hands_linear_speed,
+                                              chassis.hands_angular_speed)):
+            self.solver.mask_dof(joint)
+            self.robot.set_joint_limits(joint, -BASE_RANGE, BASE_RANGE)
+            self.robot.set_velocity_limit(joint, speed)
+        self.base_free = False
         for group in MOTOR_GROUPS:
             limits = config.group(group)
             for i, joint in enumerate(GROUP_JOINTS[group]):
@@ -87,17 +126,22 @@ class WholeBodyIK:
         self.solver.enable_joint_limits(True)
         self.solver.enable_velocity_limits(True)
 
-        # Each hand has two tasks, one active at a time: its pose in base_link, and its pose relative to
-        # torso_link4 (a target in the torso frame stays there while the torso moves: the vendor's convention).
+        # Each hand has three tasks, one active at a time: its pose in the IK's world (base_link, or odom targets
+        # expressed there), its pose relative to base_link (while the base is free: a base_link target moves with
+        # it), and its pose relative to torso_link4 (a target in the torso frame stays there while the torso moves:
+        # the vendor's convention).
         self.hand_tasks = {}
+        self.base_hand_tasks = {}
         self.torso_hand_tasks = {}
         for arm in ARMS:
             task = self.solver.add_frame_task(GRIPPER_FRAMES[arm], np.eye(4))
             task.configure(arm, "soft", ik.position_weight, ik.orientation_weight)
             self.hand_tasks[arm] = task
-            relative = self.solver.add_relative_frame_task(TORSO_FRAME, GRIPPER_FRAMES[arm], np.eye(4))
-            relative.configure(f"{arm}_in_torso", "soft", 0.0, 0.0)
-            self.torso_hand_tasks[arm] = relative
+            for reference, tasks, name in ((BASE_FRAME, self.base_hand_tasks, f"{arm}_in_base"),
+                                           (TORSO_FRAME, self.torso_hand_tasks, f"{arm}_in_torso")):
+                relative = self.solver.add_relative_frame_task(reference, GRIPPER_FRAMES[arm], np.eye(4))
+                relative.configure(name, "soft", 0.0, 0.0)
+                tasks[arm] = relative
         # Posture preferences: the ready pose (elbows bent, away from the stretched-arm singularity).
         for group in MOTOR_GROUPS:
             task = self.solver.add_joints_task()
@@ -109,6 +153,14 @@ class WholeBodyIK:
         self.balance = self.solver.add_com_task(np.zeros(3))
         self.balance.mask.set_axises("x")
         self.balance.configure("balance", "soft", ik.balance_weight)
+        self.base_motion = self.solver.add_joints_task()
+        self.base_motion.set_joints({joint: 0.0 for joint in BASE_JOINTS})
+        self.base_motion.configure("base_motion", "soft", 0.0)
+        self.reach_tasks = {arm: self.solver.add_relative_position_task(BASE_FRAME, GRIPPER_FRAMES[arm], np.zeros(3))
+                            for arm in ARMS}
+        for arm, task in self.reach_tasks.items():
+            task.configure(f"{arm}_reach", "soft", 0.0)
+        self._comfort: dict[str, np.ndarray] = {}  # m, base_link: each hand's place at the ready pose
         self._set_posture_reference(config)
         self.torso_motion = self.solver.add_joints_task()
         self.torso_motion.configure("torso_motion", "soft", ik.torso_motion_weight)
@@ -135,6 +187,7 @@ class WholeBodyIK:
         for group in MOTOR_GROUPS:
             self._set_group(group, np.asarray(config.ready_pose[group], dtype=float))
         self.robot.update_kinematics()
+        self._comfort = {arm: self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])[:3, 3].copy() for arm in ARMS}
         self.balance.target_world = self.robot.com_world()
 
     # --- configuration ----------------------------------------------------------------------------------
@@ -154,36 +207,95 @@ class WholeBodyIK:
         mass (x) where it is there: from a pose the IK did not reach itself (a planned move's goal, a joint move's),
         pulling it to the ready pose's would swing the whole body at the IK's first step."""
         self.set_positions(positions)
+        self.rebase()
         self.balance.target_world = self.robot.com_world()
         for arm in ARMS:
             self.clear_hand_target(arm)
 
+    def set_base_free(self, free: bool) -> None:
+        """Let the QP move the base (``free``), or keep it where it stands (its joints masked at zero)."""
+        if free == self.base_free:
+            return
+        self.rebase()
+        self.base_free = free
+        for joint in BASE_JOINTS:
+            if free:
+                self.solver.unmask_dof(joint)
+            else:
+                self.solver.mask_dof(joint)
+        self.base_motion.configure("base_motion", "soft", self.config.ik.base_motion_weight if free else 0.0)
+        self.balance.configure("balance", "soft", 0.0 if free else self.config.ik.balance_weight)
+        for arm in ARMS:
+            if arm not in self.external:
+                self._configure_hand(arm)
+
+    def rebase(self) -> None:
+        """Make ``base_link`` where the base stands now the IK's world again (the base joints back to zero): call it
+        at each tick's start, before targets in odom are expressed in the world."""
+        if any(self.robot.get_joint(joint) != 0.0 for joint in BASE_JOINTS):
+            for joint in BASE_JOINTS:
+                self.robot.set_joint(joint, 0.0)
+            self.robot.update_kinematics()
+
+    def set_base_displacement(self, displacement: np.ndarray) -> None:
+        """Put the base joints at ``displacement`` (m, m, rad; the IK's world): a step not taken leaves it where it
+        was."""
+        for joint, value in zip(BASE_JOINTS, displacement):
+            self.robot.set_joint(joint, float(value))
+        self.robot.update_kinematics()
+
+    def base_displacement(self) -> np.ndarray:
+        """The base's displacement (m, m, rad) since :meth:`rebase`, in the IK's world (base_link at the tick's
+        start)."""
+        return np.array([self.robot.get_joint(joint) for joint in BASE_JOINTS])
+
     def set_hand_target(self, arm: str, pose: np.ndarray, position_only: bool = False,
                         frame: str = BASE_FRAME) -> None:
-        """Track ``pose`` (4×4, in ``frame``: base_link or torso_link4) with ``arm``'s gripper link; orientation
-        ignored if ``position_only``."""
+        """Track ``pose`` (4×4, in ``frame``: base_link, torso_link4, or odom, given in the IK's world: base_link at
+        the tick's start) with ``arm``'s gripper link; orientation ignored if ``position_only``."""
         if frame == TORSO_FRAME:
             self.torso_hand_tasks[arm].T_a_b = pose
         else:
             self.hand_tasks[arm].T_world_frame = pose
+            if frame == BASE_FRAME:
+                self.base_hand_tasks[arm].T_a_b = pose
         if position_only != self.position_only[arm] or frame != self.target_frame[arm]:
             self.position_only[arm], self.target_frame[arm] = position_only, frame
             self._configure_hand(arm)
         self.has_target[arm] = True
 
+    def _active_task(self, arm: str) -> placo.FrameTask | placo.RelativeFrameTask:
+        """The task that tracks ``arm``'s target: the one of its frame (base_link's is the world's while the base
+        is masked)."""
+        frame = self.target_frame[arm]
+        if frame == TORSO_FRAME:
+            return self.torso_hand_tasks[arm]
+        if frame == BASE_FRAME and self.base_free:
+            return self.base_hand_tasks[arm]
+        return self.hand_tasks[arm]
+
     def _configure_hand(self, arm: str) -> None:
-        """Weights on the active task of ``arm`` (the one of its target's frame), none on the other."""
+        """Weights on the active task of ``arm`` (:meth:`_active_task`), none on the others."""
         ik = self.config.ik
         weights = (ik.position_weight, 0.0 if self.position_only[arm] else ik.orientation_weight)
-        in_torso = self.target_frame[arm] == TORSO_FRAME
-        self.hand_tasks[arm].configure(arm, "soft", *((0.0, 0.0) if in_torso else weights))
-        self.torso_hand_tasks[arm].configure(f"{arm}_in_torso", "soft", *(weights if in_torso else (0.0, 0.0)))
+        active = self._active_task(arm)
+        for task, name in ((self.hand_tasks[arm], arm), (self.base_hand_tasks[arm], f"{arm}_in_base"),
+                           (self.torso_hand_tasks[arm], f"{arm}_in_torso")):
+            task.configure(name, "soft", *(weights if task is active else (0.0, 0.0)))
+        reaching = self.base_free and self.target_frame[arm] == ODOM_FRAME and arm not in self.external
+        self.reach_tasks[arm].configure(f"{arm}_reach", "soft", ik.reach_weight if reaching else 0.0)
 
-    def clear_hand_target(self, arm: str) -> None:
-        """Keep ``arm``'s hand where the IK has it now (in base_link)."""
-        self.hand_tasks[arm].T_world_frame = self.hand_pose(arm)
-        if self.target_frame[arm] != BASE_FRAME:
-            self.target_frame[arm] = BASE_FRAME
+    def clear_hand_target(self, arm: str, frame: str = BASE_FRAME) -> None:
+        """Keep ``arm``'s hand where the IK has it now, in ``frame`` (base_link, or torso_link4: it turns with the
+        torso)."""
+        pose = self.hand_pose(arm, frame)
+        if frame == TORSO_FRAME:
+            self.torso_hand_tasks[arm].T_a_b = pose
+        else:
+            self.hand_tasks[arm].T_world_frame = pose
+            self.base_hand_tasks[arm].T_a_b = pose
+        if self.target_frame[arm] != frame:
+            self.target_frame[arm] = frame
             self._configure_hand(arm)
         self.has_target[arm] = False
 
@@ -206,19 +318,29 @@ class WholeBodyIK:
             self.external.add(group)
             if group in ARMS:
                 self.hand_tasks[group].configure(group, "soft", 0.0, 0.0)
+                self.base_hand_tasks[group].configure(f"{group}_in_base", "soft", 0.0, 0.0)
                 self.torso_hand_tasks[group].configure(f"{group}_in_torso", "soft", 0.0, 0.0)
+                self.reach_tasks[group].configure(f"{group}_reach", "soft", 0.0)
         self._set_group(group, positions)
 
     # --- solving ----------------------------------------------------------------------------------------
 
-    def step(self) -> dict[str, np.ndarray]:
-        """One QP step; returns the new positions (rad) of every motor group."""
+    def step(self, torso_yaw_lead: float = 0.0, torso_velocity: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """One QP step; returns the new positions (rad) of every motor group. ``torso_yaw_lead`` (rad): where the
+        torso's motion cost puts its yaw joint's rest, relative to where it is (the base's turn in this step, against
+        it: a hand held in the world then turns with the torso's yaw rather than with its arm). ``torso_velocity``
+        (rad/s): the torso's velocity over the last step, from which this step's may change by at most
+        ``a_max·dt`` (none: no such bound)."""
         start = time.perf_counter()
         self.robot.update_kinematics()
-        self.torso_motion.set_joints({joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]})
+        rest = {joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]}
+        rest[GROUP_JOINTS["torso"][-1]] += torso_yaw_lead
+        self.torso_motion.set_joints(rest)
         if self.config.ik.self_collisions:
             self._slow_near_collisions()
-        self._narrow_joint_limits()
+        self._narrow_joint_limits(torso_velocity)
+        if self.base_free:
+            self._aim_reach()
         self.solver.solve(True)
         self.robot.update_kinematics()
         self.last_solve_time = time.perf_counter() - start
@@ -227,12 +349,28 @@ class WholeBodyIK:
                 values[i] = self.robot.get_joint(joint)
         return {group: values.copy() for group, values in self._positions.items()}
 
-    def _narrow_joint_limits(self) -> None:
+    def _aim_reach(self) -> None:
+        """Each reach task's target: the point of the :data:`REACH_RADIUS` sphere around the hand's ready-pose place
+        (base_link) nearest to where the hand is, the hand itself inside it."""
+        base = self.robot.get_T_world_frame(BASE_FRAME)
+        for arm, task in self.reach_tasks.items():
+            offset = (base[:3, :3].T @ (self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])[:3, 3] - base[:3, 3])
+                      - self._comfort[arm])
+            distance = float(np.linalg.norm(offset))
+            task.target = self._comfort[arm] + offset * min(1.0, REACH_RADIUS / max(distance, 1e-9))
+
+    def _narrow_joint_limits(self, torso_velocity: np.ndarray | None = None) -> None:
         """This step's position limits of every joint the IK moves: ``q − v_brake(q − lower)·dt`` to
         ``q + v_brake(upper − q)·dt`` within the operational limits, so that the IK slows down before a limit
         instead of stopping at it from full speed. A joint outside its range may only move back (its limit on that
         side is where it is). A group held from outside gets limits that hold where it is (placo keeps the limits
-        of masked DoFs in the QP, and a box left from an earlier step would make it infeasible)."""
+        of masked DoFs in the QP, and a box left from an earlier step would make it infeasible).
+
+        The torso's step is also kept within ``(v ± a_max·dt)·dt`` of its last velocity ``v`` (inside this step's
+        velocity limit): it carries the whole upper body, and a step that stopped it at once asked its motors for
+        more than their torque (the torso fell to its joint limit in the simulated R1, a two-handed reach). Its
+        momentum is what the arms then correct. (The arms' steps have no such box: a one-step QP that carries their
+        momentum wanders where the wrist nears its singularity, tests/test_stops.py.)"""
         dt = self.solver.dt
         for group in MOTOR_GROUPS:
             lower, upper, acceleration, jerk = self._limits[group]
@@ -243,6 +381,14 @@ class WholeBodyIK:
                 up = np.where(q < upper, np.minimum(upper, q + braking_speed(upper - q, acceleration, jerk) * dt), q)
                 down = np.where(q > lower, np.maximum(lower, q - braking_speed(q - lower, acceleration, jerk) * dt),
                                 q)
+                if group == "torso" and torso_velocity is not None:
+                    speed = self._velocity_scale[group] * self.config.group(group).array("velocity")
+                    low = np.clip(torso_velocity - acceleration * dt, -speed, speed)
+                    high = np.clip(torso_velocity + acceleration * dt, -speed, speed)
+                    box_down, box_up = np.maximum(down, q + low * dt), np.minimum(up, q + high * dt)
+                    empty = box_down > box_up  # a limit that asks for a harder stop than a_max: the limit wins
+                    down = np.where(empty, np.clip(q + torso_velocity * dt, down, up), box_down)
+                    up = np.where(empty, down, box_up)
             for joint, low, high in zip(GROUP_JOINTS[group], down, up):
                 self.robot.set_joint_limits(joint, float(low), float(high))
 
@@ -276,22 +422,22 @@ class WholeBodyIK:
         self.collisions.self_collisions_margin = min(ik.collision_margin, closest + RECOVERY_SPEED * self.solver.dt)
 
     def hand_pose(self, arm: str, frame: str = BASE_FRAME) -> np.ndarray:
-        """The IK's current pose of ``arm``'s gripper link (4×4) in ``frame`` (base_link or torso_link4)."""
+        """The IK's current pose of ``arm``'s gripper link (4×4) in ``frame`` (base_link, torso_link4, or odom: in
+        the IK's world, base_link at the tick's start)."""
         pose = self.robot.get_T_world_frame(GRIPPER_FRAMES[arm])
         if frame == TORSO_FRAME:
             return np.linalg.inv(self.robot.get_T_world_frame(TORSO_FRAME)) @ pose
+        if frame == BASE_FRAME and self.base_free:
+            return np.linalg.inv(self.robot.get_T_world_frame(BASE_FRAME)) @ pose
         return pose
-
-    def frame_pose(self, frame: str) -> np.ndarray:
-        """The IK's current pose of ``frame`` (4×4, base_link)."""
-        return self.robot.get_T_world_frame(frame)
 
     def hand_error(self, arm: str) -> tuple[float, float]:
         """Position (m) and orientation (rad; 0 for position-only) error of ``arm``'s hand against its task, in the
         target's frame."""
         frame = self.target_frame[arm]
         pose = self.hand_pose(arm, frame)
-        target = self.torso_hand_tasks[arm].T_a_b if frame == TORSO_FRAME else self.hand_tasks[arm].T_world_frame
+        task = self._active_task(arm)
+        target = task.T_world_frame if task is self.hand_tasks[arm] else task.T_a_b
         position_error = float(np.linalg.norm(target[:3, 3] - pose[:3, 3]))
         orientation_error = 0.0 if self.position_only[arm] else float(
             np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3])))

@@ -45,6 +45,14 @@ def braking_speed(distance: float | np.ndarray, max_acceleration: float | np.nda
     return -half + np.sqrt(half * half + 2.0 * a * d)
 
 
+def braking_distance(velocity: np.ndarray, max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
+    """The signed distance a jerk-limited stop from ``velocity`` (at zero acceleration) covers, per DoF:
+    ``v·|v|/(2a) + v·a/(2j)`` (its profile is symmetric in time, so the mean velocity is v/2 over
+    ``|v|/a + a/j``; below ``a²/j`` an over-estimate)."""
+    velocity = np.asarray(velocity, dtype=float)
+    return velocity * np.abs(velocity) / (2.0 * max_acceleration) + velocity * max_acceleration / (2.0 * max_jerk)
+
+
 def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
                    max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
     """Where the time-optimal jerk-limited stop from ``(position, velocity, acceleration)`` comes to rest, per DoF.

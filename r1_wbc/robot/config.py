@@ -121,6 +121,9 @@ class ChassisConfig(StrictModel):
     tip_over_safety_factor: bounded(ge=1.0, le=5.0) = 1.5
     torque_share: bounded(gt=0.0, le=1.0) = 0.9
     command_timeout: bounded(gt=0.0, le=10.0) = 0.5
+    follows_hands: bool = False  # /r1_wbc/base_follows_hands at start: hand targets in odom may move the base
+    hands_linear_speed: bounded(gt=0.0, le=1.5) = 0.5   # m/s per axis: the most a hand target asks of the base
+    hands_angular_speed: bounded(gt=0.0, le=3.0) = 0.2  # rad/s
 
 
 STICK_AXES = ("left_x_axis", "left_y_axis", "right_x_axis", "right_y_axis")  # hdas_msg/ControllerSignal fields
@@ -290,6 +293,8 @@ class IKConfig(StrictModel):
     torso_posture_weight: NonNegativeFloat = 1e-4
     arm_posture_weight: NonNegativeFloat = 1e-6
     torso_motion_weight: NonNegativeFloat = 0.5
+    base_motion_weight: NonNegativeFloat = 2.0
+    reach_weight: NonNegativeFloat = 0.1
     balance_weight: NonNegativeFloat = 1.0
     torso_static_torque_share: bounded(gt=0.0, le=1.0) = 0.7
     arm_static_torque_share: bounded(gt=0.0, le=1.0) = 0.9

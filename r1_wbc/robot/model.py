@@ -36,6 +36,7 @@ ARMS: tuple[str, ...] = ("left_arm", "right_arm")
 
 BASE_FRAME = "base_link"
 TORSO_FRAME = "torso_link4"
+ODOM_FRAME = "odom"  # the world as the controller's odometry knows it (base_link's pose in it: r1_wbc.base.odometry)
 GRIPPER_FRAMES: Mapping[str, str] = MappingProxyType({"left_arm": "left_gripper_link",
                                                        "right_arm": "right_gripper_link"})
 COMMAND_FRAMES: tuple[str, ...] = (BASE_FRAME, TORSO_FRAME, *GRIPPER_FRAMES.values())

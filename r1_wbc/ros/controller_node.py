@@ -26,7 +26,8 @@ base twists (``/motion_target/target_speed_chassis`` and ``/cmd_vel``, Twist), `
 chassis path from its sticks), ``/hdas/bms`` (the battery: warnings, and a stop at a critical charge), the e-stop
 (``/r1_wbc/emergency_stop``, Bool). Out: measured hand poses (``/motion_control/pose_ee_arm_*``, frame
 ``torso_link4``), ``/odom``, ``/r1_wbc/status`` (r1_wbc_msgs/ControllerStatus) and ``/diagnostics``. Services:
-``/r1_wbc/free_drive_{left,right}`` (SetBool), ``/r1_wbc/estop`` and ``/r1_wbc/reset`` (Trigger),
+``/r1_wbc/free_drive_{left,right}``, ``/r1_wbc/hold_in_world_{left,right}`` and ``/r1_wbc/base_follows_hands``
+(SetBool), ``/r1_wbc/estop`` and ``/r1_wbc/reset`` (Trigger),
 ``/r1_wbc/plan_hands`` (r1_wbc_msgs/PlanHands, on a node and executor thread of its own). Parameters
 ``payload_{left,right}_mass`` (kg) and ``payload_{left,right}_com`` (m, gripper frame) change the hand payloads live.
 Rejected commands are logged with their reason, reported in the status, and change nothing. With
@@ -63,9 +64,10 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
 
-from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
-                                     FreeDrive, PayloadChange, PlannedMove, RemoteSignal, Retune, SafetyReset,
-                                     StrokeTarget, TorsoTwist, check_age, joint_target, pose_request)
+from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseFollowsHands, BaseTwist, Command,
+                                     CommandError, EmergencyStop, FreeDrive, HoldInWorld, PayloadChange, PlannedMove,
+                                     RemoteSignal, Retune, SafetyReset, StrokeTarget, TorsoTwist, check_age,
+                                     joint_target, pose_request)
 from r1_wbc.control.directives import RUN, Action
 from r1_wbc.control.dynamics import Payload
 from r1_wbc.control.events import Event, Level
@@ -93,6 +95,8 @@ MOTOR_TOPICS = {"left_arm": "control_arm_left", "right_arm": "control_arm_right"
                 CHASSIS: "control_chassis"}
 GRIPPER_COMMANDS = {"left_gripper": "position_control_gripper_left", "right_gripper": "position_control_gripper_right"}
 SERVICE_TIMEOUT = 2.0     # s a service waits for the tick that applies its request
+# Commands whose accepted outcome is logged (the others are streams, or log through the tick's events)
+LOGGED = (FreeDrive, HoldInWorld, BaseFollowsHands, PayloadChange, PlannedMove, RemoteSignal, Retune)
 RECENT = 5                # rejected commands, guard reports and chassis warnings kept for the status
 WAIT_LOG_PERIOD = 2.0     # s between "waiting for feedback" lines
 # s of waiting after which a feedback topic that has publishers but delivers nothing is reported as such (Fast DDS
@@ -210,8 +214,10 @@ class ControllerNode(Node):
                                      lambda msg, g=gripper: self._on_stroke_target(g, msg), listen)
             self.create_subscription(JointState, topics.name(f"target_position_gripper_{side}"),
                                      lambda msg, g=gripper: self._on_gripper_joint_state(g, msg), listen)
-            self.create_service(SetBool, f"/r1_wbc/free_drive_{side}",
-                                lambda request, response, a=arm: self._srv_free_drive(a, request, response))
+            self.create_service(SetBool, f"/r1_wbc/free_drive_{side}", lambda request, response, a=arm:
+                                self._srv_switch(FreeDrive(a, bool(request.data)), response))
+            self.create_service(SetBool, f"/r1_wbc/hold_in_world_{side}", lambda request, response, a=arm:
+                                self._srv_switch(HoldInWorld(a, bool(request.data)), response))
             payload = config.payloads[arm]
             self.declare_parameter(f"payload_{side}_mass", float(payload.mass))
             self.declare_parameter(f"payload_{side}_com", [float(c) for c in payload.com])
@@ -227,6 +233,8 @@ class ControllerNode(Node):
         self.create_subscription(ControllerSignalStamped, topics.name("controller"), self._on_controller, listen)
         self.create_subscription(Bms, topics.name("bms"), self._on_bms, listen)
         self.create_subscription(Bool, topics.name("estop"), self._on_estop, listen)
+        self.create_service(SetBool, "/r1_wbc/base_follows_hands", lambda request, response:
+                            self._srv_switch(BaseFollowsHands(bool(request.data)), response))
         self.create_service(Trigger, "/r1_wbc/estop", self._srv_estop)
         self.create_service(Trigger, "/r1_wbc/reset", self._srv_reset)
         self.add_on_set_parameters_callback(self._on_parameters)
@@ -379,8 +387,9 @@ class ControllerNode(Node):
         except FutureTimeout:
             return Outcome(False, f"the control loop did not answer within {SERVICE_TIMEOUT:g} s")
 
-    def _srv_free_drive(self, arm: str, request: SetBool.Request, response: SetBool.Response):
-        outcome = self._call(FreeDrive(arm, bool(request.data)))
+    def _srv_switch(self, command: FreeDrive | HoldInWorld | BaseFollowsHands, response: SetBool.Response):
+        """A SetBool service: ``command`` applied by the next tick, its outcome the response."""
+        outcome = self._call(command)
         response.success, response.message = outcome.accepted, outcome.message
         return response
 
@@ -643,7 +652,7 @@ class ControllerNode(Node):
             elif outcome.warning:
                 self._chassis_warnings.append(outcome.message)
                 self.get_logger().warning(outcome.message, throttle_duration_sec=1.0)
-            elif isinstance(command, (FreeDrive, PayloadChange, PlannedMove, RemoteSignal, Retune)) and outcome.message:
+            elif isinstance(command, LOGGED) and outcome.message:
                 self.get_logger().info(outcome.message)
 
     def _log(self, event: Event) -> None:

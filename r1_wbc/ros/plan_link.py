@@ -30,11 +30,12 @@ from r1_wbc_msgs.srv import CheckReach, PlanHands
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from r1_wbc.control.commands import Command, CommandError, PlannedMove, PoseRequest, PoseTarget, pose_request, resolve
+from r1_wbc.control.commands import (Command, CommandError, PlannedMove, PoseRequest, PoseTarget, in_base, pose_request,
+                                     resolve)
 from r1_wbc.control.controller import WholeBodyController
 from r1_wbc.planning.one_shot import OneShotTargets, Route
 from r1_wbc.robot.config import PlanningConfig
-from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.safety.tick import Outcome
 
@@ -101,7 +102,8 @@ class PlannerLink:
             if isinstance(command, HandsPlan):
                 self._plan(command, reply, ready, now, controller, q)
                 continue
-            if isinstance(command, PoseRequest) and one_shot:
+            if isinstance(command, PoseRequest) and one_shot and command.frame != ODOM_FRAME:
+                # (a target in odom goes to the live IK: it stays in the world while the base moves)
                 route = self.one_shot.route(command, now, command.arm in controller.planned_targets,
                                             controller.hand_targets[command.arm] is not None)
                 if route == Route.DROP:
@@ -175,6 +177,10 @@ class PlannerLink:
             fixed.insert(0, "torso")
         question = CheckReach.Request()
         for arm, target in targets.items():
+            if target.frame == ODOM_FRAME:  # the planner plans from where the base stands: the pose there now
+                target = PoseTarget(arm, in_base(self.robot, controller.commanded_configuration(), target,
+                                                 controller.base_pose), target.position_only, BASE_FRAME)
+                targets[arm] = target
             setattr(question, SIDE_FIELDS[arm], codec.encode_pose_stamped(target.pose, target.frame,
                                                                         position_only=target.position_only))
         question.time_budget = float(time_budget)

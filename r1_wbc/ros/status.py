@@ -104,7 +104,9 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
             status.has_target = target is not None
             if target is not None:
                 status.target_frame = target.frame
-                status.target = _pose(in_base(tick.robot, controller.commanded_configuration(), target))
+                status.target = _pose(in_base(tick.robot, controller.commanded_configuration(), target,
+                                              tick.chassis.odometry.pose()))
+                status.held_in_world = group in controller.held_in_world
                 hand = ik.hands.get(group) if ik is not None else None
                 if hand is not None:
                     status.target_position_error = hand.position_error
@@ -117,7 +119,9 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
             status.mode = tick.chassis.mode
         msg.groups.append(status)
     chassis, odometry = tick.chassis, tick.chassis.odometry
-    msg.chassis = ChassisStatus(mode=chassis.mode, remote_mode=tick.remote_mode, driven_by=chassis.driven_by,
+    driven_by = "hand targets" if tick.hands_drive_base else chassis.driven_by
+    msg.chassis = ChassisStatus(mode=chassis.mode, remote_mode=tick.remote_mode, driven_by=driven_by,
+                                follows_hands=tick.base_follows_hands,
                                 target=_twist(chassis.target),
                                 commanded=_twist(chassis.commanded_twist),
                                 measured=_twist(odometry.twist.as_array()), slip_residual=odometry.slip,

@@ -5,7 +5,11 @@ Each tick, in this order (control flows one way; every step returns values):
 1. the safety commands of the tick's queue take effect (emergency stop, reset);
 2. :meth:`Supervisor.decide` turns the measured state, the time and the ROS graph into per-group directives;
 3. the user commands of the queue are applied under those directives (refused ones get their reason back);
-4. :meth:`WholeBodyController.step` and :meth:`ChassisController.step` produce commands for the real ``period``;
+4. :meth:`WholeBodyController.step` and :meth:`ChassisController.step` produce commands for the real ``period``:
+   the controller gets the odometry's base pose, and whether hand targets may move the base (``/r1_wbc/
+   base_follows_hands`` on, the base running, host-driven and no user twist within ``chassis.command_timeout``); the
+   twist its IK asks of the base goes into the chassis path like any other (its end, a zero twist), and a hand held
+   in the world limits the share of the chassis twist taken;
 5. :class:`OutputGuard` checks every command against the invariants, correcting and reporting what breaks them.
 
 The ROS node (``ros/controller_node.py``) only decodes messages into state and commands, calls :meth:`step` from its
@@ -21,8 +25,9 @@ import numpy as np
 
 from r1_wbc.base.chassis import ChassisController
 from r1_wbc.base.remote import stick_twist
-from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseTwist, Command, CommandError, EmergencyStop,
-                                     JointTarget, PoseRequest, RemoteSignal, Retune, SafetyReset, TorsoTwist)
+from r1_wbc.control.commands import (BaseAccelerationLimits, BaseBrake, BaseFollowsHands, BaseTwist, Command,
+                                     CommandError, EmergencyStop, JointTarget, PoseRequest, RemoteSignal, Retune,
+                                     SafetyReset, TorsoTwist)
 from r1_wbc.control.controller import MAX_PERIOD, WholeBodyController
 from r1_wbc.control.directives import RUN, Directive
 from r1_wbc.control.events import Event, Level
@@ -73,6 +78,9 @@ class SupervisedTick:
         self._yielded: set[str] = set()
         self.remote_mode = 0  # the /controller mode last heard (0: none yet)
         self._gain_bounds_pending = False  # the guard's gain bounds wait for the end of the controller's gain ramps
+        self.base_follows_hands = config.chassis.follows_hands
+        self._user_twist_at = -np.inf  # when a twist of the user's (a topic, the sticks) was last taken (s)
+        self.hands_drive_base = False  # this tick's chassis twist comes from hand targets (the base in the IK)
 
     @property
     def started(self) -> bool:
@@ -126,12 +134,24 @@ class SupervisedTick:
         decision = self.supervisor.decide(state, now, foreign)
         self.directives = directives = decision.directives
         events += decision.events
+        base_pose = self.chassis.odometry.pose()
         for index, command in enumerate(commands):
             if index not in outcomes:
-                outcomes[index] = self._apply(command, state, now, directives)
+                outcomes[index] = self._apply(command, state, now, directives, base_pose)
+        chassis_directive = directives.get(CHASSIS, RUN)
+        base_free = (self.base_follows_hands and state.chassis is not None and chassis_directive.running
+                     and not self.chassis.remote and now - self._user_twist_at > self.config.chassis.command_timeout)
         # The base's acceleration from the chassis ramp as the last tick left it (the chassis steps below).
-        output = self.controller.step(state, now, period, directives, self.chassis.base_acceleration)
+        output = self.controller.step(state, now, period, directives, self.chassis.base_acceleration, base_pose,
+                                      base_free)
         events += output.events
+        if output.base_twist is not None:
+            self.chassis.command_twist(*output.base_twist, now)
+            self.hands_drive_base = True
+        elif self.hands_drive_base:  # the hand targets' stream ended, or base motion for them: the base stops
+            if now - self._user_twist_at > self.config.chassis.command_timeout:  # unless a user's twist took over
+                self.chassis.command_twist(0.0, 0.0, 0.0, now)
+            self.hands_drive_base = False
         if self._gain_bounds_pending and not self.controller.gains_ramping:
             self._gain_bounds_pending = False
             for group in MOTOR_GROUPS:
@@ -151,7 +171,7 @@ class SupervisedTick:
                    for gripper, stroke in output.strokes_mm.items()}
         chassis = None
         if state.chassis is not None:
-            chassis = self.chassis.step(state.chassis, now, period, directives.get(CHASSIS, RUN), state.q)
+            chassis = self.chassis.step(state.chassis, now, period, chassis_directive, state.q, output.base_limit)
         chassis = self.guard.chassis(chassis, None if state.chassis is None else state.chassis.steering, period)
         events += [Event(Level.WARNING, "safety", f"corrected an outgoing command: {report}")
                    for report in self.guard.end_tick()]
@@ -174,21 +194,26 @@ class SupervisedTick:
         self.supervisor.retune(command.config)
         return Outcome(True, f"parameters applied: {', '.join(command.keys)}")
 
-    def _apply(self, command: Command, state: RobotState, now: float,
-               directives: Mapping[str, Directive]) -> Outcome:
+    def _apply(self, command: Command, state: RobotState, now: float, directives: Mapping[str, Directive],
+               base_pose: np.ndarray | None = None) -> Outcome:
         try:
             if isinstance(command, RemoteSignal):
                 change, clamped = self._apply_remote(command, now, directives.get(CHASSIS, RUN))
                 return Outcome(True, change or clamped, warning=not change and bool(clamped))
+            if isinstance(command, BaseFollowsHands):
+                self.base_follows_hands = command.enabled
+                return Outcome(True, "hand targets in odom move the base" if command.enabled else
+                               "hand targets do not move the base")
             if isinstance(command, CHASSIS_COMMANDS):
                 message = self._apply_chassis(command, now, directives.get(CHASSIS, RUN))
                 if isinstance(command, BaseTwist):
+                    self._user_twist_at = now
                     return Outcome(True, message, warning=bool(message))
             else:
                 target = _target_kind(command)
                 if target:
                     self.supervisor.check_target(*target, command.stamp)
-                message = self.controller.apply(command, state, directives, now)
+                message = self.controller.apply(command, state, directives, now, base_pose)
                 if target:
                     self.supervisor.note_target(*target, now, command.stamp)
         except CommandError as exc:
@@ -238,6 +263,7 @@ class SupervisedTick:
             if np.any(twist):
                 raise CommandError(f"stick driving refused: {directive.reason}")
             return message, ""
+        self._user_twist_at = now
         return message, chassis.command_twist(*twist, now)
 
 

@@ -2,7 +2,8 @@
 # angular rad/s.
 string mode                       # driving, stopped, braking, remote (mode 2, not commanded)
 uint8 remote_mode                 # /controller mode last heard: 2 remote controller, 5 host, 0 none yet
-string driven_by                  # host, remote sticks, or remote, not commanded
+string driven_by                  # host, hand targets (the base in the IK), remote sticks, or remote, not commanded
+bool follows_hands                # /r1_wbc/base_follows_hands: hand targets in odom may move the base
 geometry_msgs/Twist target        # the requested twist, after clamping to the limits
 geometry_msgs/Twist commanded     # the twist this tick's module set points deliver (their forward kinematics)
 geometry_msgs/Twist measured      # from the measured modules (least squares)

@@ -10,7 +10,8 @@ float64 tracking_error            # torso and arms: max |measured position - com
 float64 gain_scale                # torso and arms: share of the configured kp sent (1 full, lower in a damped hold)
 bool has_target                   # arms: a hand target is active
 geometry_msgs/Pose target         # arms: the hand target (gripper_link in base_link, at the commanded configuration)
-string target_frame               # arms: the frame the target is tracked in (base_link or torso_link4)
+string target_frame               # arms: the frame the target is tracked in (base_link, torso_link4 or odom)
+bool held_in_world                # arms: the hand keeps its pose in odom while the base moves (hold_in_world_*)
 float64 target_position_error     # arms: m, the IK's hand against its smoothed target
 float64 target_orientation_error  # arms: rad
 string limited_by                 # arms: why the target is not reached ("" reached, or no target)

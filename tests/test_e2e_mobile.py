@@ -1,0 +1,215 @@
+"""Whole-body mobile manipulation over real ROS 2 against the simulated R1: hand targets in ``odom`` that move the base
+(``/r1_wbc/base_follows_hands``), a far target with base motion off, and a hand held in the world
+(``/r1_wbc/hold_in_world_left``) while ``/cmd_vel`` turns and drives the base.
+
+The truth is the simulator's own base pose (``/sim/base_pose``) composed with the forward kinematics of the fed-back
+joints; the controller sees only the driver's feedback and its own odometry. Here the hand is checked in odom (the
+odometry's base pose with the same FK: what the controller can be asked to hold) to the issue's bounds with the base
+at rest, and in the true world to the odometry's drift on top: on this shared machine a stall of the simulator longer
+than the odometry's gap limit (0.1 s) loses that stretch of motion, 3 cm in one run. The bounds in the true world and
+during the motion are the rig's (tests/test_mobile_manipulation.py: exact odometry, a simulated clock)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from geometry_msgs.msg import PoseStamped, Twist
+from harness import Stack
+from std_srvs.srv import SetBool
+from test_e2e_base import BaseWatch
+
+from r1_wbc.robot.config import load_config
+from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion
+
+CONFIG = load_config()
+LIMITS = CONFIG.chassis
+
+
+def planar(x: float, y: float, yaw: float) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+    pose[:2, 3] = x, y
+    return pose
+
+
+@pytest.fixture
+def mobile(tmp_path):
+    """A stack of its own for each test: each starts from the ready pose with the base at the odometry's origin."""
+    with Stack(tmp_path) as stack:
+        watch = BaseWatch(stack)
+        stack.wait_for_commands()
+        stack.wait_until(lambda: watch.truth and watch.odom, 10.0, "base poses and odometry")
+        yield stack, watch
+
+
+# What the odometry may have drifted from the truth over these tests' motion, m and rad: 5.7 cm and 0.14 rad (8°) seen
+# once on this loaded machine (feedback gaps beyond the odometry's 0.1 s are not integrated); a hand not held in the
+# world, or a target not reached, is still told apart (0.7 m, 1 m)
+DRIFT = (0.2, np.radians(15.0))
+
+
+def true_hand(stack: Stack, watch: BaseWatch, arm: str = "left_arm", frame: str = "truth") -> np.ndarray:
+    """The hand in the simulator's world (4×4): its true base pose times the FK of the latest fed-back joints; with
+    ``frame="odom"``: in odom, the odometry's base pose instead."""
+    return planar(*watch.last(frame)) @ stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES[arm]).homogeneous
+
+
+def drift(watch: BaseWatch) -> str:
+    return f"odometry {np.round(watch.last('odom'), 3)} against the true {np.round(watch.last('truth'), 3)}"
+
+
+def errors(pose: np.ndarray, target: np.ndarray) -> tuple[float, float]:
+    return (float(np.linalg.norm(pose[:3, 3] - target[:3, 3])),
+            float(np.linalg.norm(pin.log3(pose[:3, :3].T @ target[:3, :3]))))
+
+
+def pose_message(pose: np.ndarray, frame: str) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pose[:3, 3])
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = matrix_quaternion(pose[:3, :3])
+    return msg
+
+
+def at_rest(watch: BaseWatch) -> bool:
+    return bool(np.all(np.abs(watch.true_twist(0.3)) < 1e-3))
+
+
+def settle(stack: Stack, watch: BaseWatch) -> None:
+    """Zero twists until the base is at rest (and the hands have caught up)."""
+    deadline = time.monotonic() + 10.0
+    while not at_rest(watch) and time.monotonic() < deadline:
+        stack.publish(Twist, "/cmd_vel", Twist())
+        time.sleep(0.05)
+    assert at_rest(watch), f"the base did not come to rest: {watch.true_twist(0.3)}"
+    time.sleep(1.0)
+
+
+def switch(stack: Stack, name: str, on: bool) -> None:
+    response = stack.call(SetBool, name, SetBool.Request(data=on))
+    assert response.success, response.message
+
+
+def far_target(stack: Stack, watch: BaseWatch) -> tuple[np.ndarray, np.ndarray]:
+    """The left hand 1 m further forward: in odom (as the controller's odometry has the base now), and in the
+    simulator's world."""
+    target = true_hand(stack, watch, frame="odom")
+    target[0, 3] += 1.0
+    world = planar(*watch.last("truth")) @ np.linalg.inv(planar(*watch.last("odom"))) @ target
+    return target, world
+
+
+def stream_until(stack: Stack, msg: PoseStamped, topic: str, done, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        stack.publish(PoseStamped, topic, msg)  # 20 Hz, as a teleoperation client streams
+        if done():
+            return True
+        time.sleep(0.05)
+    return done()
+
+
+def test_with_base_motion_off_a_far_target_in_odom_leaves_the_base_still(mobile):
+    stack, watch = mobile
+    start = watch.last("truth")
+    target, _world = far_target(stack, watch)
+    msg = pose_message(target, "odom")
+    stream_until(stack, msg, "/motion_target/target_pose_arm_left",
+                 lambda: bool(stack.group("left_arm").limited_by), 10.0)
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        stack.publish(PoseStamped, "/motion_target/target_pose_arm_left", msg)
+        time.sleep(0.05)
+    assert np.linalg.norm(watch.last("truth") - start) < 2e-3, (start, watch.last("truth"))
+    left = stack.group("left_arm")
+    assert left.target_frame == "odom" and left.limited_by, (left.target_frame, left.limited_by)
+    assert not stack.controller_status.chassis.follows_hands
+
+
+def test_a_far_target_in_odom_is_reached_with_the_base_when_it_follows_hands(mobile):
+    stack, watch = mobile
+    switch(stack, "/r1_wbc/base_follows_hands", True)
+    try:
+        start = watch.last("truth")
+        target, world = far_target(stack, watch)
+        msg = pose_message(target, "odom")
+        since = time.monotonic()
+        driven = stream_until(stack, msg, "/motion_target/target_pose_arm_left",
+                              lambda: stack.controller_status.chassis.driven_by == "hand targets", 10.0)
+        assert driven, f"the hand targets never drove the base: {stack.controller_status.chassis}"
+        def there() -> bool:
+            return at_rest(watch) and errors(true_hand(stack, watch, frame="odom"), target)[0] < 5e-3
+
+        reached = stream_until(stack, msg, "/motion_target/target_pose_arm_left", there, 40.0)
+        position, orientation = errors(true_hand(stack, watch, frame="odom"), target)
+        assert reached, f"{position * 1e3:.1f} mm, {math.degrees(orientation):.2f} deg off in odom after " \
+                        f"{time.monotonic() - since:.0f} s; {drift(watch)}"
+        assert orientation < math.radians(2.0), math.degrees(orientation)
+        position, orientation = errors(true_hand(stack, watch), world)
+        assert position < DRIFT[0] and orientation < DRIFT[1], \
+            f"{position * 1e3:.1f} mm, {math.degrees(orientation):.2f} deg off in the true world; {drift(watch)}"
+        assert watch.last("truth")[0] - start[0] > 0.5, "the base should have carried the hand most of the way"
+        with watch.lock:
+            sent = [msg for stamp, msg in watch.commands if stamp >= since]
+        steering = np.array([list(m.p_des) for m in sent])
+        wheels = np.array([list(m.v_des) for m in sent])
+        assert np.abs(steering).max() <= LIMITS.steering_limit + 1e-9
+        assert np.abs(wheels).max() <= LIMITS.max_wheel_speed + 1e-9
+    finally:
+        switch(stack, "/r1_wbc/base_follows_hands", False)
+
+
+def test_a_hand_held_in_the_world_stays_while_cmd_vel_turns_and_drives_the_base(mobile):
+    stack, watch = mobile
+    hand = stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"]).homogeneous
+    out = hand.copy()
+    out[:3, 3] += [0.3, 0.0, 0.3]  # out in front: at the ready pose the hand hangs beside the lower torso
+    msg = pose_message(out, "base_link")
+    reached = stream_until(stack, msg, "/motion_target/target_pose_arm_left",
+                           lambda: np.linalg.norm(stack.hand_position("left_arm") - out[:3, 3]) < 2e-3, 20.0)
+    assert reached, f"the hand did not get out in front: {stack.group('left_arm').limited_by!r}"
+    stack.wait_until(lambda: stack.group("left_arm").mode == "hold", 20.0, "the hand out in front, settled")
+    switch(stack, "/r1_wbc/hold_in_world_left", True)
+    try:
+        held, held_odom = true_hand(stack, watch), true_hand(stack, watch, frame="odom")
+        worst = 0.0
+        for twist, done in (((0.0, 0.0, -0.4), lambda s: watch.last("truth")[2] - s[2] <= -math.pi / 2),
+                            ((0.2, 0.0, 0.0), lambda s: np.hypot(*(watch.last("truth")[:2] - s[:2])) >= 0.3)):
+            start = watch.last("truth")
+            msg = Twist()
+            msg.linear.x, msg.linear.y, msg.angular.z = twist
+            deadline = time.monotonic() + 30.0
+            while not done(start) and time.monotonic() < deadline:
+                stack.publish(Twist, "/cmd_vel", msg)
+                worst = max(worst, errors(true_hand(stack, watch), held)[0])
+                time.sleep(0.05)
+            assert done(start), f"the base did not get there: {watch.last('truth')}, " \
+                                f"{stack.controller_status.chassis.limited_by!r}"
+            settle(stack, watch)
+        def held_there() -> bool:  # the arms catch up with their commands once the base stands (seconds)
+            position, orientation = errors(true_hand(stack, watch, frame="odom"), held_odom)
+            return position < 0.01 and orientation < math.radians(2.0)
+
+        deadline = time.monotonic() + 10.0
+        while not held_there() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        position, orientation = errors(true_hand(stack, watch, frame="odom"), held_odom)
+        assert position < 0.01 and orientation < math.radians(2.0), \
+            f"{position * 1e3:.1f} mm, {math.degrees(orientation):.2f} deg off its pose in odom"
+        position, orientation = errors(true_hand(stack, watch), held)
+        assert position < DRIFT[0] and orientation < DRIFT[1], \
+            f"{position * 1e3:.1f} mm, {math.degrees(orientation):.2f} deg off in the true world; {drift(watch)}"
+        # During the motion: the rig's bound is 1 cm. Here the arm lags its commands by up to 0.17 rad while it
+        # takes back the base's motion (the loop at 150-190 Hz on this machine, several IK steps to a tick), and the
+        # feedback and the true pose arrive apart in time: 60-97 mm seen. Held or not is still told apart: a hand
+        # carried along by the turn would end some 0.7 m away.
+        assert worst < 0.15, f"{worst * 1e3:.1f} mm off while the base moved"
+        left = stack.group("left_arm")
+        assert left.held_in_world and left.target_frame == "odom"
+    finally:
+        switch(stack, "/r1_wbc/hold_in_world_left", False)
