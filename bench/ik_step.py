@@ -19,6 +19,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
+from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.ik import MASKED_GROUPS, WholeBodyIK
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
@@ -38,15 +39,6 @@ def moving_targets(start: dict[str, np.ndarray], k: int, dt: float) -> dict[str,
 def percentiles(samples: list[float]) -> tuple[float, float]:
     values = np.array(samples) * 1e6
     return float(np.percentile(values, 50)), float(np.percentile(values, 99))
-
-
-def planar(displacement: np.ndarray) -> np.ndarray:
-    """The 4×4 of a planar displacement (x, y m, yaw rad)."""
-    x, y, yaw = displacement
-    pose = np.eye(4)
-    pose[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-    pose[:2, 3] = x, y
-    return pose
 
 
 def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = False) -> list[float]:
@@ -73,7 +65,7 @@ def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = 
         ik.step()
         times.append(time.perf_counter() - begin)
         if base:
-            base_pose = base_pose @ planar(ik.base_displacement())
+            base_pose = base_pose @ planar_pose(*ik.base_displacement())
     return times
 
 

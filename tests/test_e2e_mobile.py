@@ -22,18 +22,12 @@ from harness import Stack
 from std_srvs.srv import SetBool
 from test_e2e_base import BaseWatch
 
+from r1_wbc.base.odometry import planar_pose
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion
 
 CONFIG = load_config()
 LIMITS = CONFIG.chassis
-
-
-def planar(x: float, y: float, yaw: float) -> np.ndarray:
-    pose = np.eye(4)
-    pose[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
-    pose[:2, 3] = x, y
-    return pose
 
 
 @pytest.fixture
@@ -55,7 +49,8 @@ DRIFT = (0.2, np.radians(15.0))
 def true_hand(stack: Stack, watch: BaseWatch, arm: str = "left_arm", frame: str = "truth") -> np.ndarray:
     """The hand in the simulator's world (4×4): its true base pose times the FK of the latest fed-back joints; with
     ``frame="odom"``: in odom, the odometry's base pose instead."""
-    return planar(*watch.last(frame)) @ stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES[arm]).homogeneous
+    hand = stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES[arm]).homogeneous
+    return planar_pose(*watch.last(frame)) @ hand
 
 
 def drift(watch: BaseWatch) -> str:
@@ -100,7 +95,7 @@ def far_target(stack: Stack, watch: BaseWatch) -> tuple[np.ndarray, np.ndarray]:
     simulator's world."""
     target = true_hand(stack, watch, frame="odom")
     target[0, 3] += 1.0
-    world = planar(*watch.last("truth")) @ np.linalg.inv(planar(*watch.last("odom"))) @ target
+    world = planar_pose(*watch.last("truth")) @ np.linalg.inv(planar_pose(*watch.last("odom"))) @ target
     return target, world
 
 

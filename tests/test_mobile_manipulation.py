@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 from rig import ROBOT, Rig, ready
 
+from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.commands import BaseFollowsHands, BaseTwist, HoldInWorld, pose_request
 from r1_wbc.control.controller import Mode
 from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion
@@ -21,10 +22,7 @@ STREAM_EVERY = 10  # ticks between hand targets (20 Hz)
 def true_hand(rig: Rig, arm: str = "left_arm") -> np.ndarray:
     """The hand's pose in the world (4×4): the simulator's base pose times the FK of the measured joints."""
     base = rig.plant.base
-    pose = np.eye(4)
-    pose[:2, :2] = [[np.cos(base.yaw), -np.sin(base.yaw)], [np.sin(base.yaw), np.cos(base.yaw)]]
-    pose[:2, 3] = base.x, base.y
-    return pose @ ROBOT.frame_pose(rig.state.q, GRIPPER_FRAMES[arm]).homogeneous
+    return planar_pose(base.x, base.y, base.yaw) @ ROBOT.frame_pose(rig.state.q, GRIPPER_FRAMES[arm]).homogeneous
 
 
 def errors(pose: np.ndarray, target: np.ndarray) -> tuple[float, float]:

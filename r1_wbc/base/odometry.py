@@ -12,6 +12,12 @@ from r1_wbc.base.swerve import ChassisSpeeds
 MAX_GAP = 0.1  # s: a longer gap in the feedback is not integrated as motion
 
 
+def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
+    """The 4×4 of a planar pose: a rotation by ``yaw`` (rad) about z and ``(x, y, 0)`` (m)."""
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    return np.array([[cos, -sin, 0.0, x], [sin, cos, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
 @dataclass
 class Odometry:
     """Pose of ``base_link`` in ``odom`` (m, rad) and its twist in the base frame, integrated from feedback.
@@ -28,9 +34,8 @@ class Odometry:
     stamp: float | None = None
 
     def pose(self) -> np.ndarray:
-        """``base_link``'s pose in ``odom`` (4×4, m): a rotation by ``yaw`` about z and ``(x, y, 0)``."""
-        cos, sin = math.cos(self.yaw), math.sin(self.yaw)
-        return np.array([[cos, -sin, 0.0, self.x], [sin, cos, 0.0, self.y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        """``base_link``'s pose in ``odom`` (4×4, m)."""
+        return planar_pose(self.x, self.y, self.yaw)
 
     def integrate(self, twist: ChassisSpeeds, stamp: float, slip: float = 0.0) -> None:
         """Advance to ``stamp`` (s) under ``twist``, held since the previous stamp."""
