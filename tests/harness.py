@@ -47,8 +47,13 @@ STATUS_ALIVE = 1.0  # s: a controller whose status is older is gone
 # The driver's feedback as clients subscribe to it: best-effort (it connects to a reliable or a best-effort driver),
 # with a deep queue so that a test thread busy with geometry does not make the observer drop samples.
 FEEDBACK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
+DRAIN_PERIOD = 0.005  # s between two takes of the observer's busy topics
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
             "right_arm": "/motion_control/control_arm_right"}
+
+
+def _drained_only(_msg) -> None:
+    """The callback of a drained subscription: never called, no executor spins its node (Stack._drain takes)."""
 
 
 class Stack:
@@ -116,11 +121,15 @@ class Stack:
     def __enter__(self) -> Stack:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("e2e_observer", context=self.context)
-        for group, topic in FEEDBACK.items():
-            self.node.create_subscription(JointState, topic, lambda m, g=group: self._on_feedback(g, m), FEEDBACK_QOS)
-        for group, topic in COMMANDS.items():
-            # Deep queues: a test thread busy with geometry must not make the observer drop commands.
-            self.node.create_subscription(MotorControl, topic, lambda m, g=group: self._on_command(g, m), 1000)
+        # The busy topics (feedback at 500 Hz, commands at 200 Hz) are drained by a thread of their own from a node
+        # no executor spins: rclpy's executor costs some 100 us a message, and at 2,100 messages a second it took
+        # half a core of this 2-core machine beside the simulator and the controller. Deep queues: a drain late
+        # behind a busy test thread loses nothing.
+        self._drained = rclpy.create_node("e2e_recorder", context=self.context)
+        self._drains = [(self._drained.create_subscription(JointState, topic, _drained_only, FEEDBACK_QOS),
+                         lambda m, at, g=group: self._on_feedback(g, m, at)) for group, topic in FEEDBACK.items()]
+        self._drains += [(self._drained.create_subscription(MotorControl, topic, _drained_only, 1000),
+                          lambda m, at, g=group: self._on_command(g, m, at)) for group, topic in COMMANDS.items()]
         for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
             self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
                                           lambda m, g=group: self.status.__setitem__(g, m), FEEDBACK_QOS)
@@ -132,6 +141,8 @@ class Stack:
         self._spinning = True
         self._spin_thread = threading.Thread(target=self._spin, daemon=True)
         self._spin_thread.start()
+        self._drain_thread = threading.Thread(target=self._drain, daemon=True)
+        self._drain_thread.start()
         if self.with_sim:
             self.start_sim()
         if self.with_controller:
@@ -146,7 +157,9 @@ class Stack:
             self.stop_process(name)
         self._spinning = False
         self._spin_thread.join(timeout=5)
+        self._drain_thread.join(timeout=5)
         self.node.destroy_node()
+        self._drained.destroy_node()
         self.context.try_shutdown()
 
     def _spin(self) -> None:
@@ -161,9 +174,23 @@ class Stack:
                 # requested").
                 continue
 
-    def _on_feedback(self, group: str, msg: JointState) -> None:
+    def _drain(self) -> None:
+        """Every DRAIN_PERIOD, take every message of the drained subscriptions, each with its arrival time
+        (monotonic s, from the middleware's reception stamp on the wall clock)."""
+        while self._spinning and self.context.ok():
+            offset = time.time() - time.monotonic()
+            for subscription, handle in self._drains:
+                while True:
+                    with subscription.handle:
+                        taken = subscription.handle.take_message(subscription.msg_type, False)
+                    if taken is None:
+                        break
+                    msg, info = taken
+                    handle(msg, (info["received_timestamp"] * 1e-9 or time.time()) - offset)
+            time.sleep(DRAIN_PERIOD)
+
+    def _on_feedback(self, group: str, msg: JointState, now: float) -> None:
         with self.lock:
-            now = time.monotonic()
             self.feedback[group].append((now, np.asarray(msg.position, float)))
             self.stamped[group].append((codec.stamp_to_seconds(msg.header.stamp), np.asarray(msg.position, float)))
             self.velocity[group].append((now, codec.stamp_to_seconds(msg.header.stamp),
@@ -203,9 +230,9 @@ class Stack:
             status = self.controller_status
         return status.rejected[-1] if status is not None and status.rejected else ""
 
-    def _on_command(self, group: str, msg: MotorControl) -> None:
+    def _on_command(self, group: str, msg: MotorControl, at: float) -> None:
         with self.lock:
-            self.commands[group].append((time.monotonic(), msg))
+            self.commands[group].append((at, msg))
 
     # --- observations -----------------------------------------------------------------------------------
 
@@ -249,6 +276,18 @@ class Stack:
     def hand_position(self, arm: str) -> np.ndarray:
         """Position (m, base_link) of the arm's gripper link from the latest feedback."""
         return self.robot.frame_pose(self.configuration(), GRIPPER_FRAMES[arm]).translation.copy()
+
+    def ticks(self, since: float) -> list[dict[str, MotorControl]]:
+        """The controller's motor commands received since ``since`` (monotonic s), one dict per control tick with
+        a command of every group: the commands of one tick share their header stamp. (Pairing by position in the
+        lists would not do: each topic's subscription matches, and may drop, on its own.)"""
+        by_stamp: dict[tuple[int, int], dict[str, MotorControl]] = {}
+        with self.lock:
+            for group in COMMANDS:
+                for at, msg in self.commands[group]:
+                    if at >= since:
+                        by_stamp.setdefault((msg.header.stamp.sec, msg.header.stamp.nanosec), {})[group] = msg
+        return [tick for _stamp, tick in sorted(by_stamp.items()) if len(tick) == len(COMMANDS)]
 
     def command_arrays(self, group: str, key: str) -> np.ndarray:
         with self.lock:

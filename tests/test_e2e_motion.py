@@ -241,7 +241,7 @@ def test_a_low_target_is_reached_by_bending_the_torso(stack, robot):
 
 def test_a_target_through_the_torso_stops_at_the_margin(stack, robot, collisions):
     go_ready(stack)
-    count = len(stack.commands["torso"])
+    since = time.monotonic()
     inside_chest = np.eye(4)
     inside_chest[:3, 3] = robot.frame_pose(robot.configuration(READY), "torso_link4").translation + [0.0, 0.0, 0.15]
     inside_chest[:3, :3] = hand_pose(stack, "left_arm")[:3, :3]
@@ -250,9 +250,7 @@ def test_a_target_through_the_torso_stops_at_the_margin(stack, robot, collisions
                      20.0, "the status to say the hand stopped at the collision margin")
     time.sleep(1.0)
     # Every commanded configuration since the target kept the margin.
-    with stack.lock:
-        n = min(len(stack.commands[g]) for g in COMMANDS)
-        commanded = [{g: np.array(stack.commands[g][i][1].p_des) for g in COMMANDS} for i in range(count, n)]
+    commanded = [{g: np.array(msg.p_des) for g, msg in tick.items()} for tick in stack.ticks(since)]
     worst = min(collisions.min_distance(robot.configuration(c)) for c in commanded[::5])
     assert worst >= CONFIG.ik.collision_margin - 1e-3, f"commanded configurations came within {worst * 1e3:.1f} mm"
     # And the measured robot keeps clear too.

@@ -249,9 +249,13 @@ def test_another_controller_on_our_topic_makes_us_yield_then_resume(stack):
     try:
         wait_state(stack, ["left_arm"], "yielded", 0.1, "left_arm yields to the other controller")
         assert "another node" in reason(stack, "left_arm")
-        count = len(our_commands(stack, "left_arm"))
+        # Synchronised on the stamps, not on what the observer has read so far (a loaded machine delivers late):
+        # no command of ours may be stamped after the status that reported the yield.
+        yielded_at = stamp_seconds(stack.controller_status)
         time.sleep(1.0)
-        assert len(our_commands(stack, "left_arm")) == count, "we kept publishing against another controller"
+        late = [stamp_seconds(m) - yielded_at for m in our_commands(stack, "left_arm")
+                if stamp_seconds(m) > yielded_at]
+        assert not late, f"we kept publishing against another controller: {len(late)} commands, up to {max(late):.2f} s"
         assert "another node" not in reason(stack, "right_arm")
     finally:
         stop.set()
@@ -262,8 +266,12 @@ def test_another_controller_on_our_topic_makes_us_yield_then_resume(stack):
     stack.node.destroy_publisher(stack.publishers.pop("/motion_control/control_arm_left"))
     wait_state(stack, ["left_arm"], "ok", SAFETY.foreign_command_quiet + CONFIG.publish.graph_check_period,
                "left_arm resumes once the other node is gone from the graph")
-    stack.wait_until(lambda: len(our_commands(stack, "left_arm")) > count + 10, ALLOWANCE, "our commands again")
-    first = np.array(list(our_commands(stack, "left_arm")[count].p_des))
+
+    def resumed() -> list[MotorControl]:
+        return [m for m in our_commands(stack, "left_arm") if stamp_seconds(m) > yielded_at]
+
+    stack.wait_until(lambda: len(resumed()) > 10, ALLOWANCE, "our commands again")
+    first = np.array(list(resumed()[0].p_des))
     # Held from the measured pose, inside the operational limits (the other node may have left a joint beyond one).
     limits = CONFIG.left_arm
     held = np.clip(stack.positions("left_arm"), limits.position_lower, limits.position_upper)

@@ -28,6 +28,7 @@ from r1_wbc.sim.config import ChassisPhysics
 from r1_wbc.sim.driver_values import ModuleReadings, ModuleTargets
 
 STRAIGHT = 1e-9  # rad: a step turning less than this is integrated as a straight line
+SETTLED = 1e-9  # m/s: a wheel this close to its set speed has reached it
 
 
 def module_positions(robot: RobotModel) -> np.ndarray:
@@ -101,26 +102,35 @@ class SwerveBase:
         self.wheel_angle = np.zeros(3)       # rad, wheel rotation
         self.targets = ModuleTargets(np.zeros(3), np.zeros(3))
         self.pose = BasePose()
+        self.resting = True  # set points reached and every wheel still: see step
 
     def set_targets(self, targets: ModuleTargets) -> None:
         """New module set points; steering angles beyond ±``steering_limit`` are held at the limit."""
         limit = self.physics.steering_limit
         self.targets = ModuleTargets(np.clip(np.asarray(targets.steering, float), -limit, limit),
                                      np.asarray(targets.wheel_speed, float).copy())
+        self.resting = False
 
     def module_velocities(self) -> np.ndarray:
         """Each module's velocity over the floor (3 × 2, m/s, base frame)."""
         return self.wheel_speed[:, None] * np.column_stack([np.cos(self.steering), np.sin(self.steering)])
 
     def step(self, dt: float) -> None:
-        """Advance ``dt`` seconds: steer, spin the wheels, move the base."""
+        """Advance ``dt`` seconds: steer, spin the wheels, move the base. A wheel speed within ``SETTLED`` of its
+        set point takes it, so that a base told to stop comes to rest exactly (the lag alone only approaches it);
+        at rest, with every set point reached and every wheel still, a step changes nothing and costs nothing."""
+        if self.resting:
+            return
         physics = self.physics
         most = physics.steering_rate * dt
-        self.steering += np.minimum(np.maximum(self.targets.steering - self.steering, -most), most)
+        error = self.targets.steering - self.steering
+        self.steering = np.where(np.abs(error) <= most, self.targets.steering, self.steering + np.sign(error) * most)
         lag = -math.expm1(-dt / physics.wheel_time_constant)  # 1 − e^(−dt/τ)
-        self.wheel_speed += (self.targets.wheel_speed - self.wheel_speed) * lag
+        speed = self.wheel_speed + (self.targets.wheel_speed - self.wheel_speed) * lag
+        self.wheel_speed = np.where(np.abs(self.targets.wheel_speed - speed) < SETTLED, self.targets.wheel_speed, speed)
         self.wheel_angle += self.wheel_speed / physics.wheel_radius * dt
         self.pose.advance(self.fit.twist(self.module_velocities()), dt)
+        self.resting = not self.wheel_speed.any() and bool(np.array_equal(self.steering, self.targets.steering))
 
     def readings(self, stamp: float) -> ModuleReadings:
         return ModuleReadings(self.steering.copy(), self.wheel_speed.copy(), stamp)

@@ -105,10 +105,29 @@ class R1Plant:
                                  for g in GRIPPERS}
         self.stand_ids = {group: np.array([self.model.equality(f"stand_{j}").id for j in GROUP_JOINTS[group]])
                           for group in MOTOR_GROUPS}
-        self.effort_limit = {group: robot.limits(group).effort for group in MOTOR_GROUPS}
+        # The motor law runs over every motor at once: the groups' entries side by side, in MOTOR_GROUPS order.
+        sizes = [len(GROUP_JOINTS[group]) for group in MOTOR_GROUPS]
+        starts = np.cumsum([0, *sizes])
+        self._motors = {group: slice(int(starts[i]), int(starts[i + 1])) for i, group in enumerate(MOTOR_GROUPS)}
+        self._motor_dof = np.concatenate([self.dof[group] for group in MOTOR_GROUPS])
+        self._motor_qadr = np.concatenate([self.qpos_adr[group] for group in MOTOR_GROUPS])
+        self._effort = np.concatenate([robot.limits(group).effort for group in MOTOR_GROUPS])
+        self._neg_effort = -self._effort
+        # kp, kd, p_des, v_des, t_ff per motor; zero for a group on its stand, so that its law gives zero torque
+        self._law = np.zeros((5, int(starts[-1])))
+        self._torque = np.zeros(int(starts[-1]))  # Nm, the law's output of the latest step
+        self._wrenched = False  # xfrc_applied holds a wrench of the latest step
+        self._felt_rest = False  # gravity last set for a base at rest (see _feel_base_acceleration)
+        # The kinematic joints' addresses, and the fingers' servo set points, as index arrays for one write each
+        self._chassis_qadr = np.concatenate([self.qpos_adr["steering"], self.qpos_adr["wheels"]])
+        self._chassis_dof = np.concatenate([self.dof["steering"], self.dof["wheels"]])
+        self._zero_steering_rate = np.zeros(len(self.dof["steering"]))
+        self._finger_servos = np.concatenate([self.finger_servo_ids[g] for g in GRIPPERS])
+        self._finger_count = [len(self.finger_servo_ids[g]) for g in GRIPPERS]
+        self._strokes_set: list[float] = []  # the strokes (mm) the fingers' servos were last moved to
+        self._dt = config.physics_step  # s, cached: reading model.opt costs a microsecond
 
         self.commands: dict[str, MotorTarget | None] = {group: None for group in MOTOR_GROUPS}
-        self.applied_torque = {group: np.zeros(len(GROUP_JOINTS[group])) for group in MOTOR_GROUPS}
         self.stroke_mm = {g: config.initial_stroke_mm for g in GRIPPERS}
         self.stroke_target_mm = dict(self.stroke_mm)
         self.chassis = SwerveBase(module_positions(robot), config.chassis)
@@ -144,6 +163,7 @@ class R1Plant:
         if len(command.p_des) != len(GROUP_JOINTS[group]):
             raise ValueError(f"{group}: command for {len(command.p_des)} joints, group has {len(GROUP_JOINTS[group])}")
         self.commands[group] = command
+        self._law[:, self._motors[group]] = (command.kp, command.kd, command.p_des, command.v_des, command.t_ff)
         self.data.eq_active[self.stand_ids[group]] = 0
 
     def on_stand(self, group: str) -> bool:
@@ -182,47 +202,48 @@ class R1Plant:
             self._feel_base_acceleration()
 
     def _apply_motor_law(self) -> None:
-        power = self.config.battery.idle_power_w
-        for group in MOTOR_GROUPS:
-            command = self.commands[group]
-            dof = self.dof[group]
-            if command is None:
-                self.data.qfrc_applied[dof] = 0.0
-                self.applied_torque[group][:] = self.data.qfrc_constraint[dof]
-                continue
-            q = self.data.qpos[self.qpos_adr[group]]
-            qd = self.data.qvel[dof]
-            tau = command.kp * (command.p_des - q) + command.kd * (command.v_des - qd) + command.t_ff
-            np.clip(tau, -self.effort_limit[group], self.effort_limit[group], out=tau)
-            self.data.qfrc_applied[dof] = tau
-            self.applied_torque[group][:] = tau
-            power += float(np.abs(tau * qd).sum())
-        self.power_w = power
-        self.energy_used_wh += power * self.model.opt.timestep / 3600.0
+        """The hybrid law of every commanded motor, clipped to its effort; zero torque for a group on its stand."""
+        data = self.data
+        q = data.qpos[self._motor_qadr]
+        qd = data.qvel[self._motor_dof]
+        kp, kd, p_des, v_des, t_ff = self._law
+        tau = kp * (p_des - q) + kd * (v_des - qd) + t_ff
+        np.minimum(tau, self._effort, out=tau)
+        np.maximum(tau, self._neg_effort, out=tau)
+        data.qfrc_applied[self._motor_dof] = tau
+        self._torque = tau
+        self.power_w = self.config.battery.idle_power_w + float(np.abs(tau) @ np.abs(qd))
+        self.energy_used_wh += self.power_w * self._dt / 3600.0
 
     def _apply_wrenches(self) -> None:
+        if not (self.wrenches or self._wrenched):
+            return
         self.data.xfrc_applied[:] = 0.0
         self.wrenches = [w for w in self.wrenches if w.until > self.time]
         for wrench in self.wrenches:
             self.data.xfrc_applied[wrench.body, :3] += wrench.force
             self.data.xfrc_applied[wrench.body, 3:] += wrench.torque
+        self._wrenched = bool(self.wrenches)
 
     def _step_grippers_and_chassis(self) -> None:
-        dt = self.model.opt.timestep
+        dt = self._dt
         step_mm = self.config.gripper_speed_mm_s * dt
         for gripper in GRIPPERS:
             error = self.stroke_target_mm[gripper] - self.stroke_mm[gripper]
-            self.stroke_mm[gripper] += float(np.clip(error, -step_mm, step_mm))
+            self.stroke_mm[gripper] += min(max(error, -step_mm), step_mm)
         self.chassis.step(dt)
 
     def _feel_base_acceleration(self) -> None:
         """The gravity of the next physics step: ``g − a_base``, ``a_base = v̇ + ω × v`` from this step's change of
-        the base twist ``(v_x, v_y, ω)`` (m/s², base_link)."""
+        the base twist ``(v_x, v_y, ω)`` (m/s², base_link). A base at rest keeps the gravity last set for it."""
+        if self._felt_rest and self.chassis.resting:
+            return
         vx, vy, omega = self.base.twist
-        rate = (self.base.twist - self._twist_before) / self.model.opt.timestep
+        rate = (self.base.twist - self._twist_before) / self._dt
         self.base_acceleration = np.array([rate[0] - omega * vy, rate[1] + omega * vx, 0.0])
         self._twist_before = self.base.twist.copy()
         self.model.opt.gravity[:] = self.base_orientation().T @ self._gravity - self.base_acceleration
+        self._felt_rest = self.chassis.resting and not self.base_acceleration.any()
 
     def base_orientation(self) -> np.ndarray:
         """``R_wb``: the rotation of ``base_link`` in the world, ``R_floor·R_z(yaw)``."""
@@ -232,19 +253,24 @@ class R1Plant:
         """Steering and wheel joints (on the fixed base, coupled to nothing else) are set kinematically; the
         fingers' servo constraints move to the current stroke."""
         chassis = self.chassis
-        self.data.qpos[self.qpos_adr["steering"]] = chassis.steering
-        self.data.qpos[self.qpos_adr["wheels"]] = chassis.wheel_angle
-        self.data.qvel[self.dof["wheels"]] = chassis.wheel_speed / self.config.chassis.wheel_radius
-        self.data.qvel[self.dof["steering"]] = 0.0
-        for gripper in GRIPPERS:
-            self.model.eq_data[self.finger_servo_ids[gripper], 0] = self.stroke_mm[gripper] / 2000.0
+        data = self.data
+        data.qpos[self._chassis_qadr] = np.concatenate([chassis.steering, chassis.wheel_angle])
+        data.qvel[self._chassis_dof] = np.concatenate([self._zero_steering_rate,
+                                                        chassis.wheel_speed / self.config.chassis.wheel_radius])
+        strokes = [self.stroke_mm[g] for g in GRIPPERS]
+        if strokes != self._strokes_set:
+            self.model.eq_data[self._finger_servos, 0] = np.repeat(strokes, self._finger_count) / 2000.0
+            self._strokes_set = strokes
 
     # --- outputs ----------------------------------------------------------------------------------------
 
     def joint_feedback(self, group: str, stamp: float) -> JointReadings:
         """Measured positions (rad), velocities (rad/s) and applied torques (Nm) of a motor group, at ``stamp``."""
+        # On its stand a group feels the stand's constraint torque; commanded, its motors' law.
+        torque = self.data.qfrc_constraint[self.dof[group]] if self.commands[group] is None else \
+            self._torque[self._motors[group]]
         return JointReadings(self.data.qpos[self.qpos_adr[group]].copy(), self.data.qvel[self.dof[group]].copy(),
-                             self.applied_torque[group].copy(), stamp)
+                             torque.copy(), stamp)
 
     def chassis_feedback(self, stamp: float) -> ModuleReadings:
         """Measured steering angles (rad) and wheel speeds (m/s) of the modules, at ``stamp``."""
