@@ -27,6 +27,7 @@ from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -126,10 +127,11 @@ class Stack:
         # half a core of this 2-core machine beside the simulator and the controller. Deep queues: a drain late
         # behind a busy test thread loses nothing.
         self._drained = rclpy.create_node("e2e_recorder", context=self.context)
-        self._drains = [(self._drained.create_subscription(JointState, topic, _drained_only, FEEDBACK_QOS),
-                         lambda m, at, g=group: self._on_feedback(g, m, at)) for group, topic in FEEDBACK.items()]
-        self._drains += [(self._drained.create_subscription(MotorControl, topic, _drained_only, 1000),
-                          lambda m, at, g=group: self._on_command(g, m, at)) for group, topic in COMMANDS.items()]
+        self._drains: list[tuple[Subscription, Callable[[object, float, dict], None]]] = []
+        for group, topic in FEEDBACK.items():
+            self.drain(JointState, topic, FEEDBACK_QOS, lambda m, at, _info, g=group: self._on_feedback(g, m, at))
+        for group, topic in COMMANDS.items():
+            self.drain(MotorControl, topic, 1000, lambda m, at, _info, g=group: self._on_command(g, m, at))
         for group in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
             self.node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
                                           lambda m, g=group: self.status.__setitem__(g, m), FEEDBACK_QOS)
@@ -174,6 +176,13 @@ class Stack:
                 # requested").
                 continue
 
+    def drain(self, msg_type, topic: str, qos: QoSProfile | int,
+              handler: Callable[[object, float, dict], None]) -> None:
+        """Subscribe to a busy ``topic`` through the drain thread: ``handler(msg, arrival, info)`` gets every
+        message with its arrival (monotonic s) and the middleware's message info (``publication_sequence_number``:
+        the publisher's count, which tells what it sent whatever this observer had time to read)."""
+        self._drains.append((self._drained.create_subscription(msg_type, topic, _drained_only, qos), handler))
+
     def _drain(self) -> None:
         """Every DRAIN_PERIOD, take every message of the drained subscriptions, each with its arrival time
         (monotonic s, from the middleware's reception stamp on the wall clock)."""
@@ -186,7 +195,7 @@ class Stack:
                     if taken is None:
                         break
                     msg, info = taken
-                    handle(msg, (info["received_timestamp"] * 1e-9 or time.time()) - offset)
+                    handle(msg, (info["received_timestamp"] * 1e-9 or time.time()) - offset, info)
             time.sleep(DRAIN_PERIOD)
 
     def _on_feedback(self, group: str, msg: JointState, now: float) -> None:

@@ -199,8 +199,8 @@ def test_operator_page_shows_and_commands_the_robot(tmp_path):
             assert np.linalg.norm(target - expected) < 0.02, f"dragged to {target}, expected about {expected}"
             o = last.pose.orientation
             target_rotation = pin.Quaternion(o.w, o.x, o.y, o.z).matrix()
-            stack.wait_until(lambda: stack.modes()["left_arm"] == "ik", 15.0, "the left arm in ik mode")
-
+            # Synchronised on the hand's pose, the end state (the arm's "ik" mode is transient: it holds again once
+            # there, and on a loaded machine that came before this thread looked).
             def reached() -> bool:
                 now = stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"])
                 return (np.linalg.norm(now.translation - target) < 0.005

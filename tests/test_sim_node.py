@@ -161,21 +161,31 @@ def test_rates_come_per_topic_group_or_per_topic():
 # --- the process on the driver's topics ----------------------------------------------------------------------
 
 class Recorder:
-    """Every message of ``topics`` with its arrival (monotonic s) and the observer's ROS time (s) at arrival."""
+    """Every message of ``topics`` with its arrival (monotonic s), the observer's ROS time (s) at arrival, and the
+    publisher's sequence number (through the observer's drain thread: see ``Stack.drain``)."""
 
     def __init__(self, stack: Stack, topics: dict = TOPICS, qos: QoSProfile | int = 50) -> None:
         self.messages: dict[str, list[tuple[float, object]]] = {t: [] for t in topics}
         self.ros_time: dict[str, list[float]] = {t: [] for t in topics}
+        self.sequence: dict[str, list[tuple[float, int]]] = {t: [] for t in topics}
         clock = stack.node.get_clock()
         for topic, msg_type in topics.items():
-            stack.node.create_subscription(msg_type, topic, lambda m, t=topic: self._on(t, m, clock), qos)
+            stack.drain(msg_type, topic, qos, lambda m, at, info, t=topic: self._on(t, m, at, info, clock))
 
-    def _on(self, topic: str, msg, clock) -> None:
+    def _on(self, topic: str, msg, at: float, info: dict, clock) -> None:
         self.ros_time[topic].append(clock.now().nanoseconds * 1e-9)
-        self.messages[topic].append((time.monotonic(), msg))
+        self.messages[topic].append((at, msg))
+        self.sequence[topic].append((at, info["publication_sequence_number"]))
 
     def count_since(self, topic: str, since: float) -> int:
         return sum(1 for t, _ in self.messages[topic] if t >= since)
+
+    def published_between(self, topic: str, since: float, until: float) -> int:
+        """How many messages the driver published on ``topic`` between the first and the last one received in
+        ``[since, until]`` (monotonic s), by its sequence numbers: what it sent, whether or not this observer, on a
+        loaded machine, read them all."""
+        numbers = [n for t, n in self.sequence[topic] if since <= t <= until]
+        return numbers[-1] - numbers[0] if numbers else 0
 
     def last(self, topic: str):
         return self.messages[topic][-1][1]
@@ -214,9 +224,12 @@ class TestTheDriverProcess:
         _stack, rec = sim
         since = time.monotonic()
         time.sleep(3.0)
-        # 500 Hz nominal; a shared 2-core machine stalls, so only a loose floor is asserted here.
-        assert rec.count_since("/hdas/feedback_torso", since) > 0.5 * JOINT_RATE_HZ * 3.0
-        assert rec.count_since("/hdas/feedback_status_torso", since) > 0.5 * 10 * 3.0
+        until = time.monotonic()
+        # 500 Hz nominal; a shared 2-core machine stalls, so only a loose floor is asserted here. Counted by the
+        # driver's sequence numbers: on a loaded machine this observer read a third of them (CI, stop 25).
+        assert rec.published_between("/hdas/feedback_torso", since, until) > 0.5 * JOINT_RATE_HZ * 3.0
+        assert rec.published_between("/hdas/feedback_status_torso", since, until) > 0.5 * 10 * 3.0
+        assert rec.count_since("/hdas/feedback_torso", since) > 0, "and they arrive"
 
     def test_injected_error_appears_in_the_status_and_clears(self, sim):
         stack, rec = sim

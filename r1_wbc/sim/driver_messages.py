@@ -55,8 +55,8 @@ class CommandRejected(ValueError):
 
 def _finite(values, what: str) -> np.ndarray:
     array_ = np.asarray(values, dtype=float)
-    bad = np.flatnonzero(~np.isfinite(array_))
-    if bad.size:
+    if not np.isfinite(array_).all():
+        bad = np.flatnonzero(~np.isfinite(array_))
         raise CommandRejected(f"{what} holds non-finite values at {bad.tolist()}: {array_.tolist()}")
     return array_
 

@@ -55,6 +55,7 @@ from r1_wbc.sim.plant import R1Plant
 
 DISABLED = 1  # FeedbackStatusDetail.error_code: "disabled"
 QUEUE_DEPTH = 10
+COMMAND_DEPTH = 100  # commands kept per topic between two cycles: 0.5 s of a 200 Hz controller's
 # A real driver reports the present. The simulation catches up a lag of up to MAX_LAG by stepping the physics
 # faster (publishing what it owes); beyond it (a stalled machine) it drops the lost time down to CATCH_UP (s). (It
 # used to drop it down to 200 ms: a sim that could then only just keep up stamped everything 0.2 s late for good.)
@@ -66,6 +67,10 @@ MESSAGE_TYPES = {"imu_chassis": Imu, "imu_torso": Imu, "bms": Bms, "controller":
 # Command topics → the driver group they command.
 MOTOR_TOPICS = {"control_arm_left": "arm_left", "control_arm_right": "arm_right", "control_torso": "torso"}
 STROKE_TOPICS = {"position_control_gripper_left": "gripper_left", "position_control_gripper_right": "gripper_right"}
+
+
+def _taken_by_the_loop(_msg: Any) -> None:
+    """The callback of a command subscription, never called: no executor spins their node (SimNode._take_commands)."""
 
 
 class SimNode(Node):
@@ -98,19 +103,25 @@ class SimNode(Node):
         self.base_pose_pub = self.create_publisher(PoseStamped, "/sim/base_pose", QUEUE_DEPTH)
         self.base_tf_pub = self.create_publisher(TFMessage, "/tf", 100)
 
-        for key, group in MOTOR_TOPICS.items():
-            self.create_subscription(MotorControl, self.topics.name(key),
-                                     lambda msg, g=group, k=key: self._on_motor_command(g, k, msg), QUEUE_DEPTH)
-        for key, group in STROKE_TOPICS.items():
-            self.create_subscription(Float32, self.topics.name(key),
-                                     lambda msg, g=group, k=key: self._on_stroke(g, k, msg), QUEUE_DEPTH)
+        # Motor, chassis and stroke commands are taken at the start of each cycle of the real-time loop, every one
+        # in order of arrival (a driver reads its commands at its own cycle): their subscriptions are on a node
+        # no executor spins, so that their 1,000 messages a second do not queue before the services' requests.
+        self._commands_node = Node("r1_sim_commands", context=self.context)
+        commands = self._commands_node
+        self._command_subs = [
+            (commands.create_subscription(MotorControl, self.topics.name(key), _taken_by_the_loop, COMMAND_DEPTH),
+             lambda msg, g=group, k=key: self._on_motor_command(g, k, msg)) for key, group in MOTOR_TOPICS.items()]
+        self._command_subs += [
+            (commands.create_subscription(Float32, self.topics.name(key), _taken_by_the_loop, COMMAND_DEPTH),
+             lambda msg, g=group, k=key: self._on_stroke(g, k, msg)) for key, group in STROKE_TOPICS.items()]
+        self._command_subs.append(
+            (commands.create_subscription(MotorControl, self.topics.name("control_chassis"), _taken_by_the_loop,
+                                          COMMAND_DEPTH), self._on_chassis_command))
         for key in ("control_gripper_left", "control_gripper_right"):
             self.create_subscription(MotorControl, self.topics.name(key),
                                      lambda msg, k=key: self._warn_once(
                                          k, f"{self.topics.name(k)}: gripper motor commands are not simulated; "
                                             "use position_control_gripper_*"), QUEUE_DEPTH)
-        self.create_subscription(MotorControl, self.topics.name("control_chassis"), self._on_chassis_command,
-                                 QUEUE_DEPTH)
 
         self.create_service(ApplyWrench, "/sim/apply_wrench", self._srv_apply_wrench)
         self.create_service(InjectError, "/sim/inject_error", self._srv_inject_error)
@@ -136,6 +147,10 @@ class SimNode(Node):
         self._running = False
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
+
+    def destroy_node(self) -> None:
+        self._commands_node.destroy_node()
+        super().destroy_node()
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -317,6 +332,7 @@ class SimNode(Node):
                                           throttle_duration_sec=5.0)
                 start += (behind - int(CATCH_UP / dt)) * dt
                 behind = int(CATCH_UP / dt)
+            self._take_commands()
             with self.lock:
                 self.plant.step(max(behind, 0))
                 steps += max(behind, 0)
@@ -339,6 +355,16 @@ class SimNode(Node):
             sleep = start + (steps * dt) + period - time.monotonic()
             if sleep > 0:
                 time.sleep(sleep)
+
+    def _take_commands(self) -> None:
+        """Every command that arrived since the last cycle, in order per topic (the last valid one wins)."""
+        for subscription, handle in self._command_subs:
+            while True:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, False)
+                if taken is None:
+                    break
+                handle(taken[0])
 
     def _queue(self, publisher: Publisher, msg: Any, delay: float = 0.0) -> None:
         heapq.heappush(self._outbox, (time.monotonic() + delay, next(self._order), publisher, msg))
