@@ -34,6 +34,7 @@ from std_srvs.srv import Trigger
 from r1_wbc.robot.config import DEFAULT_CONFIG, SIM_HOST_CONFIG, merge, read_yaml
 from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
+from r1_wbc.ros.runtime import not_spun, take_all
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
 # The simulated driver on this shared 2-core machine stalls at times (its log: "simulation 930 ms behind real
@@ -51,10 +52,6 @@ FEEDBACK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliabili
 DRAIN_PERIOD = 0.005  # s between two takes of the observer's busy topics
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
             "right_arm": "/motion_control/control_arm_right"}
-
-
-def _drained_only(_msg) -> None:
-    """The callback of a drained subscription: never called, no executor spins its node (Stack._drain takes)."""
 
 
 class Stack:
@@ -181,7 +178,7 @@ class Stack:
         """Subscribe to a busy ``topic`` through the drain thread: ``handler(msg, arrival, info)`` gets every
         message with its arrival (monotonic s) and the middleware's message info (``publication_sequence_number``:
         the publisher's count, which tells what it sent whatever this observer had time to read)."""
-        self._drains.append((self._drained.create_subscription(msg_type, topic, _drained_only, qos), handler))
+        self._drains.append((self._drained.create_subscription(msg_type, topic, not_spun, qos), handler))
 
     def _drain(self) -> None:
         """Every DRAIN_PERIOD, take every message of the drained subscriptions, each with its arrival time
@@ -189,12 +186,7 @@ class Stack:
         while self._spinning and self.context.ok():
             offset = time.time() - time.monotonic()
             for subscription, handle in self._drains:
-                while True:
-                    with subscription.handle:
-                        taken = subscription.handle.take_message(subscription.msg_type, False)
-                    if taken is None:
-                        break
-                    msg, info = taken
+                for msg, info in take_all(subscription):
                     handle(msg, (info["received_timestamp"] * 1e-9 or time.time()) - offset, info)
             time.sleep(DRAIN_PERIOD)
 

@@ -81,6 +81,7 @@ from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
 from r1_wbc.ros.plan_link import PlanHandsServer, PlannerLink
 from r1_wbc.ros.robot_state import RobotStatePublisher
+from r1_wbc.ros.runtime import not_spun, take_all
 from r1_wbc.ros.status import NodeReport, controller_status, diagnostics
 from r1_wbc.safety.supervisor import CHASSIS
 from r1_wbc.safety.tick import Outcome, SupervisedTick
@@ -111,10 +112,6 @@ STATUS_ALIVE = 2.0        # s: another controller whose status is older than thi
 DRIVER_OFFSET_WINDOW = 200  # feedback messages over which the driver's clock offset is estimated
 GC_THRESHOLD = 20_000     # allocations between collections of the youngest generation (Python's default: 700)
 SWITCH_INTERVAL = 5e-4    # s (Python's default: 5e-3)
-
-
-def _taken_by_the_loop(_data: bytes) -> None:
-    """The callback of a feedback subscription, never called: no executor spins their node, the loop takes."""
 
 
 class Every:
@@ -196,7 +193,7 @@ class ControllerNode(Node):
         if config.tilt.source == IMU_KEY:
             feedback_types[IMU_KEY] = Imu
         self._feedback: dict[str, Subscription] = {
-            key: self._feedback_node.create_subscription(msg_type, topics.name(key), _taken_by_the_loop, newest,
+            key: self._feedback_node.create_subscription(msg_type, topics.name(key), not_spun, newest,
                                                          raw=True)
             for key, msg_type in feedback_types.items()}
 
@@ -525,9 +522,9 @@ class ControllerNode(Node):
     def _take(self, key: str) -> tuple[bytes, float, float] | None:
         """The newest message of feedback topic ``key`` not taken yet (None: none arrived since the last take),
         with its arrival on the monotonic clock and on the wall clock (s), from the middleware's reception time."""
-        subscription = self._feedback[key]
-        with subscription.handle:
-            taken = subscription.handle.take_message(subscription.msg_type, True)
+        taken = None
+        for taken in take_all(self._feedback[key]):  # one at most: each keeps only the newest
+            pass
         if taken is None:
             return None
         data, info = taken

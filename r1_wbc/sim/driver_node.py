@@ -359,7 +359,7 @@ class SimNode(Node):
     def _take_commands(self) -> None:
         """Every command that arrived since the last cycle, in order per topic (the last valid one wins)."""
         for subscription, handle in self._command_subs:
-            while True:
+            while True:  # (the controller's r1_wbc.ros.runtime.take_all: the simulator shares no code with it)
                 with subscription.handle:
                     taken = subscription.handle.take_message(subscription.msg_type, False)
                 if taken is None:
