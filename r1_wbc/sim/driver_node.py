@@ -357,9 +357,10 @@ class SimNode(Node):
                 time.sleep(sleep)
 
     def _take_commands(self) -> None:
-        """Every command that arrived since the last cycle, in order per topic (the last valid one wins)."""
+        """Every command that arrived since the last cycle, in order per topic (the last valid one wins), taken as
+        rclpy's executors take them (``take_message``)."""
         for subscription, handle in self._command_subs:
-            while True:  # (the controller's r1_wbc.ros.runtime.take_all: the simulator shares no code with it)
+            while True:
                 with subscription.handle:
                     taken = subscription.handle.take_message(subscription.msg_type, False)
                 if taken is None:
