@@ -77,7 +77,7 @@ class SoakStack(Stack):
         self.received = 0
         self.violations: list[str] = []
 
-    def _on_command(self, group: str, msg: MotorControl) -> None:
+    def _on_command(self, group: str, msg: MotorControl, at: float) -> None:
         command = {key: np.array(list(getattr(msg, key)), float) for key in invariants.FIELDS}
         stamp = codec.stamp_to_seconds(msg.header.stamp)
         previous_stamp, previous = self.last.get(group, (stamp, None))
@@ -100,9 +100,9 @@ class SoakStack(Stack):
             self.received += 1
             self.violations += [f"{group} at {stamp:.3f}: {p}" for p in problems]
 
-    def _on_feedback(self, group: str, msg: JointState) -> None:
+    def _on_feedback(self, group: str, msg: JointState, at: float) -> None:
         with self.lock:  # keep only the latest sample: hand positions need no history here
-            self.feedback[group] = [(time.monotonic(), np.asarray(msg.position, float))]
+            self.feedback[group] = [(at, np.asarray(msg.position, float))]
 
 
 def random_command(stack: SoakStack, rng: np.random.Generator) -> str:
