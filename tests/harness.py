@@ -272,7 +272,9 @@ class Stack:
                         for g, samples in self.feedback.items()}
             status = {i: f"{now - at:.2f} s" for i, at in self._heard_at.items()}
         matched = {topic: publisher.get_subscription_count() for topic, publisher in self.publishers.items()}
-        return (f"--- observer (spin thread {'alive' if self._spin_thread.is_alive() else 'DEAD'}): latest feedback "
+        threads = ", ".join(f"{name} thread {'alive' if thread.is_alive() else 'DEAD'}"
+                            for name, thread in (("spin", self._spin_thread), ("drain", self._drain_thread)))
+        return (f"--- observer ({threads}): latest feedback "
                 f"{feedback} ago; statuses {status} ago; modes {self.modes()}; "
                 f"live processes {[n for n, p in self.processes.items() if p.poll() is None]}; "
                 f"subscribers matched per published topic {matched}")
