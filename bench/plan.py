@@ -16,10 +16,15 @@ Targets alternate between one hand and both; every one starts from the ready pos
   IPOPT); reached means a configuration within 3 mm and 1.5° that coal finds clear by the margin, inside the joint
   ranges and the torque shares. Each solver solves one target first (its build, and the compiled constraints
   loaded or built), then the timed set.
-- **plan-then-move** (``--move``): each goal of the first solver executed as the controller executes a planned
-  move (:class:`r1_wbc.control.commands.PlannedMove`) in the deterministic in-process rig (``tests/rig.py``: the
-  supervised tick in closed loop with the MuJoCo plant, from its start pose); reached when the *plant's* gripper
-  links are within 3 mm and 1.5° once every group holds. The time column is then the move's duration.
+- **routed** (``--move``): the first solver asked for a path clear of self-contact as well (``route``: via
+  configurations where the straight joint path runs into the robot, :mod:`r1_wbc.planning.route`); its time
+  includes the route's search.
+- **plan-then-move** (``--move``): each routed goal of the first solver executed as the controller executes a
+  planned move (:class:`r1_wbc.control.commands.PlannedMove`, through its vias) in the deterministic in-process rig
+  (``tests/rig.py``: the supervised tick in closed loop with the MuJoCo plant, from its start pose); reached when the
+  *plant's* gripper links are within 3 mm and 1.5° once every group holds, and its joints never lagged more than
+  :data:`MAX_LAG` behind the commands on the way (a torso that sags under a load beyond its torque limit does not
+  follow the path that was checked). The time column is then the move's duration.
 - **base free** (``--base``): the same targets seen from a base displaced by a random planar shift (0.4–1.0 m,
   yaw ±0.6 rad), out of the arms' reach from where the base is; the first solver with the base fixed (the
   baseline) and with its pose free (``move_base``), reached when the hands are, seen from where the base stood.
@@ -48,6 +53,7 @@ from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel  #
 
 REACH, TURN = 0.003, np.radians(1.5)
 IK_SECONDS = 8.0
+MAX_LAG = 0.1  # rad: a plant further behind its commanded joints on the way did not follow the planned path
 KINDS = ("any", "behind", "crossed", "low", "near a limit")
 
 
@@ -121,13 +127,17 @@ def plan_then_move(robot: RobotModel, goal, targets: list[HandTarget]) -> tuple[
         pose = np.eye(4)
         pose[:3, :3], pose[:3, 3] = target.rotation, target.position
         poses.append(PoseTarget(target.arm, pose, False))
-    outcome = rig.command(PlannedMove({g: robot.get_group(goal.q, g) for g in MOTOR_GROUPS}, tuple(poses)))
+    vias = tuple({g: robot.get_group(via, g) for g in MOTOR_GROUPS} for via in goal.vias)
+    outcome = rig.command(PlannedMove({g: robot.get_group(goal.q, g) for g in MOTOR_GROUPS}, tuple(poses), vias=vias))
     if not outcome.accepted:
         print(f"  refused: {outcome.message}")
         return False, 0.0
     began = rig.now
-    for _ in range(round(15.0 / rig.period)):
+    lag = 0.0  # rad: the plant's largest lag behind the commanded positions on the way
+    for _ in range(round(30.0 / rig.period)):
         rig.tick()
+        lag = max(lag, max(float(np.abs(rig.controller.q_c[g] - rig.plant.joint_feedback(g, 0.0).position).max())
+                           for g in MOTOR_GROUPS))
         if all(rig.controller.modes[g] == Mode.HOLD for g in MOTOR_GROUPS):
             break
     duration = rig.now - began
@@ -141,7 +151,9 @@ def plan_then_move(robot: RobotModel, goal, targets: list[HandTarget]) -> tuple[
             return False, duration
     if rig.violations:
         print(f"  invariant violations: {rig.violations[:3]}")
-    return not rig.violations, duration
+    if lag > MAX_LAG:
+        print(f"  the plant lagged {lag:.2f} rad behind the commands on the way")
+    return not rig.violations and lag <= MAX_LAG, duration
 
 
 def base_rows(solver: GoalSolver, start: np.ndarray, cases, seed: int) -> list:
@@ -198,8 +210,14 @@ def main() -> int:
         rows.append((name, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
                      [kind for kind, _ in cases]))
         if args.move and name == args.solvers[0]:
+            routed = [solver.solve(start, targets, route=True) for _, targets in cases]
+            rows.append((f"{name} routed", [g.reached for g in routed], np.array([g.solve_time for g in routed]),
+                         [kind for kind, _ in cases]))
+            for goal in routed:
+                if not goal.reached:
+                    print(f"  not routed: {goal.message}")
             moved = [plan_then_move(robot, goal, targets) if goal.reached else (False, 0.0)
-                     for goal, (_, targets) in zip(goals, cases)]
+                     for goal, (_, targets) in zip(routed, cases)]
             move_row = ("plan-then-move", [m[0] for m in moved], np.array([m[1] for m in moved]),
                         [kind for kind, _ in cases])
         if args.base and name == args.solvers[0]:

@@ -13,12 +13,13 @@ import pinocchio as pin
 import pytest
 from geometry_msgs.msg import PoseStamped
 from r1_wbc_msgs.srv import CheckReach, PlanHands
+from sensor_msgs.msg import JointState
 
 from harness import CLOCK_JITTER, Stack, assert_commands_within_limits, assert_invariants, stamp_seconds
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import GRIPPER_FRAMES, TORSO_FRAME, RobotModel, matrix_quaternion
+from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel, matrix_quaternion
 from r1_wbc.tasks.schema import TASKS_DIR
 
 CONFIG = load_config()
@@ -27,6 +28,9 @@ TIMEOUT = 60.0  # s for an answer (the planner's first search builds its problem
 # The controller waits this long for the planner's answers here (the configured 5 s, then the live IK, is for a
 # planner that is gone; the planner's first searches on this loaded machine, with CasADi's virtual machine, are slow).
 PLANNING = {"planning": {"timeout": TIMEOUT}}
+JOINT_TARGET_TOPICS = {"torso": "/motion_target/target_joint_state_torso",
+                       "left_arm": "/motion_target/target_joint_state_arm_left",
+                       "right_arm": "/motion_target/target_joint_state_arm_right"}
 
 
 @pytest.fixture(scope="module")
@@ -252,5 +256,51 @@ def test_a_task_file_with_planned_hand_steps_runs_through_plan_hands(stack, tmp_
     assert task.returncode == 0, log[-3000:]
     assert "[2/4] left hand behind the shoulder, right hand high: passed" in log, log[-3000:]
     assert "[3/4] back to the ready pose's hands: passed" in log, log[-3000:]
+    assert_invariants(stack)
+    assert_commands_within_limits(stack, CONFIG)
+
+
+def test_a_target_whose_straight_path_runs_through_the_torso_is_reached_through_the_planners_via(stack):
+    """The left hand's target of tests/test_route.py (from the ready pose, the right arm kept): the straight joint path
+    there sweeps the gripper 22 mm into torso_link1. The planner answers with a via; plan_hands moves through it and
+    the hand arrives (FK of the fed-back joints); coal finds the fed-back configurations clear all the way."""
+    from r1_wbc.planning.goal import GoalSolver
+    exact = GoalSolver(ROBOT, CONFIG).exact
+    ready = ready_configuration(ROBOT, CONFIG)
+    for group in MOTOR_GROUPS:  # to the ready pose's joints (plan_hands plans from the commanded configuration)
+        stack.publish(JointState, JOINT_TARGET_TOPICS[group], JointState(position=list(CONFIG.ready_pose[group])))
+    stack.wait_until(lambda: all(np.abs(stack.positions(g) - CONFIG.ready_pose[g]).max() < 0.01 for g in MOTOR_GROUPS)
+                     and all(stack.group(g).mode == "hold" for g in MOTOR_GROUPS), 30.0, "the ready pose")
+    q = HoldableSampler(ROBOT, CONFIG, exact).draw(np.random.default_rng(21), ready)
+    target = ROBOT.frame_pose(q, GRIPPER_FRAMES["left_arm"])
+    question = CheckReach.Request()
+    question.left = pose_stamped(target, "base_link")
+    question.fixed_groups = ["right_arm"]
+    question.start_joint_names = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
+    question.start_positions = [float(v) for group in MOTOR_GROUPS for v in CONFIG.ready_pose[group]]
+    question.time_budget = 30.0  # the searches decide, not this loaded machine (the planner runs uncompiled here)
+    reply = stack.call(CheckReach, "/r1_wbc/check_reach", question, timeout=TIMEOUT)
+    assert reply.reachable, reply.message
+    assert reply.via_positions and len(reply.via_positions) % len(reply.joint_names) == 0
+    began = time.monotonic()
+    answer = stack.call(PlanHands, "/r1_wbc/plan_hands",
+                        PlanHands.Request(left=pose_stamped(target, "base_link"), time_budget=30.0),
+                        timeout=TIMEOUT + 5.0)
+    assert answer.success, answer.message
+    assert "through" in answer.message and "via" in answer.message, answer.message
+    closest = np.inf
+
+    def arrived() -> bool:
+        nonlocal closest
+        configuration = stack.configuration()
+        closest = min(closest, exact.closest(configuration)[0])
+        reached = ROBOT.frame_pose(configuration, GRIPPER_FRAMES["left_arm"])
+        return (all(stack.group(g).mode == "hold" for g in ("torso", "left_arm"))
+                and np.linalg.norm(reached.translation - target.translation) < 0.003
+                and np.linalg.norm(pin.log3(target.rotation.T @ reached.rotation)) < np.radians(1.5))
+
+    stack.wait_until(arrived, 30.0, "the left hand at its target through the via (3 mm, 1.5°)")
+    assert closest > 0.0, f"the fed-back configuration came {closest * 1e3:.1f} mm into contact on the way"
+    assert time.monotonic() - began < 30.0
     assert_invariants(stack)
     assert_commands_within_limits(stack, CONFIG)

@@ -280,3 +280,76 @@ def test_an_unreachable_answer_drops_its_repeats_and_an_unanswered_question_expi
     assert routes.expired(21.9) == []
     expired = routes.expired(22.0)
     assert [q.handle for q in expired] == ["call-5"] and "right_arm" not in routes.pending
+
+
+# A two-handed planned move through one via: bench/plan.py's target 2 (seed 0) as the planner routed it (its straight
+# path loads right_arm_joint2 to 91 % of its limit), rounded to 0.1 mrad.
+ROUTED_VIA = {"torso": [0.3518, -1.1793, -1.1601, -1.1939],
+              "left_arm": [0.8441, 2.3637, -2.0682, 0.3258, 0.6262, 0.0076],
+              "right_arm": [-1.0656, 1.9169, -2.3856, 0.1698, 0.4935, -0.1086]}
+ROUTED_GOAL = {"torso": [0.106, -0.7034, -1.372, -2.3625],
+               "left_arm": [0.1283, 1.7873, -1.5964, 0.6517, 1.2524, 0.0153],
+               "right_arm": [-0.6955, 0.8063, -2.2989, 0.3497, 0.9793, -0.2159]}
+
+
+def routed_move() -> PlannedMove:
+    return PlannedMove({g: np.array(v) for g, v in ROUTED_GOAL.items()}, (), "test",
+                       ({g: np.array(v) for g, v in ROUTED_VIA.items()},))
+
+
+def commanded_path(rig: Rig, start: int) -> np.ndarray:
+    """The commanded p_des of torso and arms (one row per tick, the model's group order) from tick ``start`` on."""
+    return np.hstack([np.array([c.p_des for c in rig.sent[g][start:]]) for g in ("torso", "left_arm", "right_arm")])
+
+
+def test_a_planned_move_through_a_via_rests_there_and_runs_straight_on_either_side():
+    rig = Rig()
+    rig.tick(20)
+    start = len(rig.sent["torso"])
+    outcome = rig.command(routed_move())
+    assert outcome.accepted, outcome.message
+    assert "through 1 via" in outcome.message
+    rig.tick(round(15.0 / DT))
+    assert all(rig.controller.modes[g] == Mode.HOLD for g in ("torso", "left_arm", "right_arm"))
+    points = [commanded_path(rig, start - 1)[0]] + [np.concatenate([ROUTED_VIA[g] if k == 0 else ROUTED_GOAL[g]
+                                                                    for g in ("torso", "left_arm", "right_arm")])
+                                                    for k in range(2)]
+    path = commanded_path(rig, start)
+    at_via = int(np.argmin(np.abs(path - points[1]).max(axis=1)))
+    assert np.abs(path[at_via] - points[1]).max() < 1e-9, "the move passes exactly through the via"
+    speeds = np.hstack([np.array([c.v_des for c in rig.sent[g][start:]]) for g in ("torso", "left_arm", "right_arm")])
+    assert np.abs(speeds[at_via]).max() < 1e-9, "at rest there"
+    assert np.abs(path[-1] - points[2]).max() < 1e-9
+    for piece, (a, b) in zip((path[:at_via + 1], path[at_via:]), zip(points[:-1], points[1:])):
+        along = (piece - a) @ (b - a) / ((b - a) @ (b - a))
+        off = np.abs(piece - (a + np.outer(along, b - a))).max()
+        assert off < 1e-6, f"the commanded path leaves the straight line between the points by {off:.2e} rad"
+        assert np.all(np.diff(along) >= -1e-9), "and runs along it one way"
+    assert not rig.violations, rig.violations[:5]
+
+
+def test_a_fast_planned_move_is_slowed_down_to_stay_within_the_torque_limits(monkeypatch):
+    """The same move at the configured limits asks a joint for its whole torque limit (the feedforward clamped); the
+    controller slows it down until the inverse dynamics of the plan stay within 95 % of every limit."""
+    import r1_wbc.control.controller as controller
+
+    def peak_feedforward(rig: Rig) -> tuple[float, float]:
+        rig.tick(20)
+        assert rig.command(routed_move()).accepted
+        began, peak = rig.now, 0.0
+        while any(rig.controller.modes[g] != Mode.HOLD for g in ("torso", "left_arm", "right_arm")):
+            rig.tick()
+            peak = max(peak, max(float(np.max(np.abs(rig.sent[g][-1].t_ff) / CONFIG.group(g).array("torque")))
+                                 for g in ("torso", "left_arm", "right_arm")))
+        return peak, rig.now - began
+
+    monkeypatch.setattr(controller, "MOVE_SLOWDOWN_TRIES", 0)
+    fast_peak, fast_duration = peak_feedforward(Rig())
+    assert fast_peak >= 0.999, f"premise: at the configured limits the move asks {fast_peak:.0%} of a limit"
+    monkeypatch.undo()
+    rig = Rig()
+    peak, duration = peak_feedforward(rig)
+    assert peak <= 0.97, f"slowed down, the feedforward still asks {peak:.0%} of a torque limit"
+    assert duration > fast_duration
+    assert not [e for e in rig.events if "beyond the torque limit" in str(e)]
+    assert not rig.violations, rig.violations[:5]

@@ -293,6 +293,29 @@ def test_emergency_stop_ramps_the_base_down_damps_the_arms_and_latches():
     assert not rig.violations, rig.violations[:5]
 
 
+def test_an_arm_guided_past_its_end_stop_is_held_inside_the_urdf_range_by_the_emergency_stop():
+    """Found by the hour-long soak: an arm in free-drive against its end stop reads micro-radians past the URDF's
+    range (the plant's joint limit is a soft constraint, like an encoder past a hard stop); the e-stop's damped hold
+    then held p_des there, outside the range with kp > 0, for 1.4 s until its reset. Here the plant's shoulder is put
+    50 µrad past its upper limit while in free-drive."""
+    rig = ready()
+    assert rig.command(FreeDrive("left_arm", True)).accepted
+    joint = rig.plant.qpos_adr["left_arm"][1]
+    upper = ROBOT.limits("left_arm").upper[1]
+    for _ in range(round(0.3 / DT)):
+        rig.plant.data.qpos[joint] = upper + 5e-5
+        rig.tick()
+    assert rig.state.position("left_arm")[1] > upper + 1e-5, "premise: the shoulder reads past its URDF limit"
+    rig.command(EmergencyStop("test"))
+    for _ in range(round(0.5 / DT)):
+        rig.plant.data.qpos[joint] = upper + 5e-5
+        rig.tick()
+    assert rig.safe("left_arm") == SafeState.DAMPED
+    p_des = np.array([command.p_des[1] for command in rig.sent["left_arm"][-round(0.5 / DT):]])
+    assert np.all(p_des <= upper + 1e-9), f"p_des {p_des.max() - upper:.1e} rad past the URDF limit"
+    assert not rig.violations, rig.violations[:5]
+
+
 def test_a_stopped_target_stream_brakes_instead_of_going_on():
     config = load_config(model=ROBOT, overrides={"safety": {"stream_timeout": 0.1}})
     rig = ready(config)

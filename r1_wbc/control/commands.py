@@ -69,11 +69,14 @@ class JointTarget:
 class PlannedMove:
     """A move the planner found for hand targets: the goal ``positions`` (rad, driver order) of the motor groups that
     move, reached together along one synchronised jerk-limited joint move, after which they hold there with the
-    ``targets`` (the hand targets it was planned for) as the hands' targets; ``note`` says how it was planned."""
+    ``targets`` (the hand targets it was planned for) as the hands' targets; ``note`` says how it was planned.
+    ``vias``: positions of the same groups that the move passes through first, in order, coming to rest at each
+    (the planner's route around self-contact: each piece is a straight joint path it checked)."""
 
     positions: Mapping[str, np.ndarray]
     targets: tuple[PoseTarget, ...]
     note: str = ""
+    vias: tuple[Mapping[str, np.ndarray], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ at :data:`MAX_PERIOD` so that after a stall of the process no command jumps furt
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -63,7 +63,7 @@ from r1_wbc.control.state import MotorCommand, RobotState
 from r1_wbc.control.step_limits import braking_acceleration
 from r1_wbc.control.tilt import GravityDirection
 from r1_wbc.control.tracking import JointStop, braking_distance, braking_speed, stopping_point
-from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp
+from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp, straight_limits
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, TORSO_FRAME,
                                 RobotModel)
@@ -81,9 +81,18 @@ GOAL_TORQUE_SHARE = 0.9
 # ready from poses the IK reached dip 10–33 mm into them, so refusing would leave the arm with no way back.
 JOINT_MOVE_CLEARANCE = -0.03  # m
 # A planned move's joint path may bring no listed pair nearer than this: its goal is clear by ik.collision_margin, and
-# a path into contact is refused (the planner does not route around anything yet: bench/plan.py has 9 of its 39
-# planned moves refused so, and 10 mm into the primitives allowed only one more).
+# a path into contact is refused (the planner routes around contact with vias: r1_wbc/planning/route.py).
 PLANNED_PATH_CLEARANCE = 0.0  # m
+# ... and no pose on the way may load a joint statically beyond this share of its torque limit (the planner's routes
+# keep within 80 %, or within the goal's share where more: 90 % for the arms, and 1 % over at a bulge)
+PLANNED_PATH_LOAD = 0.92
+# A joint or planned move is slowed down (velocity, acceleration and jerk limits by k, k², k³) until its inverse
+# dynamics ask at most this share of each torque limit: at the configured limits a planned move to a low two-handed
+# goal asked the torso for its full 100 Nm, lagged behind and rang on for 3 s after arriving (hands 76 mm off then)
+MOVE_TORQUE_SHARE = 0.95
+MOVE_SLOWDOWN_TRIES = 4
+MAX_MOVE_SLOWDOWN = 4.0
+MOVE_TORQUE_SAMPLES = 60  # states of a move checked (at most every 10 ms)
 MAX_PERIOD = 0.025        # s: the most a single tick advances the plans (a longer stall makes the motion late)
 GAIN_RAMP_STEP = 0.1      # s: the most one tick advances a gain ramp
 OVERLOAD_BAND = 0.05        # share of the static torque share an IK step may take a joint beyond it
@@ -119,6 +128,7 @@ class _HandOver:
     targets: tuple[PoseTarget, ...]
     arrived: set[str] = field(default_factory=set)
     following: dict[str, PoseTarget] = field(default_factory=dict)
+    legs: list[dict[str, np.ndarray]] = field(default_factory=list)  # the goals after the one moved to now
 
 
 @dataclass(frozen=True)
@@ -165,6 +175,11 @@ class WholeBodyController:
         self.motions = {g: joint_motion(g) for g in MOTOR_GROUPS}
         # The same moves planned again to check them before they start (so a refused one leaves the running one).
         self._probes = {g: joint_motion(g) for g in MOTOR_GROUPS}
+        self.hard_lower = {g: robot.limits(g).lower for g in MOTOR_GROUPS}  # the URDF's position range (rad)
+        self.hard_upper = {g: robot.limits(g).upper for g in MOTOR_GROUPS}
+        self._motor_v_index = np.concatenate([robot.v_index[g] for g in MOTOR_GROUPS])
+        self._motor_torque_limits = np.concatenate([config.group(g).array("torque") for g in MOTOR_GROUPS])
+        self._motor_joints = [joint for g in MOTOR_GROUPS for joint in GROUP_JOINTS[g]]
         self.self_collisions = (SelfCollisions(robot, self.ik.collision_pairs) if config.ik.self_collisions
                                 else None)
         self.modes: dict[str, Mode] = {group: Mode.HOLD for group in MOTOR_GROUPS}
@@ -313,10 +328,13 @@ class WholeBodyController:
         self.stroke_target_mm[gripper] = float(np.clip(command.stroke_mm, limits.stroke_min_mm, limits.stroke_max_mm))
         return f"{gripper}: stroke target {self.stroke_target_mm[gripper]:g} mm"
 
-    def _goal_overload(self, goals: Mapping[str, np.ndarray], q: np.ndarray) -> str:
+    def _goal_overload(self, goals: Mapping[str, np.ndarray], q: np.ndarray, where: str = "the goal") -> str:
         """Why a move to ``goals`` (rad per group) must be refused, or "": at its goal (the other groups where they
-        are commanded, ``q``) a joint whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit and is
-        above its load now."""
+        are commanded, ``q``) a joint whose static load exceeds :data:`GOAL_TORQUE_SHARE` of its torque limit (the
+        whole limit for a joint of a group that does not move: a task's "start at the ready pose" sends the torso's
+        target before the arms', and an arm left at a loaded pose by a planned move would hold 18.1 Nm of its 20
+        with the torso at ready; refusing the torso for that left the robot stuck there) and is above its load
+        now."""
         now_load = np.abs(self.dynamics.gravity(q))
         goal = q.copy()
         for group, positions in goals.items():
@@ -324,25 +342,117 @@ class WholeBodyController:
         goal_load = np.abs(self.dynamics.gravity(goal))
         for g in MOTOR_GROUPS:
             index = self.robot.v_index[g]
-            limit = GOAL_TORQUE_SHARE * self.dynamics.torque_limits[g]
+            share = GOAL_TORQUE_SHARE if g in goals else 1.0
+            limit = share * self.dynamics.torque_limits[g]
             for i in np.flatnonzero((goal_load[index] > limit) & (goal_load[index] > now_load[index] + 1e-6)):
-                return (f"at the goal {GROUP_JOINTS[g][i]} would hold {goal_load[index][i]:.1f} Nm against gravity, "
-                        f"more than {limit[i]:.1f} Nm ({GOAL_TORQUE_SHARE:.0%} of its torque limit)")
+                return (f"at {where} {GROUP_JOINTS[g][i]} would hold {goal_load[index][i]:.1f} Nm against gravity, "
+                        f"more than {limit[i]:.1f} Nm ({share:.0%} of its torque limit)")
         return ""
 
     def _synchronised_moves(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray],
-                            caps: Mapping[str, np.ndarray | None]) -> float:
-        """Plan each group's move from its commanded state to its goal in ``motions``, all finishing together (the
-        slowest one's time); returns that duration (s). Raises :class:`TrajectoryError`."""
-        def start(group: str, minimum: float | None = None) -> float:
-            return motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group], goals[group],
-                                        caps.get(group), minimum)
+                            caps: Mapping[str, np.ndarray | None], rest_at: Mapping[str, np.ndarray] | None = None,
+                            straight: bool = False) -> float:
+        """Plan each group's move from its commanded state (or from rest at ``rest_at``) to its goal in ``motions``,
+        all finishing together (the slowest one's time); returns the duration (s). Raises :class:`TrajectoryError`.
+        Moves that start at rest are slowed down (all together) until their inverse dynamics stay within
+        :data:`MOVE_TORQUE_SHARE` of every torque limit (:meth:`_move_torque_ratio`), and with ``straight`` run on the
+        straight line in joint space, all groups together (:func:`~r1_wbc.control.trajectory.straight_limits`: a
+        planned move's pieces are the straight paths the planner routed and checked; a joint target keeps Ruckig's
+        time-synchronised profile, every joint at its own limits). A move that starts in
+        motion keeps the configured limits: lower ones would brake it harder than Ruckig's own profile from there."""
+        if rest_at is None:
+            states = {g: (self.q_c[g], self.v_c[g], self.a_c[g]) for g in goals}
+        else:
+            states = {g: (rest_at[g], np.zeros_like(rest_at[g]), np.zeros_like(rest_at[g])) for g in goals}
+        limits: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = dict.fromkeys(goals)
+        at_rest = all(max(np.abs(v).max(), np.abs(a).max()) < AT_REST for _, v, a in states.values())
+        if at_rest and straight:
+            order = list(goals)
+            sizes = np.cumsum([0] + [len(goals[g]) for g in order])
 
-        duration = max(start(group) for group in goals)
-        if len(goals) > 1:
-            for group in goals:
-                start(group, duration)
+            def joined(values: Mapping[str, np.ndarray]) -> np.ndarray:
+                return np.concatenate([np.asarray(values[g], float) for g in order])
+
+            caps_or_limits = {g: motions[g].max_velocity if caps.get(g) is None
+                              else np.minimum(motions[g].max_velocity, caps[g]) for g in order}
+            straight = straight_limits(joined(goals) - joined({g: states[g][0] for g in order}),
+                                       joined(caps_or_limits), joined({g: motions[g].max_acceleration for g in order}),
+                                       joined({g: motions[g].max_jerk for g in order}))
+            for k, group in enumerate(order):
+                part = slice(sizes[k], sizes[k + 1])
+                limits[group] = (straight[0][part], straight[1][part], straight[2][part])
+
+        def start(group: str, slowdown: float, minimum: float | None = None) -> float:
+            return motions[group].start(*states[group], goals[group], caps.get(group), minimum, slowdown,
+                                        limits[group])
+
+        def plan(slowdown: float) -> float:
+            duration = max(start(group, slowdown) for group in goals)
+            if len(goals) > 1:
+                for group in goals:
+                    start(group, slowdown, duration)
+            return duration
+
+        slowdown = 1.0
+        duration = plan(slowdown)
+        for _ in range(MOVE_SLOWDOWN_TRIES if at_rest else 0):  # from motion, lower limits would brake harder
+            ratio = self._move_torque_ratio(motions, goals, duration)
+            if ratio <= 1.0 or slowdown >= MAX_MOVE_SLOWDOWN:
+                break
+            slowdown = min(slowdown * float(np.sqrt(ratio)) * 1.02, MAX_MOVE_SLOWDOWN)
+            duration = plan(slowdown)
         return duration
+
+    def _move_samples(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray], duration: float):
+        """The configuration, velocity and acceleration (the model's) at samples of the moves planned in
+        ``motions`` (the groups of ``goals``; the others at rest where they are commanded), at most
+        :data:`MOVE_TORQUE_SAMPLES` of them and at most 10 ms apart; yields ``(t, q, v, a)`` (the arrays reused)."""
+        q = self.commanded_configuration()
+        velocity, acceleration = np.zeros(self.robot.model.nv), np.zeros(self.robot.model.nv)
+        for t in np.linspace(0.0, duration, min(MOVE_TORQUE_SAMPLES, max(int(duration / 0.01), 1)) + 1):
+            for group in goals:
+                position, v, a = motions[group].trajectory.at_time(float(t))
+                self.robot.set_group(q, group, np.array(position))
+                velocity[self.robot.v_index[group]], acceleration[self.robot.v_index[group]] = v, a
+            yield float(t), q, velocity, acceleration
+
+    def _move_torque_ratio(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray],
+                           duration: float) -> float:
+        """How far the moves planned in ``motions`` overload a joint by their motion: the largest
+        ``|τ_i − g_i| / (s·τ_max,i − |g_i|)`` over the samples (:meth:`_move_samples`) where ``|τ_i| > s·τ_max,i``
+        and ``|g_i| < s·τ_max,i``, with ``τ = M(q)·a + C(q, v)·v + g(q)``, ``s`` the :data:`MOVE_TORQUE_SHARE`; 0 if
+        none does. From rest, slowing the moves down ``k`` times divides ``τ − g`` by ``k²``: ``k = √ratio`` brings
+        them within the share. (Where gravity alone is beyond the share, slowing down does not help: see
+        :meth:`_path_load`.)"""
+        index = self._motor_v_index
+        bound = MOVE_TORQUE_SHARE * self._motor_torque_limits
+        worst = 0.0
+        for _, q, velocity, acceleration in self._move_samples(motions, goals, duration):
+            torque = self.dynamics.inverse_dynamics(q, velocity, acceleration)[index]
+            over = np.abs(torque) > bound
+            if over.any():
+                gravity = self.dynamics.gravity(q)[index]
+                over &= np.abs(gravity) < bound
+                if over.any():
+                    worst = max(worst, float((np.abs(torque - gravity)[over] / (bound - np.abs(gravity))[over]).max()))
+        return worst
+
+    def _path_load(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray], duration: float,
+                   share: float) -> str:
+        """Where the moves planned in ``motions`` pass through a pose whose static load ``|g_i(q)|`` exceeds
+        ``share`` of a joint's torque limit, and more than at the start (the motors could not hold the path,
+        slowly or not), or ""."""
+        index, limit = self._motor_v_index, self._motor_torque_limits
+        start = None
+        for t, q, _, _ in self._move_samples(motions, goals, duration):
+            load = np.abs(self.dynamics.gravity(q)[index]) / limit
+            if start is None:
+                start = load
+            worst = int(np.argmax(load - np.maximum(start, share)))
+            if load[worst] > max(start[worst], share) + 1e-3:
+                return (f"{self._motor_joints[worst]} would hold {load[worst]:.0%} of its torque limit against "
+                        f"gravity {t:.2f} s into the move (allowed: {share:.0%})")
+        return ""
 
     def _path_contact(self, goals: Mapping[str, np.ndarray], caps: Mapping[str, np.ndarray | None], q: np.ndarray,
                       clearance: float) -> str:
@@ -358,8 +468,9 @@ class WholeBodyController:
         return self._probed_contact(goals, duration, q, clearance)
 
     def _probed_contact(self, goals: Mapping[str, np.ndarray], duration: float, q: np.ndarray,
-                        clearance: float) -> str:
-        """:meth:`_path_contact` along the moves to ``goals`` already planned in the probes (``duration`` s)."""
+                        clearance: float, rest_at: Mapping[str, np.ndarray] | None = None) -> str:
+        """:meth:`_path_contact` along the moves to ``goals`` already planned in the probes (``duration`` s; from
+        the commanded positions, or from ``rest_at``)."""
         if self.self_collisions is None:
             return ""
 
@@ -368,7 +479,8 @@ class WholeBodyController:
                 sample = self._probes[group].trajectory.at_time(min(t, duration))[0]
                 self.robot.set_group(configuration, group, np.array(sample))
 
-        span = max(float(np.abs(np.asarray(goal) - self.q_c[group]).max()) for group, goal in goals.items())
+        origin = self.q_c if rest_at is None else rest_at
+        span = max(float(np.abs(np.asarray(goal) - origin[group]).max()) for group, goal in goals.items())
         return self.self_collisions.check_move(q, set_positions, duration, span, clearance)
 
     def _set_joint_target(self, target: JointTarget, directives: Mapping[str, Directive]) -> str:
@@ -389,8 +501,7 @@ class WholeBodyController:
         if group in ARMS:
             self.hand_targets[group] = None
         try:
-            duration = self.motions[group].start(self.q_c[group], self.v_c[group], self.a_c[group],
-                                                 target.positions, target.velocity_cap)
+            duration = self._synchronised_moves(self.motions, goals, caps)
         except TrajectoryError as exc:
             self._safe_hold(group)
             raise CommandError(f"{group} joint target: {exc}; holding") from None
@@ -400,34 +511,36 @@ class WholeBodyController:
         return f"{group}: joint move of {duration:.2f} s" + (f" ({target.note})" if target.note else "")
 
     def _set_planned_move(self, move: PlannedMove, directives: Mapping[str, Directive]) -> str:
-        """Move the groups of ``move`` to its goal together (see :class:`PlannedMove`); refused, with nothing
-        changed, where a group may not move, the goal is outside the operational ranges or overloads a joint, or
-        the straight joint path passes nearer than :data:`PLANNED_PATH_CLEARANCE` between a listed pair."""
+        """Move the groups of ``move`` through its vias to its goal together (see :class:`PlannedMove`); refused,
+        with nothing changed, where a group may not move, a via or the goal is outside the operational ranges or
+        overloads a joint, or a piece of the joint path passes nearer than :data:`PLANNED_PATH_CLEARANCE` between a
+        listed pair."""
         groups = [g for g in MOTOR_GROUPS if g in move.positions]
         if not groups or len(groups) != len(move.positions):
             raise CommandError(f"planned move of {sorted(move.positions)}: expected some of {', '.join(MOTOR_GROUPS)}")
-        goals = {}
         for group in groups:
             self._check_accepted(group, f"{group} planned move", directives)
             if self.modes[group] == Mode.FREE_DRIVE:
                 raise CommandError(f"planned move refused: {group} is in free-drive")
-            limits = self.config.group(group)
-            goal = np.asarray(move.positions[group], float)
-            if (goal.shape != (self.robot.group_size(group),) or not np.isfinite(goal).all()
-                    or np.any(goal < limits.array("position_lower") - 1e-9)
-                    or np.any(goal > limits.array("position_upper") + 1e-9)):
-                raise CommandError(f"planned move refused: {group} goal {np.round(goal, 4).tolist()} is not "
-                                   f"{self.robot.group_size(group)} finite positions inside the operational range")
-            goals[group] = goal
-        try:
-            duration = self._synchronised_moves(self._probes, goals, {})
-        except TrajectoryError as exc:
-            raise CommandError(f"planned move refused: {exc}") from None
+        legs = [self._planned_positions(via, groups, f"via {k + 1}") for k, via in enumerate(move.vias)]
+        legs.append(self._planned_positions(move.positions, groups, "goal"))
         q = self.commanded_configuration()
-        refusal = self._goal_overload(goals, q) or self._probed_contact(goals, duration, q, PLANNED_PATH_CLEARANCE)
-        if refusal:
-            raise CommandError(f"planned move refused: {refusal}")
-        duration = self._synchronised_moves(self.motions, goals, {})  # as the probes: Ruckig is deterministic
+        origin: dict[str, np.ndarray] | None = None
+        durations = []
+        for k, goals in enumerate(legs):
+            what = f"via {k + 1}" if k < len(move.vias) else "the goal"
+            try:
+                durations.append(self._synchronised_moves(self._probes, goals, {}, origin, straight=True))
+            except TrajectoryError as exc:
+                raise CommandError(f"planned move refused: to {what}: {exc}") from None
+            refusal = (self._goal_overload(goals, q, what)
+                       or self._path_load(self._probes, goals, durations[-1], PLANNED_PATH_LOAD)
+                       or self._probed_contact(goals, durations[-1], q, PLANNED_PATH_CLEARANCE, origin))
+            if refusal:
+                raise CommandError(f"planned move refused: {refusal}" + (f" (on the way to {what})" if move.vias
+                                                                         else ""))
+            origin = goals
+        self._synchronised_moves(self.motions, legs[0], {}, straight=True)  # as the probes: Ruckig is deterministic
         for group in groups:
             self._drop_hand_over(group)
             if group in ARMS:
@@ -436,8 +549,29 @@ class WholeBodyController:
             self.stops[group].active = False
             self.frozen.discard(group)
             self.notes[group] = move.note
-        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets))
-        return f"planned move of {', '.join(groups)}: {duration:.2f} s" + (f" ({move.note})" if move.note else "")
+        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets), legs=legs[1:])
+        through = f" through {len(move.vias)} via{'s' if len(move.vias) > 1 else ''}" if move.vias else ""
+        return (f"planned move of {', '.join(groups)}{through}: {sum(durations):.2f} s"
+                + (f" ({move.note})" if move.note else ""))
+
+    def _planned_positions(self, positions: Mapping[str, np.ndarray], groups: Sequence[str],
+                           what: str) -> dict[str, np.ndarray]:
+        """A planned move's ``positions`` of exactly ``groups``, each finite and inside its operational range; or
+        :class:`CommandError` naming ``what`` they are (a via, the goal)."""
+        if sorted(positions) != sorted(groups):
+            raise CommandError(f"planned move refused: its {what} is of {sorted(positions)}, its goal of "
+                               f"{sorted(groups)}")
+        checked = {}
+        for group in groups:
+            limits = self.config.group(group)
+            value = np.asarray(positions[group], float)
+            if (value.shape != (self.robot.group_size(group),) or not np.isfinite(value).all()
+                    or np.any(value < limits.array("position_lower") - 1e-9)
+                    or np.any(value > limits.array("position_upper") + 1e-9)):
+                raise CommandError(f"planned move refused: {group} {what} {np.round(value, 4).tolist()} is not "
+                                   f"{self.robot.group_size(group)} finite positions inside the operational range")
+            checked[group] = value
+        return checked
 
     def _drop_hand_over(self, group: str) -> None:
         """A planned move's targets are not recorded once anything else is asked of one of its groups, and a hand
@@ -454,6 +588,18 @@ class WholeBodyController:
             self._set_hand_target(target, directives)
         except CommandError as exc:
             self._events.append(Event(Level.WARNING, arm, f"hand target after the joint move: {exc}"))
+
+    def _next_leg(self) -> None:
+        """Once every group of a planned move has come to rest at a via, they move on to the next via or the goal
+        (from rest, as the probes were planned and checked when the move was accepted)."""
+        hand_over = self._hand_over
+        if hand_over is None or hand_over.arrived != hand_over.groups or not hand_over.legs:
+            return
+        goals = hand_over.legs.pop(0)
+        self._synchronised_moves(self.motions, goals, {}, straight=True)
+        for group in goals:
+            self.modes[group] = Mode.JOINT_MOVE
+        hand_over.arrived.clear()
 
     def _arrive(self, directives: Mapping[str, Directive]) -> None:
         """Once every group of the planned move has arrived, they hold there, each hand's target recorded as the
@@ -581,14 +727,15 @@ class WholeBodyController:
         self.modes[group] = Mode.HOLD
 
     def hold_measured(self, group: str, state: RobotState, clip: bool = False, sent: np.ndarray | None = None) -> None:
-        """Hold ``group`` at its measured pose, as at start. A joint outside its operational range returns inside
+        """Hold ``group`` at its measured pose (clipped into the URDF's range, which a joint against its end stop
+        reads micro-radians past), as at start. A joint outside its operational range returns inside
         along a jerk-limited move (``p_des`` starts where the joint is: no jump), unless ``clip`` (the set point
         of disabled motors, which follows the measured pose clipped into the range). ``sent``: the ``p_des`` last
         sent, where the group was commanded until now: the start lies no further outside the range than it (the
         joint may have drifted on since, by micro-radians: kp times that is nothing, and the output guard allows
         a p_des outside the range only as far out as the previous one)."""
         limits = self.config.group(group)
-        measured = state.position(group)
+        measured = np.clip(state.position(group), self.hard_lower[group], self.hard_upper[group])  # see FREE_DRIVE
         inside = np.clip(measured, limits.position_lower, limits.position_upper)
         start = measured
         if sent is not None:
@@ -684,7 +831,7 @@ class WholeBodyController:
         if self.modes[group] == Mode.JOINT_MOVE:
             limits = self.config.group(group)
             stop = stopping_point(self.q_c[group], self.v_c[group], self.a_c[group], self.accel_limit[group],
-                                  np.asarray(self.motions[group].inp.max_jerk))
+                                  self.motions[group].max_jerk)
             self._replan(group, np.clip(stop, limits.position_lower, limits.position_upper))
         elif group in ARMS and self.modes[group] == Mode.IK and self.hand_targets[group] is not None:
             smoother = self.smoothers[group]
@@ -844,9 +991,12 @@ class WholeBodyController:
             if group in self.frozen:
                 continue
             if mode == Mode.FREE_DRIVE:  # p_des follows the measured pose (kp is 0), at most at the speed limit per
-                # tick: entered from a motion it starts on the commanded path, which the measured pose lags
+                # tick: entered from a motion it starts on the commanded path, which the measured pose lags; and inside
+                # the URDF's range, which an arm guided against its end stop passes by micro-radians (a soak's e-stop
+                # then held it there, out of range, until its reset)
                 step = self.velocity_limit[group] * period
-                self.q_c[group] = np.clip(state.position(group), self.q_c[group] - step, self.q_c[group] + step)
+                followed = np.clip(state.position(group), self.hard_lower[group], self.hard_upper[group])
+                self.q_c[group] = np.clip(followed, self.q_c[group] - step, self.q_c[group] + step)
                 self.v_c[group][:] = 0.0
                 self.a_c[group][:] = 0.0
             elif mode == Mode.VELOCITY:
@@ -863,6 +1013,7 @@ class WholeBodyController:
                     self._hold(group, self.q_c[group])
                     if self._hand_over is not None and group in self._hand_over.groups:
                         self._hand_over.arrived.add(group)
+        self._next_leg()
         self._arrive(directives)
         for arm in [arm for arm in self._ik_after_stop if self.modes[arm] != Mode.JOINT_MOVE]:
             self._ik_after_stop.discard(arm)

@@ -40,10 +40,12 @@ class SelfCollisions:
         return np.array([result.min_distance for result in self.data.distanceResults])
 
     def closest(self, q: np.ndarray) -> tuple[float, str]:
-        """The smallest distance (m) between listed primitives at ``q`` (negative: penetration), and the pair."""
-        distances = self.distances(q)
-        first, second = self.pairs[int(np.argmin(distances))]
-        return float(distances.min()), f"{first}/{second}"
+        """The smallest distance (m) between listed primitives at ``q`` (negative: penetration), and the pair.
+        Pinocchio's ``computeDistances`` returns the index of the nearest pair: reading all the results back one
+        by one through the binding took 5 times as long as computing them (0.4 against 0.07 ms for 83 pairs)."""
+        nearest = pin.computeDistances(self.robot.model, self.model_data, self.geometry, self.data, q)
+        first, second = self.pairs[nearest]
+        return float(self.data.distanceResults[nearest].min_distance), f"{first}/{second}"
 
     def check_move(self, q: np.ndarray, set_positions: Callable[[np.ndarray, float], None], duration: float,
                    span: float, margin: float) -> str:

@@ -32,6 +32,24 @@ class MotionSample:
 
 
 SNAP = 1e-9  # m, rad (and per second, per second²): below this a DoF counts as at its target and at rest
+STRAIGHT_MIN = 1e-4  # rad: a DoF moving less keeps its own limits in a straight move
+
+
+def straight_limits(distances: np.ndarray, max_velocity: np.ndarray, max_acceleration: np.ndarray,
+                    max_jerk: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Limits under which a rest-to-rest move of each DoF by ``distances`` follows one profile ``s(t)`` from 0 to 1,
+    scaled by its distance: the move runs on the straight line in joint space. ``s``'s own limits are the tightest
+    of the DoFs', ``v_s = min_k v_k/|d_k|`` (``a_s``, ``j_s`` alike), and DoF ``k``'s become ``v_s·|d_k|`` (at most
+    ``v_k``), ``a_s·|d_k|``, ``j_s·|d_k|``: its time-optimal profile is then ``d_k·s(t)``. DoFs that move less than
+    :data:`STRAIGHT_MIN` keep their limits (they are there at once, and Ruckig's time synchronisation stretches
+    them)."""
+    distance = np.abs(np.asarray(distances, float))
+    moving = distance > STRAIGHT_MIN
+    limits = [np.asarray(v, float) for v in (max_velocity, max_acceleration, max_jerk)]
+    if not moving.any():
+        return limits[0], limits[1], limits[2]
+    scaled = [np.where(moving, float(np.min(v[moving] / distance[moving])) * distance, v) for v in limits]
+    return scaled[0], scaled[1], scaled[2]
 
 
 def position_range(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -81,9 +99,11 @@ class _RuckigPositionMotion:
         self.inp = InputParameter(dofs)
         self.trajectory = Trajectory(dofs)
         self.max_velocity = np.asarray(max_velocity, dtype=float)
+        self.max_acceleration = np.asarray(max_acceleration, dtype=float)
+        self.max_jerk = np.asarray(max_jerk, dtype=float)
         self.inp.max_velocity = self.max_velocity.tolist()
-        self.inp.max_acceleration = np.asarray(max_acceleration, dtype=float).tolist()
-        self.inp.max_jerk = np.asarray(max_jerk, dtype=float).tolist()
+        self.inp.max_acceleration = self.max_acceleration.tolist()
+        self.inp.max_jerk = self.max_jerk.tolist()
         self.position = np.zeros(dofs)
         self.velocity = np.zeros(dofs)
         self.acceleration = np.zeros(dofs)
@@ -92,9 +112,13 @@ class _RuckigPositionMotion:
         self.finished = True
 
     def plan(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
-             max_velocity: np.ndarray | None = None, minimum_duration: float | None = None) -> float:
+             max_velocity: np.ndarray | None = None, minimum_duration: float | None = None,
+             slowdown: float = 1.0, limits: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> float:
         """Plan from the given state to ``target`` at rest; returns the motion's duration (s), at least
-        ``minimum_duration`` (s) where given (to finish together with another group's move).
+        ``minimum_duration`` (s) where given (to finish together with another group's move). ``limits``: velocity,
+        acceleration and jerk limits for this move in place of the configured ones (e.g. :func:`straight_limits`).
+        ``slowdown`` ``k ≥ 1`` divides the velocity, acceleration and jerk limits by ``k``, ``k²`` and ``k³``: from
+        rest, the same move ``k`` times slower (its torques beyond gravity ``k²`` times smaller).
 
         A DoF at rest within ``SNAP`` of its target is planned as already there: Ruckig's step 2 can fail on
         differences of 1e-13 (a client re-sending the pose it is resting at)."""
@@ -108,8 +132,13 @@ class _RuckigPositionMotion:
         self.inp.target_position = target.tolist()
         self.inp.target_velocity = [0.0] * self.dofs
         self.inp.target_acceleration = [0.0] * self.dofs
-        limit = self.max_velocity if max_velocity is None else np.minimum(self.max_velocity, max_velocity)
+        velocity_limit, acceleration_limit, jerk_limit = limits or (self.max_velocity, self.max_acceleration,
+                                                                    self.max_jerk)
+        limit = velocity_limit / slowdown
+        limit = limit if max_velocity is None else np.minimum(limit, max_velocity)
         self.inp.max_velocity = limit.tolist()
+        self.inp.max_acceleration = (acceleration_limit / slowdown ** 2).tolist()
+        self.inp.max_jerk = (jerk_limit / slowdown ** 3).tolist()
         self.inp.minimum_duration = minimum_duration
         try:
             result = self.otg.calculate(self.inp, self.trajectory)
@@ -154,13 +183,16 @@ class JointMotion(_RuckigPositionMotion):
         self.upper = np.asarray(upper, dtype=float)
 
     def start(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray, target: np.ndarray,
-              velocity_cap: np.ndarray | None = None, minimum_duration: float | None = None) -> float:
-        """Plan the move (lasting at least ``minimum_duration`` s where given); returns its duration (s)."""
-        duration = self.plan(position, velocity, acceleration, target, velocity_cap, minimum_duration)
+              velocity_cap: np.ndarray | None = None, minimum_duration: float | None = None,
+              slowdown: float = 1.0, limits: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> float:
+        """Plan the move (lasting at least ``minimum_duration`` s where given, under ``limits`` where given, slowed
+        down by ``slowdown``: see :meth:`plan`); returns its duration (s)."""
+        duration = self.plan(position, velocity, acceleration, target, velocity_cap, minimum_duration, slowdown,
+                             limits)
         low, high = position_range(self.trajectory)
         if np.any(low < self.lower - 1e-9) or np.any(high > self.upper + 1e-9):
             zeros = np.zeros(self.dofs)
-            duration = self.plan(position, zeros, zeros, target, velocity_cap, minimum_duration)
+            duration = self.plan(position, zeros, zeros, target, velocity_cap, minimum_duration, slowdown, limits)
         return duration
 
 

@@ -8,8 +8,9 @@ arm joints ``x`` (16 rad, the model's order) that minimise
 (``3 − tr(R*ᵀR) = 2·(1 − cos θ) ≈ θ²`` for the angle ``θ`` between the orientations), subject to
 
 - the configured operational joint ranges (``position_lower`` .. ``position_upper`` of each group);
-- static torques within the live IK's shares of the configured torque limits: ``|g_j(x)| ≤ s·τ_max,j`` with
-  ``s = ik.torso_static_torque_share`` or ``ik.arm_static_torque_share``, hand payloads included;
+- static torques within the live IK's shares of the configured torque limits: ``|g_j(x)| ≤ ι·s·τ_max,j`` with
+  ``s = ik.torso_static_torque_share`` or ``ik.arm_static_torque_share`` and ``ι`` :data:`GOAL_TORQUE_INSET`,
+  hand payloads included;
 - self-collision clearances of the IK's listed pairs, and of the two arms against each other, above
   ``ik.collision_margin`` (smooth covers: :mod:`r1_wbc.planning.clearance`).
 
@@ -25,6 +26,10 @@ configuration, then the ready pose, then random configurations, and keeps the be
 (``reach_tolerance`` m and ``orientation_tolerance`` rad) and is clear of self-collision by coal's exact distances.
 A failure is an answer that says why: the residual of the best solution, self-collision at every solution, or the
 time budget spent.
+
+With ``route``, a goal that is reached also gets the via configurations of a joint path to it that keeps clear of
+self-contact and of poses beyond the torque shares (:mod:`r1_wbc.planning.route`); a goal with no such path found
+is not reached, and the answer says where the straight path is obstructed.
 """
 
 from __future__ import annotations
@@ -32,21 +37,23 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from r1_wbc.control.dynamics import RigidBodyDynamics
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.planning.clearance import Clearances
 from r1_wbc.planning.compiled import compile_function
+from r1_wbc.planning.route import Obstruction, Router
 from r1_wbc.planning.sampling import HoldableSampler
 from r1_wbc.planning.sqp import GaussNewtonSQP
 from r1_wbc.planning.symbolic import PointMass, SymbolicModel
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, MOTOR_GROUPS, REPO_ROOT, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
 SOLVERS = ("ipopt", "sqp")
 POSITION_WEIGHT = 1e4     # per m²: 1 mm of error costs 0.01
@@ -57,6 +64,11 @@ RANGE_INSET = 1e-3        # rad kept inside the operational ranges (the guard cl
 BASE_WEIGHT = 1.0         # per m² of base displacement: 10 cm costs as much as 1 mm of hand error
 BASE_YAW_WEIGHT = 1.0     # per rad² of base rotation
 BASE_RANGE = 3.0          # m the base may be moved by in x and y (its yaw: ±π)
+# Goals keep their static loads this far inside the shares: a goal on the edge of the arms' 90 % made the next joint
+# move of the torso (to ready, the arms where they were) ask 18.1 Nm of an arm joint whose 90 % is 18.0, and the
+# controller refused it.
+GOAL_TORQUE_INSET = 0.97
+ROUTE_BUDGET_FLOOR = 0.2  # s a route's search gets even when the goal's search spent the time budget
 ARM_LINKS = ("arm_link3", "arm_link4", "arm_link5", "gripper_link")  # checked against the other arm's
 
 
@@ -90,7 +102,8 @@ class Goal:
     and orientation error (rad); ``clearance``: coal's smallest distance (m) between the checked pairs and that
     pair; ``torque_share``: the largest static torque as a share of its joint's limit; ``message``: what happened,
     in words; ``solve_time`` (s) over ``attempts`` starts; ``base``: where the base would stand, relative to where it
-    is (zeros unless the base was allowed to move)."""
+    is (zeros unless the base was allowed to move); ``vias``: the configurations (the model's ``nq``) a move to
+    ``q`` passes through, in order, to keep clear of self-contact (asked for with ``route``)."""
 
     reached: bool
     q: np.ndarray | None
@@ -105,6 +118,7 @@ class Goal:
     attempts: int
     cost: float = field(default=float("inf"))
     base: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (x m, y m, yaw rad): the base displacement
+    vias: tuple[np.ndarray, ...] = ()
 
 
 @dataclass
@@ -141,7 +155,8 @@ class GoalSolver:
         shares.update({arm: config.ik.arm_static_torque_share for arm in ARMS})
         self.torque_index = np.concatenate([robot.v_index[group] for group in MOTOR_GROUPS])
         self.torque_limit = np.concatenate([config.group(g).array("torque") for g in MOTOR_GROUPS])
-        self.torque_bound = np.concatenate([shares[g] * config.group(g).array("torque") for g in MOTOR_GROUPS])
+        self.torque_bound = np.concatenate([GOAL_TORQUE_INSET * shares[g] * config.group(g).array("torque")
+                                            for g in MOTOR_GROUPS])
         self.ready = np.concatenate([np.asarray(config.ready_pose[g], float) for g in MOTOR_GROUPS])
         payloads = [PointMass(GRIPPER_FRAMES[arm], p.mass, tuple(p.com)) for arm, p in config.payloads.items()]
         self.symbolic = SymbolicModel(robot, payloads)
@@ -160,6 +175,7 @@ class GoalSolver:
         self._data = model.createData()
         self._bank_size, self._rng_seed = bank_size, rng_seed
         self._bank: tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]] | None = None
+        self._router: Router | None = None
 
     # --- building ----------------------------------------------------------------------------------------------
 
@@ -184,6 +200,7 @@ class GoalSolver:
         """Swap in the constraints compiled to machine code (:mod:`r1_wbc.planning.compiled`: tens of seconds the
         first time on a machine, then loaded from its cache); the SQP's iterations get several times faster."""
         self.constraints = compile_function(self.constraints)
+        self._router = None  # built again over the compiled constraints
 
     def _program(self, signature: tuple[tuple[str, bool], ...], move_base: bool) -> _Program:
         """The problem for targets of these ``(arm, with orientation)``, with the base's pose as variables or not,
@@ -262,11 +279,14 @@ class GoalSolver:
     # --- solving -----------------------------------------------------------------------------------------------
 
     def solve(self, q_now: np.ndarray, targets: Sequence[HandTarget], fixed_groups: Sequence[str] = (),
-              move_base: bool = False) -> Goal:
+              move_base: bool = False, route: bool = False) -> Goal:
         """The best goal configuration for ``targets`` from the configuration ``q_now`` (the model's ``nq``); the
         motor groups in ``fixed_groups`` keep their joints of ``q_now`` (an arm that holds its pose while the
         other moves, a torso whose frame the targets are given in); with ``move_base`` the base's planar pose is a
-        variable too (:attr:`Goal.base`), within :data:`BASE_RANGE`."""
+        variable too (:attr:`Goal.base`), within :data:`BASE_RANGE`; with ``route`` a reached goal gets the vias
+        of a path to it clear of self-contact and overload (:attr:`Goal.vias`), searched for in what is left of the time
+        budget (and at most ``route.MAX_PROJECTIONS`` projections); a goal with no such path found gives way to the
+        next start's."""
         if not targets:
             raise ValueError("no hand target given")
         unknown = [g for g in fixed_groups if g not in MOTOR_GROUPS]
@@ -300,21 +320,54 @@ class GoalSolver:
         start = time.perf_counter()
         best: Goal | None = None
         attempts = 0
+        unrouted: list[tuple[Goal, Obstruction]] = []  # goals reached that no clear path was found to
         for x0 in starts:
             if attempts and time.perf_counter() - start > self.time_budget:  # the first start always runs
                 break
             attempts += 1
             candidate = self._descend(q_now, x0, (signature, move_base), parameters, targets, lower, upper)
+            if route and candidate.reached:
+                joints = slice(0, len(self.index))
+                left = self.time_budget - (time.perf_counter() - start)
+                path = self.router.route(q_now, x_now, candidate.q[self.index], lower[joints], upper[joints],
+                                         max(left, ROUTE_BUDGET_FLOOR))
+                if not path.clear:
+                    unrouted.append((candidate, path.obstruction))
+                    continue
+                candidate = replace(candidate, vias=tuple(self._with_joints(q_now, via) for via in path.vias))
             if best is None or _better(candidate, best):
                 best = candidate
             if best.reached:
                 break
         elapsed = time.perf_counter() - start
-        message = best.message if best.reached or attempts == len(starts) else \
-            f"timed out after {elapsed * 1e3:.0f} ms ({attempts} starts); best: {best.message}"
-        return Goal(best.reached, best.q, best.position_error, best.orientation_error, best.clearance,
-                    best.clearance_pair, best.torque_share, message, self.solver_name, elapsed, attempts, best.cost,
-                    best.base)
+        if unrouted and (best is None or not best.reached):  # the goals were there: the way to them was not
+            best, obstruction = unrouted[0]
+            message = (f"no joint path clear of self-contact and overload found to any of the {len(unrouted)} goals "
+                       f"reached; the straight one to the first has {obstruction}")
+            best = replace(best, reached=False)
+        elif best.reached or attempts == len(starts):
+            message = best.message
+        else:
+            message = f"timed out after {elapsed * 1e3:.0f} ms ({attempts} starts); best: {best.message}"
+        return replace(best, message=message, solve_time=elapsed, attempts=attempts)
+
+    @property
+    def router(self) -> Router:
+        """The router of planned moves around self-contact and overload, over this solver's constraints and seed
+        bank (drawn at the first call)."""
+        if self._router is None:
+            dynamics = RigidBodyDynamics.from_config(self.robot, self.config)
+            joints = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
+            self._router = Router(self.exact, self.index, lambda q: dynamics.gravity(q)[self.torque_index], joints,
+                                  self.torque_limit, self.constraints, self.lbg, self.ubg, self.sqp,
+                                  self._seed_bank()[0])
+        return self._router
+
+    def _with_joints(self, q: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``q`` with the torso and arm joints ``x``."""
+        q = np.array(q, float)
+        q[self.index] = x
+        return q
 
     def _descend(self, q_now: np.ndarray, x0: np.ndarray, kind: tuple[tuple[tuple[str, bool], ...], bool],
                  parameters: np.ndarray, targets: Sequence[HandTarget], lower: np.ndarray, upper: np.ndarray) -> Goal:
@@ -364,8 +417,7 @@ class GoalSolver:
                base_move: np.ndarray) -> Goal:
         """The errors, exact clearance and torque share of the configuration with ``x`` on the base moved by
         ``base_move`` (x, y, yaw), and the verdict."""
-        q = q_now.copy()
-        q[self.index] = x
+        q = self._with_joints(q_now, x)
         model, data = self.robot.model, self._data
         pin.framesForwardKinematics(model, data, q)
         moved = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, float(base_move[2])),

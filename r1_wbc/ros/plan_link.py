@@ -211,11 +211,16 @@ class PlannerLink:
     @staticmethod
     def _move(response: CheckReach.Response, call: _Call) -> PlannedMove:
         """The planner's reaching ``response`` to ``call`` as a move of the groups that move."""
-        positions = dict(zip(response.joint_names, response.positions))
-        moving = {group: np.array([positions[joint] for joint in GROUP_JOINTS[group]])
-                  for group in MOTOR_GROUPS if group not in call.fixed}
+        def of_moving(values) -> dict[str, np.ndarray]:
+            positions = dict(zip(response.joint_names, values))
+            return {group: np.array([positions[joint] for joint in GROUP_JOINTS[group]])
+                    for group in MOTOR_GROUPS if group not in call.fixed}
+
+        width = len(response.joint_names)
+        vias = tuple(of_moving(response.via_positions[k:k + width])
+                     for k in range(0, len(response.via_positions), width)) if width else ()
         note = f"planned for {', '.join(call.targets)} in {response.solve_time * 1e3:.0f} ms"
-        return PlannedMove(moving, tuple(call.targets.values()), note)
+        return PlannedMove(of_moving(response.positions), tuple(call.targets.values()), note, vias)
 
 
 class PlanHandsServer:

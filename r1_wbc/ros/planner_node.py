@@ -131,7 +131,7 @@ class PlannerNode(Node):
             return response
         budget, self.solver.time_budget = self.solver.time_budget, request.time_budget or self.solver.time_budget
         try:
-            goal = self.solver.solve(q, targets, fixed, move_base=request.move_base)
+            goal = self.solver.solve(q, targets, fixed, move_base=request.move_base, route=True)
             message = goal.message
             if request.move_base:
                 response.base_displacement = [float(v) for v in goal.base]
@@ -152,6 +152,8 @@ class PlannerNode(Node):
         if goal.q is not None:
             response.joint_names = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
             response.positions = [float(v) for group in MOTOR_GROUPS for v in self.robot.get_group(goal.q, group)]
+            response.via_positions = [float(v) for via in goal.vias for group in MOTOR_GROUPS
+                                      for v in self.robot.get_group(via, group)]
         response.clearance, response.torque_share = goal.clearance, goal.torque_share
         response.solve_time = goal.solve_time
         self.get_logger().info(f"check_reach {', '.join(response.arms)}: {message} "
