@@ -370,10 +370,20 @@ def test_a_restarted_driver_is_held_through_and_its_measured_pose_held_after(sta
         np.testing.assert_allclose(measured[group], moved[group], atol=0.06)
     wait_state(stack, MOTOR_GROUPS, "ok", 2.0, "the stack to resume on the new driver's feedback")
     assert time.monotonic() - gone > SAFETY.feedback_lost_timeout
-    # held where the new driver measured the robot, not pulled back to the old set points: p_des moves there along
-    # a jerk-limited move (continuous) while the gains ramp back up
-    stack.wait_until(lambda: all(np.abs(np.array(list(our_commands(stack, g)[-1].p_des)) - measured[g]).max() < 0.02
-                                 for g in MOTOR_GROUPS), 5.0, "p_des at the new driver's measured pose")
+    with stack.lock:
+        resumed_on = {g: np.array([p[:len(moved[g])] for _t, p in stack.feedback[g][heard[g]:]]) for g in MOTOR_GROUPS}
+
+    def held_as_measured(group: str) -> bool:
+        """p_des at one of the poses the new driver reported before the stack resumed (the controller holds the
+        pose it measured at its resume, which may be a later sample than the observer's first: the arms sag while
+        damped and the observer's and the controller's first samples differ under load)."""
+        p_des = np.array(list(our_commands(stack, group)[-1].p_des))
+        return bool(np.abs(resumed_on[group] - p_des).max(axis=1).min() < 0.02)
+
+    # held where the new driver measured the robot, not pulled back to the old set points (0.1 rad away): p_des
+    # moves there along a jerk-limited move (continuous) while the gains ramp back up
+    stack.wait_until(lambda: all(held_as_measured(g) for g in MOTOR_GROUPS), 5.0,
+                     "p_des at a pose the new driver measured")
     for group in MOTOR_GROUPS:
         stamps = np.array([stamp_seconds(m) for m in our_commands(stack, group)[counts[group]:]])
         assert np.diff(stamps).max() < 0.25, f"{group}: the commands stopped for {np.diff(stamps).max():.2f} s"
