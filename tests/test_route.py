@@ -11,12 +11,13 @@ import pytest
 from rig import CONFIG, ROBOT, Rig
 
 from r1_wbc.control.commands import PlannedMove
+from r1_wbc.control.controller import PLANNED_PATH_LOAD
 from r1_wbc.planning.goal import GoalSolver, HandTarget
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS
 
 STEP = 0.005  # rad: the checks sample every path this finely (the router: 0.02)
-PATH_LOAD = 0.92  # share of a torque limit no pose on a routed path may hold statically (the controller's refusal)
+PATH_LOAD = PLANNED_PATH_LOAD  # no pose on a routed path may hold more statically (the controller refuses)
 
 
 @pytest.fixture(scope="module")

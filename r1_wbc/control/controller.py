@@ -129,6 +129,7 @@ class _HandOver:
     arrived: set[str] = field(default_factory=set)
     following: dict[str, PoseTarget] = field(default_factory=dict)
     legs: list[dict[str, np.ndarray]] = field(default_factory=list)  # the goals after the one moved to now
+    slowdowns: list[float] = field(default_factory=list)  # each leg's, as its probe was planned and checked
 
 
 @dataclass(frozen=True)
@@ -351,15 +352,17 @@ class WholeBodyController:
 
     def _synchronised_moves(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray],
                             caps: Mapping[str, np.ndarray | None], rest_at: Mapping[str, np.ndarray] | None = None,
-                            straight: bool = False) -> float:
+                            straight: bool = False, slowdown: float | None = None) -> tuple[float, float]:
         """Plan each group's move from its commanded state (or from rest at ``rest_at``) to its goal in ``motions``,
-        all finishing together (the slowest one's time); returns the duration (s). Raises :class:`TrajectoryError`.
-        Moves that start at rest are slowed down (all together) until their inverse dynamics stay within
-        :data:`MOVE_TORQUE_SHARE` of every torque limit (:meth:`_move_torque_ratio`), and with ``straight`` run on the
-        straight line in joint space, all groups together (:func:`~r1_wbc.control.trajectory.straight_limits`: a
-        planned move's pieces are the straight paths the planner routed and checked; a joint target keeps Ruckig's
-        time-synchronised profile, every joint at its own limits). A move that starts in
-        motion keeps the configured limits: lower ones would brake it harder than Ruckig's own profile from there."""
+        all finishing together (the slowest one's time); returns the duration (s) and the slowdown it was planned
+        with. Raises :class:`TrajectoryError`. Moves that start at rest are slowed down (all together) until their
+        inverse dynamics stay within :data:`MOVE_TORQUE_SHARE` of every torque limit (:meth:`_move_torque_ratio`;
+        a ``slowdown`` already found for the same move, in the probes, is taken as it is), and with ``straight``
+        run on the straight line in joint space, all groups together
+        (:func:`~r1_wbc.control.trajectory.straight_limits`: a planned move's pieces are the straight paths the
+        planner routed and checked; a joint target keeps Ruckig's time-synchronised profile, every joint at its own
+        limits). A move that starts in motion keeps the configured limits: lower ones would brake it harder than
+        Ruckig's own profile from there."""
         if rest_at is None:
             states = {g: (self.q_c[g], self.v_c[g], self.a_c[g]) for g in goals}
         else:
@@ -393,6 +396,8 @@ class WholeBodyController:
                     start(group, slowdown, duration)
             return duration
 
+        if slowdown is not None:
+            return plan(slowdown), slowdown
         slowdown = 1.0
         duration = plan(slowdown)
         for _ in range(MOVE_SLOWDOWN_TRIES if at_rest else 0):  # from motion, lower limits would brake harder
@@ -401,7 +406,7 @@ class WholeBodyController:
                 break
             slowdown = min(slowdown * float(np.sqrt(ratio)) * 1.02, MAX_MOVE_SLOWDOWN)
             duration = plan(slowdown)
-        return duration
+        return duration, slowdown
 
     def _move_samples(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray], duration: float):
         """The configuration, velocity and acceleration (the model's) at samples of the moves planned in
@@ -454,23 +459,11 @@ class WholeBodyController:
                         f"gravity {t:.2f} s into the move (allowed: {share:.0%})")
         return ""
 
-    def _path_contact(self, goals: Mapping[str, np.ndarray], caps: Mapping[str, np.ndarray | None], q: np.ndarray,
-                      clearance: float) -> str:
-        """Where the path of the synchronised moves to ``goals`` (sampled; the other groups where they are
-        commanded, ``q``) brings a listed collision pair nearer than ``clearance`` (m), or "". Joint paths are
-        straight in joint space and do not route around anything."""
-        if self.self_collisions is None:
-            return ""
-        try:
-            duration = self._synchronised_moves(self._probes, goals, caps)
-        except TrajectoryError:
-            return ""  # the move itself reports it
-        return self._probed_contact(goals, duration, q, clearance)
-
     def _probed_contact(self, goals: Mapping[str, np.ndarray], duration: float, q: np.ndarray,
                         clearance: float, rest_at: Mapping[str, np.ndarray] | None = None) -> str:
-        """:meth:`_path_contact` along the moves to ``goals`` already planned in the probes (``duration`` s; from
-        the commanded positions, or from ``rest_at``)."""
+        """Where the moves to ``goals`` already planned in the probes (``duration`` s; from the commanded positions,
+        or from ``rest_at``; sampled, the other groups where they are commanded, ``q``) bring a listed collision
+        pair nearer than ``clearance`` (m), or "". The moves do not route around anything."""
         if self.self_collisions is None:
             return ""
 
@@ -494,14 +487,18 @@ class WholeBodyController:
         refusal = self._goal_overload(goals, q)
         if refusal:
             raise CommandError(f"{group} joint target refused: {refusal}")
-        contact = self._path_contact(goals, caps, q, JOINT_MOVE_CLEARANCE)
+        try:  # planned in the probes first: the move under way goes on if this one cannot be planned
+            duration, slowdown = self._synchronised_moves(self._probes, goals, caps)
+        except TrajectoryError as exc:
+            raise CommandError(f"{group} joint target refused: {exc}") from None
+        contact = self._probed_contact(goals, duration, q, JOINT_MOVE_CLEARANCE)
         if contact:  # a warning, not a refusal: refusing the way back to ready would leave the arm with no way back
             self._events.append(Event(Level.WARNING, group, f"joint move: {contact}"))
         self._drop_hand_over(group)
         if group in ARMS:
             self.hand_targets[group] = None
-        try:
-            duration = self._synchronised_moves(self.motions, goals, caps)
+        try:  # as the probe (Ruckig is deterministic)
+            self._synchronised_moves(self.motions, goals, caps, slowdown=slowdown)
         except TrajectoryError as exc:
             self._safe_hold(group)
             raise CommandError(f"{group} joint target: {exc}; holding") from None
@@ -526,11 +523,13 @@ class WholeBodyController:
         legs.append(self._planned_positions(move.positions, groups, "goal"))
         q = self.commanded_configuration()
         origin: dict[str, np.ndarray] | None = None
-        durations = []
+        durations, slowdowns = [], []
         for k, goals in enumerate(legs):
             what = f"via {k + 1}" if k < len(move.vias) else "the goal"
             try:
-                durations.append(self._synchronised_moves(self._probes, goals, {}, origin, straight=True))
+                duration, slowdown = self._synchronised_moves(self._probes, goals, {}, origin, straight=True)
+                durations.append(duration)
+                slowdowns.append(slowdown)
             except TrajectoryError as exc:
                 raise CommandError(f"planned move refused: to {what}: {exc}") from None
             refusal = (self._goal_overload(goals, q, what)
@@ -540,7 +539,8 @@ class WholeBodyController:
                 raise CommandError(f"planned move refused: {refusal}" + (f" (on the way to {what})" if move.vias
                                                                          else ""))
             origin = goals
-        self._synchronised_moves(self.motions, legs[0], {}, straight=True)  # as the probes: Ruckig is deterministic
+        # as the probes: Ruckig is deterministic
+        self._synchronised_moves(self.motions, legs[0], {}, straight=True, slowdown=slowdowns[0])
         for group in groups:
             self._drop_hand_over(group)
             if group in ARMS:
@@ -549,7 +549,7 @@ class WholeBodyController:
             self.stops[group].active = False
             self.frozen.discard(group)
             self.notes[group] = move.note
-        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets), legs=legs[1:])
+        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets), legs=legs[1:], slowdowns=slowdowns[1:])
         through = f" through {len(move.vias)} via{'s' if len(move.vias) > 1 else ''}" if move.vias else ""
         return (f"planned move of {', '.join(groups)}{through}: {sum(durations):.2f} s"
                 + (f" ({move.note})" if move.note else ""))
@@ -596,7 +596,7 @@ class WholeBodyController:
         if hand_over is None or hand_over.arrived != hand_over.groups or not hand_over.legs:
             return
         goals = hand_over.legs.pop(0)
-        self._synchronised_moves(self.motions, goals, {}, straight=True)
+        self._synchronised_moves(self.motions, goals, {}, straight=True, slowdown=hand_over.slowdowns.pop(0))
         for group in goals:
             self.modes[group] = Mode.JOINT_MOVE
         hand_over.arrived.clear()
