@@ -5,6 +5,8 @@ that change nothing; a stream that takes over mid-move; and the routing of one-s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -18,6 +20,7 @@ from r1_wbc.planning.one_shot import OneShotTargets, Route
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.config import PlanningConfig
 from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, matrix_quaternion
+from r1_wbc.safety.supervisor import SafeState
 
 DT = 1.0 / CONFIG.control_rate_hz
 
@@ -353,3 +356,32 @@ def test_a_fast_planned_move_is_slowed_down_to_stay_within_the_torque_limits(mon
     assert duration > fast_duration
     assert not [e for e in rig.events if "beyond the torque limit" in str(e)]
     assert not rig.violations, rig.violations[:5]
+
+
+def test_a_pause_during_a_planned_move_ends_it_where_its_groups_stop():
+    """A feedback gap of one group during a routed planned move: resumed alone, that group would leave the straight
+    pieces that were checked, so the planned move ends: the paused group stops (jerk-limited) and holds there, the
+    others brake to rest, nobody goes on to the via or the goal once feedback returns, and the event says why."""
+    rig = Rig()
+    rig.tick(20)
+    assert rig.command(routed_move()).accepted
+    rig.tick(round(0.6 / DT))  # under way to the via
+    assert all(rig.controller.modes[g] == Mode.JOINT_MOVE for g in ("torso", "left_arm", "right_arm"))
+    rig.silent = {"left_arm"}
+    rig.tick(math.ceil((CONFIG.safety.feedback_timeout + CONFIG.safety.feedback_lost_timeout) / 2 / DT))
+    assert rig.safe("left_arm") == SafeState.HOLD
+    assert any("planned move ended: left_arm paused" in text for text in rig.event_texts())
+    rig.silent = set()
+    for _ in range(round(3.0 / DT)):  # the others brake to rest meanwhile
+        rig.tick()
+        if all(rig.controller.modes[g] == Mode.HOLD for g in ("torso", "left_arm", "right_arm")):
+            break
+    assert rig.safe("left_arm") == SafeState.OK
+    stopped = {g: rig.controller.q_c[g].copy() for g in ("torso", "left_arm", "right_arm")}
+    rig.tick(round(5.0 / DT))
+    for group, pose in stopped.items():
+        assert rig.controller.modes[group] == Mode.HOLD
+        np.testing.assert_allclose(rig.controller.q_c[group], pose, atol=1e-9, err_msg=f"{group} moved on")
+        assert np.abs(pose - ROUTED_VIA[group]).max() > 0.01, f"premise: {group} stopped short of the via"
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0

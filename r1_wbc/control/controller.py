@@ -100,6 +100,7 @@ MAX_IK_STEPS = 5          # IK steps of the nominal period in one late tick
 TORSO_TWIST_ROWS = (0, 2, 4, 5)  # of a frame Jacobian: vx, vz, ωy, ωz, the directions the torso moves its top in
 TORSO_DAMPING = 0.05      # λ of the torso's damped least squares (m or rad)
 AT_REST = 1e-6            # rad/s
+VIA_AT = 1e-6             # rad: a group this near a via is where the next leg of its planned move was planned from
 SPEED_RESERVE = 0.999     # share of the speed limit a jerk-limited continuation of the IK's state may reach
 IDLE_STATUS_PERIOD = 1.0  # s between IK status updates while no hand has a target
 TORSO_DYNAMIC_SHARE = 0.5       # of the torque a torso joint's static load leaves, for the torso's own acceleration
@@ -130,6 +131,18 @@ class _HandOver:
     following: dict[str, PoseTarget] = field(default_factory=dict)
     legs: list[dict[str, np.ndarray]] = field(default_factory=list)  # the goals after the one moved to now
     slowdowns: list[float] = field(default_factory=list)  # each leg's, as its probe was planned and checked
+    via: dict[str, np.ndarray] = field(default_factory=dict)  # the goals moved to now (where the next leg starts)
+
+
+@dataclass(frozen=True)
+class MoveTiming:
+    """A synchronised move as planned: its ``duration`` (s), the ``slowdown`` it was planned with, and
+    ``overload``: the torque ratio (:meth:`WholeBodyController._move_torque_ratio`) it still asks after the
+    slowdown search ended at its cap, 0 where within (or not searched)."""
+
+    duration: float
+    slowdown: float
+    overload: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -352,10 +365,10 @@ class WholeBodyController:
 
     def _synchronised_moves(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray],
                             caps: Mapping[str, np.ndarray | None], rest_at: Mapping[str, np.ndarray] | None = None,
-                            straight: bool = False, slowdown: float | None = None) -> tuple[float, float]:
+                            straight: bool = False, slowdown: float | None = None) -> MoveTiming:
         """Plan each group's move from its commanded state (or from rest at ``rest_at``) to its goal in ``motions``,
-        all finishing together (the slowest one's time); returns the duration (s) and the slowdown it was planned
-        with. Raises :class:`TrajectoryError`. Moves that start at rest are slowed down (all together) until their
+        all finishing together (the slowest one's time); returns its :class:`MoveTiming`. Raises
+        :class:`TrajectoryError`. Moves that start at rest are slowed down (all together) until their
         inverse dynamics stay within :data:`MOVE_TORQUE_SHARE` of every torque limit (:meth:`_move_torque_ratio`;
         a ``slowdown`` already found for the same move, in the probes, is taken as it is), and with ``straight``
         run on the straight line in joint space, all groups together
@@ -397,21 +410,29 @@ class WholeBodyController:
             return duration
 
         if slowdown is not None:
-            return plan(slowdown), slowdown
-        slowdown = 1.0
+            return MoveTiming(plan(slowdown), slowdown)
+        slowdown, ratio = 1.0, 0.0
         duration = plan(slowdown)
-        for _ in range(MOVE_SLOWDOWN_TRIES if at_rest else 0):  # from motion, lower limits would brake harder
+        for attempt in range(MOVE_SLOWDOWN_TRIES + 1 if at_rest else 0):  # from motion, lower limits brake harder
             ratio = self._move_torque_ratio(motions, goals, duration)
-            if ratio <= 1.0 or slowdown >= MAX_MOVE_SLOWDOWN:
+            if ratio <= 1.0 or slowdown >= MAX_MOVE_SLOWDOWN or attempt == MOVE_SLOWDOWN_TRIES:
                 break
             slowdown = min(slowdown * float(np.sqrt(ratio)) * 1.02, MAX_MOVE_SLOWDOWN)
             duration = plan(slowdown)
-        return duration, slowdown
+        return MoveTiming(duration, slowdown, ratio if ratio > 1.0 else 0.0)
+
+    def _overload_warning(self, groups: Sequence[str], what: str, timing: MoveTiming) -> None:
+        """A warning event where ``timing`` still overloads a joint at its capped slowdown (the move goes ahead:
+        slower than this it would not be, and the PD's share of the torque is what is short)."""
+        if timing.overload > 1.0:
+            self._events.append(Event(Level.WARNING, ", ".join(groups),
+                                      f"{what}: {timing.slowdown:.1f}× slower it still asks {timing.overload:.2f}× "
+                                      f"the torque left above gravity within {MOVE_TORQUE_SHARE:.0%} of a limit"))
 
     def _move_samples(self, motions: Mapping[str, JointMotion], goals: Mapping[str, np.ndarray], duration: float):
         """The configuration, velocity and acceleration (the model's) at samples of the moves planned in
         ``motions`` (the groups of ``goals``; the others at rest where they are commanded), at most
-        :data:`MOVE_TORQUE_SAMPLES` of them and at most 10 ms apart; yields ``(t, q, v, a)`` (the arrays reused)."""
+        :data:`MOVE_TORQUE_SAMPLES` of them and at least 10 ms apart; yields ``(t, q, v, a)`` (the arrays reused)."""
         q = self.commanded_configuration()
         velocity, acceleration = np.zeros(self.robot.model.nv), np.zeros(self.robot.model.nv)
         for t in np.linspace(0.0, duration, min(MOVE_TORQUE_SAMPLES, max(int(duration / 0.01), 1)) + 1):
@@ -488,20 +509,22 @@ class WholeBodyController:
         if refusal:
             raise CommandError(f"{group} joint target refused: {refusal}")
         try:  # planned in the probes first: the move under way goes on if this one cannot be planned
-            duration, slowdown = self._synchronised_moves(self._probes, goals, caps)
+            timing = self._synchronised_moves(self._probes, goals, caps)
         except TrajectoryError as exc:
             raise CommandError(f"{group} joint target refused: {exc}") from None
-        contact = self._probed_contact(goals, duration, q, JOINT_MOVE_CLEARANCE)
+        duration = timing.duration
+        contact = self._probed_contact(goals, duration, q.copy(), JOINT_MOVE_CLEARANCE)
         if contact:  # a warning, not a refusal: refusing the way back to ready would leave the arm with no way back
             self._events.append(Event(Level.WARNING, group, f"joint move: {contact}"))
         self._drop_hand_over(group)
         if group in ARMS:
             self.hand_targets[group] = None
         try:  # as the probe (Ruckig is deterministic)
-            self._synchronised_moves(self.motions, goals, caps, slowdown=slowdown)
+            self._synchronised_moves(self.motions, goals, caps, slowdown=timing.slowdown)
         except TrajectoryError as exc:
             self._safe_hold(group)
             raise CommandError(f"{group} joint target: {exc}; holding") from None
+        self._overload_warning([group], "joint move", timing)
         self.modes[group] = Mode.JOINT_MOVE
         self.stops[group].active = False
         self.notes[group] = target.note
@@ -511,7 +534,8 @@ class WholeBodyController:
         """Move the groups of ``move`` through its vias to its goal together (see :class:`PlannedMove`); refused,
         with nothing changed, where a group may not move, a via or the goal is outside the operational ranges or
         overloads a joint, or a piece of the joint path passes nearer than :data:`PLANNED_PATH_CLEARANCE` between a
-        listed pair."""
+        listed pair or through a pose whose static load is beyond :data:`PLANNED_PATH_LOAD` of a limit (and more
+        than at its start)."""
         groups = [g for g in MOTOR_GROUPS if g in move.positions]
         if not groups or len(groups) != len(move.positions):
             raise CommandError(f"planned move of {sorted(move.positions)}: expected some of {', '.join(MOTOR_GROUPS)}")
@@ -523,24 +547,26 @@ class WholeBodyController:
         legs.append(self._planned_positions(move.positions, groups, "goal"))
         q = self.commanded_configuration()
         origin: dict[str, np.ndarray] | None = None
-        durations, slowdowns = [], []
+        timings: list[MoveTiming] = []
         for k, goals in enumerate(legs):
             what = f"via {k + 1}" if k < len(move.vias) else "the goal"
             try:
-                duration, slowdown = self._synchronised_moves(self._probes, goals, {}, origin, straight=True)
-                durations.append(duration)
-                slowdowns.append(slowdown)
+                timings.append(self._synchronised_moves(self._probes, goals, {}, origin, straight=True))
             except TrajectoryError as exc:
                 raise CommandError(f"planned move refused: to {what}: {exc}") from None
+            duration = timings[-1].duration
             refusal = (self._goal_overload(goals, q, what)
-                       or self._path_load(self._probes, goals, durations[-1], PLANNED_PATH_LOAD)
-                       or self._probed_contact(goals, durations[-1], q, PLANNED_PATH_CLEARANCE, origin))
+                       or self._path_load(self._probes, goals, duration, PLANNED_PATH_LOAD)
+                       or self._probed_contact(goals, duration, q.copy(), PLANNED_PATH_CLEARANCE, origin))
             if refusal:
                 raise CommandError(f"planned move refused: {refusal}" + (f" (on the way to {what})" if move.vias
                                                                          else ""))
             origin = goals
         # as the probes: Ruckig is deterministic
-        self._synchronised_moves(self.motions, legs[0], {}, straight=True, slowdown=slowdowns[0])
+        self._synchronised_moves(self.motions, legs[0], {}, straight=True, slowdown=timings[0].slowdown)
+        if self._hand_over is not None and not self._hand_over.groups & set(groups):
+            self._events.append(Event(Level.WARNING, ", ".join(sorted(self._hand_over.groups)),
+                                      "the planned move under way ends where its present leg does: replaced"))
         for group in groups:
             self._drop_hand_over(group)
             if group in ARMS:
@@ -549,9 +575,13 @@ class WholeBodyController:
             self.stops[group].active = False
             self.frozen.discard(group)
             self.notes[group] = move.note
-        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets), legs=legs[1:], slowdowns=slowdowns[1:])
+        self._hand_over = _HandOver(frozenset(groups), tuple(move.targets), legs=legs[1:],
+                                    slowdowns=[timing.slowdown for timing in timings[1:]], via=legs[0])
+        for k, timing in enumerate(timings):
+            self._overload_warning(groups, f"planned move, to {'the goal' if k == len(legs) - 1 else f'via {k + 1}'}",
+                                   timing)
         through = f" through {len(move.vias)} via{'s' if len(move.vias) > 1 else ''}" if move.vias else ""
-        return (f"planned move of {', '.join(groups)}{through}: {sum(durations):.2f} s"
+        return (f"planned move of {', '.join(groups)}{through}: {sum(t.duration for t in timings):.2f} s"
                 + (f" ({move.note})" if move.note else ""))
 
     def _planned_positions(self, positions: Mapping[str, np.ndarray], groups: Sequence[str],
@@ -570,7 +600,7 @@ class WholeBodyController:
                     or np.any(value > limits.array("position_upper") + 1e-9)):
                 raise CommandError(f"planned move refused: {group} {what} {np.round(value, 4).tolist()} is not "
                                    f"{self.robot.group_size(group)} finite positions inside the operational range")
-            checked[group] = value
+            checked[group] = value.copy()  # kept in the hand-over: the caller's arrays may change
         return checked
 
     def _drop_hand_over(self, group: str) -> None:
@@ -591,14 +621,33 @@ class WholeBodyController:
 
     def _next_leg(self) -> None:
         """Once every group of a planned move has come to rest at a via, they move on to the next via or the goal
-        (from rest, as the probes were planned and checked when the move was accepted)."""
+        (from rest there, as the probes were planned and checked when the move was accepted). A group no longer
+        holding at rest at the via (taken by something else meanwhile) ends the planned move: its groups hold."""
         hand_over = self._hand_over
         if hand_over is None or hand_over.arrived != hand_over.groups or not hand_over.legs:
             return
+        groups = ", ".join(sorted(hand_over.groups))
+        away = [g for g in hand_over.groups
+                if self.modes[g] != Mode.HOLD or g in self.frozen or self.stops[g].active
+                or max(np.abs(self.v_c[g]).max(), np.abs(self.a_c[g]).max()) >= AT_REST
+                or np.abs(self.q_c[g] - hand_over.via[g]).max() > VIA_AT]
+        if away:
+            self._hand_over = None
+            self._events.append(Event(Level.WARNING, groups, f"planned move ended at a via: {', '.join(away)} no "
+                                                             f"longer holding there"))
+            return
         goals = hand_over.legs.pop(0)
-        self._synchronised_moves(self.motions, goals, {}, straight=True, slowdown=hand_over.slowdowns.pop(0))
+        try:
+            self._synchronised_moves(self.motions, goals, {}, straight=True, slowdown=hand_over.slowdowns.pop(0))
+        except TrajectoryError as exc:
+            self._hand_over = None
+            for group in goals:
+                self._safe_hold(group)
+            self._events.append(Event(Level.WARNING, groups, f"planned move ended at a via: {exc}; holding"))
+            return
         for group in goals:
             self.modes[group] = Mode.JOINT_MOVE
+        hand_over.via = goals
         hand_over.arrived.clear()
 
     def _arrive(self, directives: Mapping[str, Directive]) -> None:
@@ -682,8 +731,9 @@ class WholeBodyController:
             self.ik.reset(self.q_c)
             self._ik_world = self.base_pose.copy()
             self._ik_owed = 0.0
+        planned = self._hand_over.groups if self._hand_over is not None else frozenset()  # held at a via
         for group in MOTOR_GROUPS:
-            accepted = not directives.get(group, RUN).refuse
+            accepted = not directives.get(group, RUN).refuse and group not in planned
             if self.modes[group] != Mode.IK and accepted and (self.modes[group] == Mode.HOLD or group == arm):
                 self._enter_ik(group)
                 self.ik.set_external(group, None)
@@ -776,9 +826,21 @@ class WholeBodyController:
 
     def _freeze(self, group: str) -> None:
         """Pause ``group``: it comes to rest along its jerk-limited stop; its mode and target stay for
-        :meth:`_unfreeze`."""
+        :meth:`_unfreeze`. A planned move's group ends the planned move instead: resumed alone it would leave the
+        path that was checked, so it holds where it stops, and the move's other groups brake to rest."""
         self.frozen.add(group)
         self._come_to_rest(group)
+        hand_over = self._hand_over
+        if hand_over is None or group not in hand_over.groups:
+            return
+        self._hand_over = None
+        self._events.append(Event(Level.WARNING, ", ".join(sorted(hand_over.groups)),
+                                  f"planned move ended: {group} paused; its groups hold where they stop"))
+        if self.modes[group] == Mode.JOINT_MOVE:
+            self.modes[group] = Mode.HOLD  # the stop under way ends at rest, held there
+        for other in hand_over.groups - {group}:
+            if self.modes[other] == Mode.JOINT_MOVE and other not in self.frozen:
+                self._brake(other)
 
     def _unfreeze(self, group: str) -> None:
         """Resume a paused ``group`` from its commanded state (at rest, or still stopping): a joint move is

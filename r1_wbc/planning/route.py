@@ -2,18 +2,19 @@
 the robot or through poses it cannot hold.
 
 A planned move goes from the configuration ``a`` to the goal ``b`` along the straight joint path
-``x(s) = a + s·(b − a)``, ``s ∈ [0, 1]`` (the controller's synchronised jerk-limited move; it bows a little from the
-line). The path is sampled so that no joint moves more than ``MAX_JOINT_STEP`` between samples, and a sample is
-*obstructed* where
+``x(s) = a + s·(b − a)``, ``s ∈ [0, 1]`` (the controller's synchronised jerk-limited move from rest keeps to that
+line: :func:`r1_wbc.control.trajectory.straight_limits`). The path is sampled so that no joint moves more than
+``MAX_JOINT_STEP`` between samples, and a sample is *obstructed* where
 
 - coal's exact distance between a listed pair of collision primitives is below :data:`PATH_CLEARANCE`, or
 - a static torque ``|g_j(x)|`` (hand payloads included) is beyond ``max(s_j, σ)·τ_max,j``: the goal solver's
   share ``s_j`` of its joint's limit, or :data:`PATH_TORQUE_SHARE` ``σ`` of it if more (a low goal reached along a
   straight path leaned the torso through poses that needed twice its torque limit to hold; the torso's plant fell
-  1.4 rad behind its commands on the way; the controller refuses a planned move beyond 90 %),
+  1.4 rad behind its commands on the way; the controller refuses a planned move beyond 92 %),
 
-and more so than at the path's start (a path that starts near contact, or loaded, may move away). Where it is, the
-path is split at a *via*: the configuration nearest (in joint space) to the path's worst sample ``x(s*)`` (the
+and more so than at the path's start (the nearest pair's distance against the start's, each joint's load against
+its own there: a path that starts near contact, or loaded, may move away). Where it is, the path is split at a
+*via*: the configuration nearest (in joint space) to the path's worst sample ``x(s*)`` (the
 deepest contact, else the largest overload) that is clear by ``ik.collision_margin + VIA_CLEARANCE`` and holds its
 static torques within the shares (:data:`VIA_TORQUE_INSET` of them),
 
@@ -117,26 +118,29 @@ class Router:
         """The worst obstruction of the straight path from ``a`` to ``b`` (the other joints of ``q``), or None."""
         samples = max(int(np.ceil(np.abs(b - a).max() / MAX_JOINT_STEP)), 1)
         configuration = q.copy()
-        start_distance = start_share = None
+        start_distance = start_shares = None
         contact: Obstruction | None = None
         overload: Obstruction | None = None
+        overload_share = 0.0  # of its joint's path bound
         for s in np.linspace(0.0, 1.0, samples + 1):
             x = a + s * (b - a)
             configuration[self.index] = x
             distance, pair = self.exact.closest(configuration)
             shares = np.abs(self.static_torques(configuration)) / self.path_bound
             if start_distance is None:
-                start_distance, start_share = distance, float(shares.max())
+                start_distance, start_shares = distance, shares
                 continue
             if (distance < self.path_clearance and distance < start_distance - 1e-4
                     and (contact is None or distance < contact.distance)):
                 contact = Obstruction(float(s), distance, pair)
-            worst = int(np.argmax(shares))
-            if shares[worst] > 1.0 + LOAD_TOLERANCE and shares[worst] > start_share + 1e-3 and (overload is None
-                                                                              or shares[worst] > overload.share):
-                overload = Obstruction(float(s), share=float(shares[worst] * self.path_bound[worst]
-                                                             / self.torque_limits[worst]),
-                                       joint=self.torque_joints[worst])
+            over = (shares > 1.0 + LOAD_TOLERANCE) & (shares > start_shares + 1e-3)  # per joint: each its own start
+            if over.any():
+                worst = int(np.argmax(np.where(over, shares, -np.inf)))
+                if shares[worst] > overload_share:
+                    overload_share = float(shares[worst])
+                    overload = Obstruction(float(s), share=float(shares[worst] * self.path_bound[worst]
+                                                                 / self.torque_limits[worst]),
+                                           joint=self.torque_joints[worst])
         return contact or overload
 
     def route(self, q: np.ndarray, a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray,
