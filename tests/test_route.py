@@ -125,3 +125,22 @@ def test_the_controller_refuses_the_straight_path_the_router_goes_around_and_tak
                                                                 for via in goal.vias))
     outcome = rig.command(routed)
     assert outcome.accepted, outcome.message
+
+
+# The left gripper 18 mm into torso_link4 (a path may start there and move away), while the right arm's straight
+# path from ready to RIGHT_INTO_LEFT brings the right gripper 3 mm into the left one: a different pair, shallower
+# than the first, so the smallest distance along the path never falls below the start's.
+LEFT_INTO_TORSO = [2.2378, 2.3243, -0.7223, -2.3356, 0.3643, 0.3309]
+RIGHT_INTO_LEFT = [-2.0538, 2.7968, -0.7409, 1.6319, 1.3094, 1.1325]
+
+
+def test_a_path_that_starts_in_one_contact_is_obstructed_by_another_it_makes(solver):
+    start = ready_configuration(ROBOT, CONFIG)
+    ROBOT.set_group(start, "left_arm", np.array(LEFT_INTO_TORSO))
+    end = start.copy()
+    ROBOT.set_group(end, "right_arm", np.array(RIGHT_INTO_LEFT))
+    distance, pair = solver.exact.closest(start)
+    assert distance < -0.015 and pair == "left_gripper_link/torso_link4", "premise"
+    obstruction = solver.router.obstruction(start, start[solver.index], end[solver.index])
+    assert obstruction is not None and "right" in obstruction.pair, obstruction
+    assert obstruction.distance < 0.0

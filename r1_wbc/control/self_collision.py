@@ -47,20 +47,41 @@ class SelfCollisions:
         first, second = self.pairs[nearest]
         return float(self.data.distanceResults[nearest].min_distance), f"{first}/{second}"
 
+    def path_start(self, q: np.ndarray, margin: float) -> float | np.ndarray:
+        """What :meth:`nearer` compares a path's later samples with, at its start ``q``: the smallest distance (m)
+        where it is at least ``margin``, else every pair's distance (a path that starts near one pair must not
+        hide another pair's approach behind it)."""
+        distance, _pair = self.closest(q)
+        return self.distances(q) if distance < margin else distance
+
+    def nearer(self, q: np.ndarray, margin: float, start: float | np.ndarray) -> tuple[float, str] | None:
+        """The nearest of the pairs that are nearer than ``margin`` (m) at ``q`` and nearer than at the path's
+        start (``start``: :meth:`path_start`, per pair where it is an array), and its name; None if none is."""
+        if np.ndim(start) == 0:
+            distance, pair = self.closest(q)
+            return (distance, pair) if distance < margin and distance < start - 1e-4 else None
+        distances = self.distances(q)
+        nearer = (distances < margin) & (distances < start - 1e-4)
+        if not nearer.any():
+            return None
+        i = int(np.argmin(np.where(nearer, distances, np.inf)))
+        return float(distances[i]), "/".join(self.pairs[i])
+
     def check_move(self, q: np.ndarray, set_positions: Callable[[np.ndarray, float], None], duration: float,
                    span: float, margin: float) -> str:
         """Where a move comes too near, or "": ``set_positions(q, t)`` writes the move's positions ``t`` s in into the
         configuration ``q``; the move (``duration`` s, its joints moving at most ``span`` rad) is sampled so that no
         joint moves more than :data:`MAX_JOINT_STEP` between samples. A move that brings a pair nearer than
         ``margin`` (m; negative: that far into each other), and nearer than it was at the start, is reported (one that
-        starts nearer may move apart)."""
+        starts nearer may move apart; each pair against its own start: :meth:`nearer`)."""
         set_positions(q, 0.0)
-        start, _pair = self.closest(q)
+        start = self.path_start(q, margin)
         samples = max(int(np.ceil(span / MAX_JOINT_STEP)), 1)
         for t in np.linspace(0.0, duration, samples + 1)[1:]:
             set_positions(q, float(t))
-            distance, pair = self.closest(q)
-            if distance < margin and distance < start - 1e-4:
+            found = self.nearer(q, margin, start)
+            if found is not None:
+                distance, pair = found
                 return (f"{pair} would come {distance * 1e3:.0f} mm apart {t:.2f} s into the move (allowed: "
                         f"{margin * 1e3:.0f} mm; negative is into each other)")
         return ""

@@ -12,11 +12,11 @@ line: :func:`r1_wbc.control.trajectory.straight_limits`). The path is sampled so
   straight path leaned the torso through poses that needed twice its torque limit to hold; the torso's plant fell
   1.4 rad behind its commands on the way; the controller refuses a planned move beyond 92 %),
 
-and more so than at the path's start (the nearest pair's distance against the start's, each joint's load against
-its own there: a path that starts near contact, or loaded, may move away). Where it is, the path is split at a
-*via*: the configuration nearest (in joint space) to the path's worst sample ``x(s*)`` (the
-deepest contact, else the largest overload) that is clear by ``ik.collision_margin + VIA_CLEARANCE`` and holds its
-static torques within the shares (:data:`VIA_TORQUE_INSET` of them),
+and more so than at the path's start (each joint's load against its own there, and where the start is nearer than
+the clearance, each pair's distance against its own: a path that starts near contact, or loaded, may move away).
+Where it is, the path is split at a *via*: the configuration nearest (in joint space) to the path's worst sample
+``x(s*)`` (the deepest contact, else the largest overload) that is clear by ``ik.collision_margin +
+VIA_CLEARANCE`` and holds its static torques within the shares (:data:`VIA_TORQUE_INSET` of them),
 
     min ‖v − x(s*)‖²   s.t.   clearances(v) ≥ margin + VIA_CLEARANCE,  |g(v)| ≤ ι·s·τ_max,  lower ≤ v ≤ upper
 
@@ -125,14 +125,13 @@ class Router:
         for s in np.linspace(0.0, 1.0, samples + 1):
             x = a + s * (b - a)
             configuration[self.index] = x
-            distance, pair = self.exact.closest(configuration)
             shares = np.abs(self.static_torques(configuration)) / self.path_bound
             if start_distance is None:
-                start_distance, start_shares = distance, shares
+                start_distance, start_shares = self.exact.path_start(configuration, self.path_clearance), shares
                 continue
-            if (distance < self.path_clearance and distance < start_distance - 1e-4
-                    and (contact is None or distance < contact.distance)):
-                contact = Obstruction(float(s), distance, pair)
+            found = self.exact.nearer(configuration, self.path_clearance, start_distance)
+            if found is not None and (contact is None or found[0] < contact.distance):
+                contact = Obstruction(float(s), *found)
             over = (shares > 1.0 + LOAD_TOLERANCE) & (shares > start_shares + 1e-3)  # per joint: each its own start
             if over.any():
                 worst = int(np.argmax(np.where(over, shares, -np.inf)))
