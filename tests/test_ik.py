@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 
 from r1_wbc.control.ik import WholeBodyIK
+from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
 
@@ -129,3 +130,21 @@ def test_a_hand_found_inside_a_collision_margin_is_moved_out_instead_of_failing(
     assert min(distances) >= start - 1e-4, "no pair went deeper"
     assert distances[-1] >= CONFIG.ik.collision_margin - 1e-4, f"out to the margin: {distances[-1]:.4f} m"
     assert ik.hand_error("left_arm")[0] < 2e-3
+
+
+def test_a_hand_brought_to_its_own_upper_arm_keeps_the_margin_to_it(robot, ik):
+    """The left gripper sent to 5 cm beside its own upper arm (a folded elbow and a bent wrist reach there): the
+    IK keeps the collision margin between the gripper's primitive and the upper arm's (coal, the pair alone)."""
+    ready = robot.configuration(READY)
+    shoulder, elbow = (robot.frame_pose(ready, f"left_arm_link{k}").translation for k in (2, 3))
+    target = ik.hand_pose("left_arm").copy()
+    target[:3, 3] = shoulder + 0.3 * (elbow - shoulder) + [0.0, 0.05, 0.0]
+    ik.set_hand_target("left_arm", target, position_only=True)
+    own_arm = SelfCollisions(robot, [("left_gripper_link", "left_arm_link2")])
+    worst = np.inf
+    for k in range(1500):
+        ik.step()
+        if k % 10 == 0:
+            worst = min(worst, own_arm.closest(robot.configuration(_positions(ik)))[0])
+    assert worst >= CONFIG.ik.collision_margin - 1e-4, f"the gripper came within {worst * 1e3:.2f} mm of link 2"
+    assert worst < CONFIG.ik.collision_margin + 0.005, f"premise: the margin is what holds the hand ({worst:.4f} m)"

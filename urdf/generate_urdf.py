@@ -159,14 +159,20 @@ def render(figures_path: Path = FIGURES) -> str:
 
 def collision_pairs() -> list[list[str]]:
     """Link pairs that self-collision avoidance checks: each forearm and hand against the body, each upper arm
-    against the body below the shoulders, and the two arms against each other. Adjacent links, the shoulders
-    (which touch the chest by design) and link 6 (inside the wrist and gripper primitives) are left out; no
-    listed pair is closer than 5 cm in the ready pose (tests/test_model.py checks)."""
+    against the body below the shoulders, each wrist and hand against its own shoulder and upper arm (the elbow
+    folds to −190°, the wrist bends ±95°), and the two arms against each other. Adjacent links, the shoulders
+    (which touch the chest by design), link 4 against link 2 (12 mm apart across the elbow in the ready pose) and
+    link 6 (inside the wrist and gripper primitives) are left out, and so are the fingers: closed, their boxes lie
+    inside the gripper's cylinder, and the configurations the checks see carry no stroke (open 50 mm each, the boxes
+    reach 25 mm beyond the cylinder: not covered). No listed pair is closer than 5 cm in the ready pose
+    (tests/test_model.py checks)."""
     pairs = []
     for side in ("left", "right"):
         distal = [f"{side}_arm_link{k}" for k in (3, 4, 5)] + [f"{side}_gripper_link"]
         pairs += [[a, b] for a in distal for b in BODY_LINKS]
         pairs += [[f"{side}_arm_link2", b] for b in BODY_LINKS if b != "torso_link4"]
+        pairs += [[a, f"{side}_arm_{b}"] for a in (f"{side}_arm_link5", f"{side}_gripper_link")
+                  for b in ("base_link", "link1", "link2")]
     left = [f"left_arm_link{k}" for k in (2, 3, 4, 5)] + ["left_gripper_link"]
     right = [f"right_arm_link{k}" for k in (2, 3, 4, 5)] + ["right_gripper_link"]
     pairs += [[a, b] for a in left for b in right]
