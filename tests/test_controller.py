@@ -223,3 +223,23 @@ def test_a_joint_move_to_a_pose_the_motors_cannot_hold_is_refused():
     assert load > GOAL_TORQUE_SHARE * CONFIG.torso.torque[0]
     rig.tick(100)
     np.testing.assert_allclose(rig.state.position("torso"), before, atol=2e-3)
+
+
+def test_a_hand_target_beside_a_joint_move_into_the_torso_keeps_the_ik_feasible():
+    """The left arm's joint move sweeps its gripper into the torso's primitives (warned, not refused) while the
+    right hand takes a target: the IK, which cannot push that pair out (the left arm is the joint move's, the
+    torso's speed damped near it), keeps every pair from coming closer instead of failing its QP, and the right
+    hand gets there. (A soak logged 991 infeasible QPs in an hour, each a stop of the IK's groups.)"""
+    rig = Rig()
+    rig.tick(20)
+    assert rig.command(joint_target(CONFIG, "left_arm", [], list(THROUGH_THE_TORSO), [])).accepted
+    rig.tick(80)
+    target = rig.controller.ik.hand_pose("right_arm", "base_link")
+    target[:3, 3] += [0.1, -0.05, 0.1]
+    assert rig.command(pose_request(ROBOT, "right_arm", "base_link", target[:3, 3], np.zeros(4))).accepted
+    start = len(rig.events)
+    rig.tick(600)
+    assert not [e for e in rig.events[start:] if "IK failed" in e.text], rig.event_texts()[start:]
+    assert rig.controller.ik.hand_error("right_arm")[0] < 3e-3
+    assert not rig.violations, rig.violations[:5]
+    assert rig.core.guard.corrected == 0

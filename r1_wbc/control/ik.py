@@ -177,6 +177,7 @@ class WholeBodyIK:
         self.external: set[str] = set()
         self.last_solve_time = 0.0
         self._velocity_scale = {group: 1.0 for group in MOTOR_GROUPS}
+        self._closest = np.inf  # m: the closest listed pair at the last step's start
         self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
         self._limits = {g: (config.group(g).array("position_lower"), config.group(g).array("position_upper"),
                             config.group(g).array("acceleration"), config.group(g).array("jerk"))
@@ -341,7 +342,17 @@ class WholeBodyIK:
         self._narrow_joint_limits(torso_velocity)
         if self.base_free:
             self._aim_reach()
-        self.solver.solve(True)
+        try:
+            self.solver.solve(True)
+        except RuntimeError:
+            if not self.config.ik.self_collisions or self.collisions.self_collisions_margin <= self._closest:
+                raise
+            # The push out of a pair inside the margin can be impossible in a step: its other side held from
+            # outside (a joint move going on into the pair, a paused group), or the damped velocity limits. Then no
+            # pair may come closer than the closest is: a step that keeps still meets that (a soak logged 991
+            # infeasible QPs in an hour, one stretch of 4.6 s every tick while every group was paused in contact)
+            self.collisions.self_collisions_margin = self._closest
+            self.solver.solve(True)
         self.robot.update_kinematics()
         self.last_solve_time = time.perf_counter() - start
         for group, values in self._positions.items():
@@ -418,7 +429,7 @@ class WholeBodyIK:
         # at every step ("Infeasible QP"): this step's margin is then the closest pair's distance plus
         # RECOVERY_SPEED·dt, so that the pair leaves at that speed and no pair comes closer than it is. (Placo has
         # one margin for all pairs: while one pair is inside, the others may come as close as it.)
-        closest = min(nearest.values())
+        self._closest = closest = min(nearest.values())
         self.collisions.self_collisions_margin = min(ik.collision_margin, closest + RECOVERY_SPEED * self.solver.dt)
 
     def hand_pose(self, arm: str, frame: str = BASE_FRAME) -> np.ndarray:
