@@ -495,7 +495,7 @@ class WholeBodyController:
 
         origin = self.q_c if rest_at is None else rest_at
         span = max(float(np.abs(np.asarray(goal) - origin[group]).max()) for group, goal in goals.items())
-        return self.self_collisions.check_move(q, set_positions, duration, span, clearance)
+        return self.self_collisions.check_move(q.copy(), set_positions, duration, span, clearance)  # q stays
 
     def _set_joint_target(self, target: JointTarget, directives: Mapping[str, Directive]) -> str:
         """Move a group to a joint target along a jerk-limited trajectory."""
@@ -513,7 +513,7 @@ class WholeBodyController:
         except TrajectoryError as exc:
             raise CommandError(f"{group} joint target refused: {exc}") from None
         duration = timing.duration
-        contact = self._probed_contact(goals, duration, q.copy(), JOINT_MOVE_CLEARANCE)
+        contact = self._probed_contact(goals, duration, q, JOINT_MOVE_CLEARANCE)
         if contact:  # a warning, not a refusal: refusing the way back to ready would leave the arm with no way back
             self._events.append(Event(Level.WARNING, group, f"joint move: {contact}"))
         self._drop_hand_over(group)
@@ -557,7 +557,7 @@ class WholeBodyController:
             duration = timings[-1].duration
             refusal = (self._goal_overload(goals, q, what)
                        or self._path_load(self._probes, goals, duration, PLANNED_PATH_LOAD)
-                       or self._probed_contact(goals, duration, q.copy(), PLANNED_PATH_CLEARANCE, origin))
+                       or self._probed_contact(goals, duration, q, PLANNED_PATH_CLEARANCE, origin))
             if refusal:
                 raise CommandError(f"planned move refused: {refusal}" + (f" (on the way to {what})" if move.vias
                                                                          else ""))
