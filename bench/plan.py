@@ -1,6 +1,6 @@
 """Goal configurations for hand targets: the live IK alone against the goal solver, per solver.
 
-Run: ``.venv/bin/python bench/plan.py [--targets 40] [--seed 0] [--no-compile]``.
+Run: ``.venv/bin/python bench/plan.py [--targets 40] [--seed 0] [--no-compile] [--baseline] [--move] [--base]``.
 
 The targets are the gripper poses (full poses, in ``base_link``) of random *holdable* configurations
 (:class:`r1_wbc.planning.sampling.HoldableSampler`: static loads within 65 % of the torso's and 85 % of the arms'
@@ -16,6 +16,12 @@ Targets alternate between one hand and both; every one starts from the ready pos
   IPOPT); reached means a configuration within 3 mm and 1.5° that coal finds clear by the margin, inside the joint
   ranges and the torque shares. Each solver solves one target first (its build, and the compiled constraints
   loaded or built), then the timed set.
+- **starts in turn** (``--baseline``): the first solver as it searched before 2026-12-24, beside it in the same run:
+  six bank seeds and each start run to the SQP's iteration limit before the next (``seeds=6,
+  first_iterations=60``), where the default gives every start 15 iterations first and goes on with the promising
+  ones (:meth:`r1_wbc.planning.goal.GoalSolver.solve`). Its evaluations column counts the residual and constraint
+  evaluations per target (the SQP's linearisations, line searches included): a measure the machine's speed does
+  not change.
 - **routed** (``--move``): the first solver asked for a path clear of self-contact as well (``route``: via
   configurations where the straight joint path runs into the robot, :mod:`r1_wbc.planning.route`); its time
   includes the route's search.
@@ -171,7 +177,7 @@ def base_rows(solver: GoalSolver, start: np.ndarray, cases, seed: int) -> list:
     for label, move_base in (("base fixed", False), ("base free", True)):
         goals = [solver.solve(start, targets, move_base=move_base) for _, targets in shifted]
         rows.append((label, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
-                     [kind for kind, _ in shifted]))
+                     [kind for kind, _ in shifted], None))
     return rows
 
 
@@ -183,6 +189,9 @@ def main() -> int:
                         help="evaluate the constraints in CasADi's virtual machine (no C compiler needed)")
     parser.add_argument("--solvers", nargs="+", default=["sqp/daqp", "sqp/osqp", "ipopt"],
                         help="solver/qp solver pairs to measure (default: sqp/daqp sqp/osqp ipopt)")
+    parser.add_argument("--baseline", action="store_true",
+                        help="also the first solver with its starts in turn (seeds=6, first_iterations=60: the search "
+                             "before 2026-12-24) in the same run")
     parser.add_argument("--move", action="store_true",
                         help="also execute the first solver's goals as planned moves in the in-process rig")
     parser.add_argument("--base", action="store_true",
@@ -199,43 +208,58 @@ def main() -> int:
           f"{np.degrees(TURN):g}°, clear of self-collision, inside the ranges and torque shares")
     rows = []
     outcomes = [live_ik(robot, config, start, targets) for _, targets in cases]
-    rows.append(("live IK alone", [o[0] for o in outcomes], None, [kind for kind, _ in cases]))
+    rows.append(("live IK alone", [o[0] for o in outcomes], None, [kind for kind, _ in cases], None))
     for name in args.solvers:
         solver_name, _, qp_solver = name.partition("/")
         solver = GoalSolver(robot, config, solver=solver_name, qp_solver=qp_solver or "daqp")
         if not args.no_compile and solver_name == "sqp":
             solver.compile()
-        solver.solve(start, cases[0][1])  # build and warm up
-        goals = [solver.solve(start, targets) for _, targets in cases]
-        rows.append((name, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
-                     [kind for kind, _ in cases]))
+        variants = [(name, solver)]
+        if args.baseline and name == args.solvers[0]:
+            turns = GoalSolver(robot, config, solver=solver_name, qp_solver=qp_solver or "daqp", seeds=6,
+                               first_iterations=60)
+            if not args.no_compile and solver_name == "sqp":
+                turns.compile()
+            variants.append((f"{name} in turn", turns))
+        for label, variant in variants:
+            variant.solve(start, cases[0][1])  # build and warm up
+            goals, evaluations = [], []
+            for _, targets in cases:
+                before = variant.sqp.evaluations
+                goals.append(variant.solve(start, targets))
+                evaluations.append(variant.sqp.evaluations - before)
+            rows.append((label, [g.reached for g in goals], np.array([g.solve_time for g in goals]),
+                         [kind for kind, _ in cases], np.array(evaluations) if solver_name == "sqp" else None))
         if args.move and name == args.solvers[0]:
             routed = [solver.solve(start, targets, route=True) for _, targets in cases]
             rows.append((f"{name} routed", [g.reached for g in routed], np.array([g.solve_time for g in routed]),
-                         [kind for kind, _ in cases]))
+                         [kind for kind, _ in cases], None))
             for goal in routed:
                 if not goal.reached:
                     print(f"  not routed: {goal.message}")
             moved = [plan_then_move(robot, goal, targets) if goal.reached else (False, 0.0)
                      for goal, (_, targets) in zip(routed, cases)]
             move_row = ("plan-then-move", [m[0] for m in moved], np.array([m[1] for m in moved]),
-                        [kind for kind, _ in cases])
+                        [kind for kind, _ in cases], None)
         if args.base and name == args.solvers[0]:
             rows += base_rows(solver, start, cases, args.seed)
     if args.move:
         rows.append(move_row)
-    print(f"{'method':<16} {'reached':>9} " + " ".join(f"{kind:>12}" for kind in KINDS)
-          + f" {'p50_ms':>8} {'p90_ms':>8} {'p99_ms':>8} {'max_ms':>8}")
-    for name, reached, times, labels in rows:
+    print(f"{'method':<20} {'reached':>9} " + " ".join(f"{kind:>12}" for kind in KINDS)
+          + f" {'p50_ms':>8} {'p90_ms':>8} {'p99_ms':>8} {'max_ms':>8} {'evals_p50':>9} {'evals_p99':>9}")
+    for name, reached, times, labels, evaluations in rows:
         per_kind = [f"{sum(r for r, k in zip(reached, labels) if k == kind)}/{kinds[kind]}" for kind in KINDS]
         timing = (" ".join(f"{v:8.1f}" for v in np.percentile(times * 1e3, [50, 90, 99, 100]))
                   if times is not None else " ".join(f"{'-':>8}" for _ in range(4)))
-        print(f"{name:<16} {sum(reached):>4}/{len(reached):<4} " + " ".join(f"{p:>12}" for p in per_kind)
-              + f" {timing}")
+        counts = (" ".join(f"{v:9.0f}" for v in np.percentile(evaluations, [50, 99]))
+                  if evaluations is not None else " ".join(f"{'-':>9}" for _ in range(2)))
+        print(f"{name:<20} {sum(reached):>4}/{len(reached):<4} " + " ".join(f"{p:>12}" for p in per_kind)
+              + f" {timing} {counts}")
     constraints = ("in CasADi's virtual machine" if args.no_compile
                    else "compiled (bench compiles them once per machine, then loads them from the cache)")
     print("times: planning only, per target over all its starts (the live IK's row has none: it runs at the control "
-          f"rate; plan-then-move's is the move's duration, in ms); constraints {constraints}")
+          f"rate; plan-then-move's is the move's duration, in ms); constraints {constraints}; evals: the SQP's "
+          "residual and constraint evaluations per target (line searches included)")
     return 0
 
 

@@ -90,6 +90,27 @@ def test_the_sqp_solves_a_constrained_least_squares_problem_with_a_known_answer(
         assert result.violation < 1e-5
 
 
+def test_an_sqp_cut_short_goes_on_from_its_iterate_as_if_it_had_not_stopped():
+    """The goal solver gives each start a few iterations, then goes on with the promising ones from where they
+    stopped: the iterate is the SQP's whole state, so 3 + the rest iterations end where one run does. Rosenbrock's
+    valley as residuals, (10·(x₂ − x₁²), 1 − x₁), inside the disc ‖x‖² ≤ 1.5: the answer lies on the circle."""
+
+    def linearise(x):
+        residual = np.array([10.0 * (x[1] - x[0] ** 2), 1.0 - x[0]])
+        jacobian = np.array([[-20.0 * x[0], 10.0], [-1.0, 0.0]])
+        return residual, jacobian, np.array([x @ x]), 2.0 * x[None, :]
+
+    bounds = (np.full(2, -2.0), np.full(2, 2.0), np.array([-np.inf]), np.array([1.5]))
+    sqp = GaussNewtonSQP(qp_solver="daqp")
+    whole = sqp.solve(linearise, np.array([-1.0, 1.0]), *bounds)
+    part = sqp.solve(linearise, np.array([-1.0, 1.0]), *bounds, max_iterations=3)
+    assert part.status == "iteration limit" and whole.iterations > 3
+    rest = sqp.solve(linearise, part.x, *bounds, max_iterations=sqp.max_iterations - 3)
+    np.testing.assert_allclose(rest.x, whole.x, atol=1e-9)
+    assert part.iterations + rest.iterations == whole.iterations
+    assert whole.x @ whole.x == pytest.approx(1.5, abs=1e-2) and whole.cost < 0.1
+
+
 def test_a_compiled_function_gives_the_same_values_and_is_built_once(tmp_path):
     x = ca.SX.sym("x", 3)
     function = ca.Function("probe", [x], [ca.sin(x) * ca.sumsqr(x), ca.jacobian(ca.sin(x) * ca.sumsqr(x), x)])

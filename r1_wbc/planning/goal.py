@@ -20,10 +20,13 @@ then ``T(b)·T_h(x)`` (``T(b)``: the rotation ψ about z and the translation (x,
 
 The kinematics and gravity are CasADi expressions generated from our URDF (:mod:`r1_wbc.planning.symbolic`).
 The pose error is a cost, not a constraint, so that an unreachable target still gives the nearest configuration and
-its residual. The solver is IPOPT (interior point) or a Gauss–Newton SQP whose QPs go to OSQP through qpsolvers
-(:mod:`r1_wbc.planning.sqp`); each starts from the current
-configuration, then the ready pose, then random configurations, and keeps the best solution that reaches the targets
-(``reach_tolerance`` m and ``orientation_tolerance`` rad) and is clear of self-collision by coal's exact distances.
+its residual. The solver is IPOPT (interior point) or a Gauss–Newton SQP whose QPs go to DAQP or OSQP through
+qpsolvers (:mod:`r1_wbc.planning.sqp`); it starts from the current configuration, then the ready pose, then random
+configurations, and keeps the best solution that reaches the targets (``reach_tolerance`` m and
+``orientation_tolerance`` rad) and is clear of self-collision by coal's exact distances. With the SQP every start
+first gets a few iterations (:data:`FIRST_ITERATIONS`); those cut short go on afterwards, lowest cost first, if
+their cost is below :data:`PROMISING_COST`, and where nothing reaches, the best is finished so that the residual
+answered is a converged one.
 A failure is an answer that says why: the residual of the best solution, self-collision at every solution, or the
 time budget spent.
 
@@ -50,7 +53,7 @@ from r1_wbc.planning.clearance import Clearances
 from r1_wbc.planning.compiled import compile_function
 from r1_wbc.planning.route import Obstruction, Router
 from r1_wbc.planning.sampling import HoldableSampler
-from r1_wbc.planning.sqp import GaussNewtonSQP
+from r1_wbc.planning.sqp import ITERATION_LIMIT, GaussNewtonSQP
 from r1_wbc.planning.symbolic import PointMass, SymbolicModel
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
@@ -68,6 +71,8 @@ BASE_RANGE = 3.0          # m the base may be moved by in x and y (its yaw: ±π
 # move of the torso (to ready, the arms where they were) ask 18.1 Nm of an arm joint whose 90 % is 18.0, and the
 # controller refused it.
 GOAL_TORQUE_INSET = 0.97
+FIRST_ITERATIONS = 15     # SQP iterations each start gets before any goes on (see GoalSolver.solve)
+PROMISING_COST = 1.0      # a start cut short goes on only below this cost (1 cm of hand error costs 1)
 ROUTE_BUDGET_FLOOR = 0.2  # s a route's search gets even when the goal's search spent the time budget
 ARM_LINKS = ("arm_link3", "arm_link4", "arm_link5", "gripper_link")  # checked against the other arm's
 
@@ -123,10 +128,13 @@ class Goal:
 
 @dataclass
 class _Program:
-    """One problem (per set of target arms and kinds): ``solve(x0, q_now, parameters, lower, upper) → (x, cost)``
-    within the bounds ``lower ≤ x ≤ upper``."""
+    """One problem (per set of target arms and kinds): ``solve(x0, q_now, parameters, lower, upper, iterations)
+    → (x, cost, finished)`` within the bounds ``lower ≤ x ≤ upper``, in at most ``iterations`` SQP iterations where
+    given (IPOPT ignores it); ``finished`` is False where the iterations ran out, and solving again from ``x`` goes
+    on from there."""
 
-    solve: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, float]]
+    solve: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int | None],
+                    tuple[np.ndarray, float, bool]]
 
 
 class GoalSolver:
@@ -135,15 +143,20 @@ class GoalSolver:
     ``solver``: ``"ipopt"`` or ``"sqp"`` (:class:`r1_wbc.planning.sqp.GaussNewtonSQP`, OSQP for its QPs).
     ``time_budget`` (s) bounds one :meth:`solve` over all its starts; ``seeds`` is the number of starts after the
     current and ready configurations, taken from a bank of ``bank_size`` random holdable configurations (drawn
-    once, ``rng_seed``) as those whose hands lie nearest the targets."""
+    once, ``rng_seed``) as those whose hands lie nearest the targets. With the SQP each start first gets
+    ``first_iterations`` iterations; the starts cut short that look promising go on afterwards (see :meth:`solve`;
+    the SQP's iteration limit, 60, makes it one whole start after another)."""
 
     def __init__(self, robot: RobotModel, config: R1Config, solver: str = "sqp", time_budget: float = 2.0,
-                 seeds: int = 6, bank_size: int = 400, reach_tolerance: float = 0.003,
-                 orientation_tolerance: float = np.radians(1.5), rng_seed: int = 0, qp_solver: str = "daqp") -> None:
+                 seeds: int = 8, bank_size: int = 400, reach_tolerance: float = 0.003,
+                 orientation_tolerance: float = np.radians(1.5), rng_seed: int = 0, qp_solver: str = "daqp",
+                 first_iterations: int = FIRST_ITERATIONS) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"solver {solver!r}: expected one of {', '.join(SOLVERS)}")
         self.robot, self.config, self.solver_name, self.qp_solver = robot, config, solver, qp_solver
-        self.time_budget, self.seeds = time_budget, seeds
+        if first_iterations < 1:
+            raise ValueError(f"first_iterations {first_iterations}: expected at least 1")
+        self.time_budget, self.seeds, self.first_iterations = time_budget, seeds, first_iterations
         self.reach_tolerance, self.orientation_tolerance = reach_tolerance, orientation_tolerance
         model = robot.model
         self.index = np.concatenate([robot.q_index[group] for group in MOTOR_GROUPS])
@@ -242,17 +255,17 @@ class GoalSolver:
             problem = {"x": z, "p": ca.vertcat(q_fixed, targets, x_now), "f": ca.sumsqr(residual), "g": g}
             nlp = ca.nlpsol("goal", "ipopt", problem, options)
 
-            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray,
-                      upper: np.ndarray) -> tuple[np.ndarray, float]:
+            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                      iterations: int | None = None) -> tuple[np.ndarray, float, bool]:
                 result = nlp(x0=x0, p=np.concatenate([q_now, p]), lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
-                return np.asarray(result["x"], float).ravel(), float(result["f"])
+                return np.asarray(result["x"], float).ravel(), float(result["f"]), True
         else:
             residual_function = ca.Function("goal_residual", [z, ca.vertcat(q_fixed, targets, x_now)],
                                             [residual, ca.jacobian(residual, z)])
             base_columns = z.shape[0] - joints  # the constraints do not depend on the base's pose
 
-            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray,
-                      upper: np.ndarray) -> tuple[np.ndarray, float]:
+            def solve(x0: np.ndarray, q_now: np.ndarray, p: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                      iterations: int | None = None) -> tuple[np.ndarray, float, bool]:
                 parameters = np.concatenate([q_now, p])
 
                 def linearise(z_k: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -265,8 +278,8 @@ class GoalSolver:
                     return (np.asarray(r, float).ravel(), np.asarray(jacobian, float), np.asarray(g, float).ravel(),
                             constraint_jacobian)
 
-                result = self.sqp.solve(linearise, x0, lower, upper, lbg, ubg)
-                return result.x, result.cost
+                result = self.sqp.solve(linearise, x0, lower, upper, lbg, ubg, iterations)
+                return result.x, result.cost, result.status != ITERATION_LIMIT
         program = _Program(solve)
         self._programs[(signature, move_base)] = program
         return program
@@ -321,11 +334,12 @@ class GoalSolver:
         best: Goal | None = None
         attempts = 0
         unrouted: list[tuple[Goal, Obstruction]] = []  # goals reached that no clear path was found to
-        for x0 in starts:
-            if attempts and time.perf_counter() - start > self.time_budget:  # the first start always runs
-                break
-            attempts += 1
-            candidate = self._descend(q_now, x0, (signature, move_base), parameters, targets, lower, upper)
+        unfinished: list[tuple[float, int, np.ndarray]] = []  # (cost, start, iterate) of the starts cut short
+        best_iterate: np.ndarray | None = None  # where the best goal's start was cut short (None: it finished)
+
+        def judged(candidate: Goal, iterate: np.ndarray | None) -> bool:
+            """Route ``candidate`` where asked, keep it if better; whether the search is over."""
+            nonlocal best, best_iterate
             if route and candidate.reached:
                 joints = slice(0, len(self.index))
                 left = self.time_budget - (time.perf_counter() - start)
@@ -333,12 +347,37 @@ class GoalSolver:
                                          max(left, ROUTE_BUDGET_FLOOR))
                 if not path.clear:
                     unrouted.append((candidate, path.obstruction))
-                    continue
+                    return False
                 candidate = replace(candidate, vias=tuple(self._with_joints(q_now, via) for via in path.vias))
             if best is None or _better(candidate, best):
-                best = candidate
-            if best.reached:
+                best, best_iterate = candidate, iterate
+            return best.reached
+
+        # Every start first gets ``first_iterations`` SQP iterations (most starts that reach do so within them); those
+        # cut short go on afterwards, the lowest cost first, where their cost is below PROMISING_COST. A start that
+        # runs into a local minimum away from the targets used to take up to the whole iteration limit before the
+        # next start ran: the tail of the planning times (bench/plan.py: p99 0.34 s, now 0.15 s).
+        kind = (signature, move_base)
+        first = self.first_iterations if self.solver_name == "sqp" else None
+        rest = max(self.sqp.max_iterations - self.first_iterations, 0)
+        done = False
+        for k, x0 in enumerate(starts):
+            if attempts and time.perf_counter() - start > self.time_budget:  # the first start always runs
                 break
+            attempts += 1
+            candidate, iterate = self._descend(q_now, x0, kind, parameters, targets, lower, upper, first)
+            if iterate is not None and not candidate.reached and candidate.cost < PROMISING_COST:
+                unfinished.append((candidate.cost, k, iterate))
+            if done := judged(candidate, iterate):
+                break
+        for _, _, iterate in sorted(unfinished, key=lambda entry: entry[:2]) if not done else ():
+            if time.perf_counter() - start > self.time_budget:
+                break
+            if done := judged(self._descend(q_now, iterate, kind, parameters, targets, lower, upper, rest)[0], None):
+                break
+        if not done and best_iterate is not None and time.perf_counter() - start <= self.time_budget:
+            # Nothing reached: the answer's residual is that of a finished descent (a reachability answer's)
+            judged(self._descend(q_now, best_iterate, kind, parameters, targets, lower, upper, rest)[0], None)
         elapsed = time.perf_counter() - start
         if unrouted and (best is None or not best.reached):  # the goals were there: the way to them was not
             best, obstruction = unrouted[0]
@@ -370,13 +409,16 @@ class GoalSolver:
         return q
 
     def _descend(self, q_now: np.ndarray, x0: np.ndarray, kind: tuple[tuple[tuple[str, bool], ...], bool],
-                 parameters: np.ndarray, targets: Sequence[HandTarget], lower: np.ndarray, upper: np.ndarray) -> Goal:
-        """One start: the program of ``kind`` (signature, move_base) solved from ``x0`` within the bounds and its
-        solution judged."""
-        z, cost = self._program(*kind).solve(x0, q_now, parameters, lower, upper)
+                 parameters: np.ndarray, targets: Sequence[HandTarget], lower: np.ndarray, upper: np.ndarray,
+                 iterations: int | None = None) -> tuple[Goal, np.ndarray | None]:
+        """One start: the program of ``kind`` (signature, move_base) solved from ``x0`` within the bounds (in at most
+        ``iterations`` SQP iterations where given) and its solution judged; with the iterate to go on from where the
+        iterations ran out (else None)."""
+        z, cost, finished = self._program(*kind).solve(x0, q_now, parameters, lower, upper, iterations)
         z = np.clip(z, lower, upper)
         joints = len(self.index)
-        return self._judge(q_now, z[:joints], targets, cost, z[joints:] if kind[1] else np.zeros(3))
+        goal = self._judge(q_now, z[:joints], targets, cost, z[joints:] if kind[1] else np.zeros(3))
+        return goal, (None if finished else z)
 
     def prepare(self) -> None:
         """Draw the bank of seed configurations now (seconds; else the first :meth:`solve` with seeds does)."""

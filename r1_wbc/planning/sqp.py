@@ -24,6 +24,7 @@ import qpsolvers
 import scipy.sparse as sparse
 
 PENALTY = 1e4  # μ: merit per unit of constraint violation (m of clearance, N·m of torque)
+ITERATION_LIMIT = "iteration limit"  # the status of a solve that ran out of iterations
 SPARSE_SOLVERS = ("osqp",)  # the others take dense matrices
 QP_OPTIONS = {"osqp": {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 10000, "polish": False, "verbose": False}}
 
@@ -52,24 +53,29 @@ class GaussNewtonSQP:
         self.damping, self.trust_region, self.qp_solver = damping, trust_region, qp_solver
         self.max_iterations, self.step_tolerance = max_iterations, step_tolerance
         self.decrease_tolerance = decrease_tolerance
+        self.evaluations = 0  # linearisations so far, line searches included (a machine-independent cost)
 
     def solve(self, linearise: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-              x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> SQPResult:
-        """From ``x0``; ``linearise(x) → (r, J, g, G)`` at ``x``."""
+              x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
+              max_iterations: int | None = None) -> SQPResult:
+        """From ``x0``; ``linearise(x) → (r, J, g, G)`` at ``x``; at most ``max_iterations`` iterations (default: the
+        solver's). Status :data:`ITERATION_LIMIT` means it stopped there: solving again from the result goes on where it
+        stopped (the iterate is the whole state)."""
 
         def merit(x: np.ndarray) -> tuple[float, float, float, tuple]:
             """``(φ(x), ‖r(x)‖², largest violation, the linearisation at x)``."""
             model = linearise(x)
+            self.evaluations += 1
             r, g = model[0], model[2]
             violation = _violation(g, lbg, ubg)
             cost = float(r @ r)
             return cost + PENALTY * float(violation.sum()), cost, float(violation.max(initial=0.0)), model
 
         x = np.clip(np.asarray(x0, float), lbx, ubx)
-        status = "iteration limit"
+        status = ITERATION_LIMIT
         current = merit(x)
         iterations = 0
-        for iterations in range(1, self.max_iterations + 1):
+        for iterations in range(1, (self.max_iterations if max_iterations is None else max_iterations) + 1):
             r, jacobian, g, constraint_jacobian = current[3]
             normal = jacobian.T @ jacobian
             hessian = normal + np.diag(self.damping * np.diag(normal) + 1e-9)
