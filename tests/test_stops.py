@@ -31,6 +31,20 @@ FAST = 0.3  # rad/s: the motion a transition interrupts is at least this fast
 # J5 = 0): a 14 cm hand move swung the wrist at 3.3 rad/s and ended in an infeasible QP at a collision margin, and
 # the streamed circle of test_controller lost its target (lag 0.26 m). It needs a horizon (MPC) or an
 # acceleration-level IK with task-space damping.
+# Tried on 2026-12-24 and withdrawn (the figures from the rig, per scenario of this file): the steps chatter
+# (v_des flips sign every tick) wherever a hand's error exceeds what the QP's box (velocity limits scaled by the
+# collision damper, the narrowed joint limits) lets one step deliver: the solution jumps between vertices of the box
+# (the joint-limit reach below: |Δv_des| up to 10 rad/s in a tick, 272 reversals; the 0.35 m low reach: 1,660, with
+# the torso's feedforward 54 times beyond its torque limit). Clamping the error each hand task sees to
+# v_cart·dt·√(damper scale) (and regularisation 0.01) calms every scenario (|Δv_des| ≤ 0.07 rad/s, ≤ 2 reversals,
+# the base-press chatter included) but the hand then lags its smoothed target by up to 0.34 m in a fast reach
+# (0.1 m unclamped), a hand inside a margin is not out and back on target in 5 s, and the hold in world of
+# test_mobile_manipulation ends 11 mm off (limit 10). The lag is kinematic: at the ready pose (J4 = J5 = J6 = 0, the
+# wrist singular) the arm alone moves its hand up 5 mm at a fixed orientation by only 12 % in a step, so that motion
+# needs the torso, whose steps cost more. Adding an acceleration box to every group gets the accelerations to
+# 1.0–1.4 × a_max·period; a jerk box makes QPs infeasible. Levenberg–Marquardt damping (weight ∝ the hands' error)
+# alone does not calm the box chatter. A clamp that lets the hand catch up (the smoothing slowed by the lag, say)
+# is the next thing to try.
 IK_NOT_JERK_LIMITED = pytest.mark.xfail(strict=True, reason="issue 14: the IK's own steps are not jerk-limited")
 
 
