@@ -263,6 +263,17 @@ class Stack:
                          if (self.tmp_path / f"{name}.log").exists())
         raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{self._observations()}\n{logs}")
 
+    def status_after(self, after: float, timeout: float = 5.0) -> ControllerStatus:
+        """The controller's status, once one has been heard after ``after`` (s, ``time.monotonic``)."""
+
+        def fresh() -> bool:
+            with self.lock:
+                return bool(self._heard_at) and max(self._heard_at.values()) > after
+
+        self.wait_until(fresh, timeout, "a status newer than the time asked for")
+        with self.lock:
+            return self.controller_status
+
     def _observations(self) -> str:
         """What the observer saw last, for a post-mortem: feedback and status ages, the controller's modes, and
         how many subscribers each of the observer's publishers is matched with."""

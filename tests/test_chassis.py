@@ -98,6 +98,8 @@ def test_a_stop_keeps_the_path_and_the_wheel_angles(how):
     else:
         samples = run(rig, round(1.5 / rig.period), EmergencyStop("test"))
     assert np.abs(samples[-1]["true"]).max() < 1e-6, "the base did not stop"
+    if how != "emergency stop":  # the status counts the silences of a twist stream (0 while zero twists stream)
+        assert rig.chassis.command_timeouts == (how == "timeout")
     deviation = max(np.abs(s["steering"] - before["steering"]).max() for s in samples)
     assert deviation <= 0.02, f"the wheels turned by {deviation:.3f} rad while stopping"
     direction = twist / np.linalg.norm(twist)

@@ -133,22 +133,35 @@ def test_steps_are_tracked_at_steady_state(base, twist):
 
 def test_turning_on_the_spot_with_small_corrections_keeps_its_yaw_rate(base):
     """0.4 rad/s with x and y corrections of ±0.02 m/s in every message: after the ramp, the true yaw rate never
-    falls below 80 % (a rear module flipping between the ±90° edges made it pulse between 0 and 0.35 rad/s)."""
+    falls below 80 % (a rear module flipping between the ±90° edges made it pulse between 0 and 0.35 rad/s).
+
+    The premises are a stream without a silence and enough true poses: where the controller's status counts a
+    command timeout during a try (the machine stalled the stream for ``chassis.command_timeout``, and the base
+    rightly ramped down: a fresh clone's run dipped to 0.31 rad/s once), or the simulator's poses had gaps over most
+    of it (spans across a gap are left out), the try is made again, up to three times. The rig has the same bound
+    without any scheduling (tests/test_chassis.py)."""
     stack, watch = base
-    stop(stack, watch)
     rng = np.random.default_rng(5)
     msg = Twist()
     msg.angular.z = 0.4
-    start, after_ramp = time.monotonic(), None
-    while time.monotonic() < start + 6.0:
-        msg.linear.x, msg.linear.y = (float(v) for v in rng.choice([-0.02, 0.02], size=2))
-        stack.publish(Twist, "/cmd_vel", msg)
-        if after_ramp is None and time.monotonic() > start + 1.5:  # the ramp (0.4 rad/s at 1 rad/s²) is over
-            with watch.lock:
-                after_ramp = watch.truth[-1][0]
-        time.sleep(0.05)
-    rates = watch.yaw_rates(after_ramp)
-    assert len(rates) > 10
+    for _ in range(3):
+        stop(stack, watch)
+        before = stack.status_after(time.monotonic()).chassis.command_timeouts
+        start, after_ramp = time.monotonic(), None
+        while time.monotonic() < start + 6.0:
+            msg.linear.x, msg.linear.y = (float(v) for v in rng.choice([-0.02, 0.02], size=2))
+            stack.publish(Twist, "/cmd_vel", msg)
+            if after_ramp is None and time.monotonic() > start + 1.5:  # the ramp (0.4 rad/s at 1 rad/s²) is over
+                with watch.lock:
+                    after_ramp = watch.truth[-1][0]
+            time.sleep(0.05)
+        rates = watch.yaw_rates(after_ramp)
+        silent = stack.status_after(time.monotonic()).chassis.command_timeouts != before
+        if not silent and len(rates) > 10:
+            break
+    else:
+        pytest.fail("in each of three tries the twist stream went silent for the command timeout, or the simulator's "
+                    "poses had gaps over most of the 4.5 s measured: a machine too loaded for this test")
     assert rates.min() >= 0.8 * 0.4, f"yaw rate down to {rates.min():.3f} rad/s: {np.round(rates, 3).tolist()}"
     stop(stack, watch)
 

@@ -23,7 +23,7 @@ direction and the wheels their angles) → swerve inverse kinematics within the 
   taken here as that of the centre of mass, which it equals while the base does not turn); :attr:`limited_by`
   names the one that holds the base back.
 - **Timeout**: no twist for ``chassis.command_timeout`` (0.5 s): the ramp goes to zero along the same profile,
-  and the wheels keep their angles.
+  and the wheels keep their angles (counted in :attr:`ChassisController.command_timeouts`, in the status).
 - **Brake**: while braking is requested and the base is at rest, the modules turn radially (each wheel pointing
   at the base's centre), a pattern in which no rigid motion can roll the wheels.
 - **Safe stop** (a directive other than ``RUN`` from the safety supervisor): the ramp goes to zero at the configured
@@ -103,6 +103,7 @@ class ChassisController:
         self.remote = False  # /controller reports mode 2
         self.follows_sticks = config.remote.drive_chassis  # in mode 2: the sticks drive through us (else: no command)
         self.timed_out = True
+        self.command_timeouts = 0  # how often a twist stream went silent for command_timeout (the ramp to zero)
         self.locked: str | None = None  # why twists are refused (a safe stop), or None
         self.odometry = Odometry()
         # The locking pattern: every wheel radial (pointing at the base origin), folded into the steering range.
@@ -273,6 +274,7 @@ class ChassisController:
             self.angles = measured.steering.copy()
         if self.last_command is not None and now - self.last_command > self.config.command_timeout:
             self.target = np.zeros(3)
+            self.command_timeouts += not self.timed_out
             self.timed_out = True
         share, reason = limit
         self.goal, turning = self._within_margin(self.target * share)

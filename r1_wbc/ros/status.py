@@ -127,7 +127,7 @@ def controller_status(tick: SupervisedTick, state: RobotState, now: float, stamp
                                 measured=_twist(odometry.twist.as_array()), slip_residual=odometry.slip,
                                 odom_x=odometry.x, odom_y=odometry.y, odom_yaw=odometry.yaw,
                                 tip_over_margin=float(chassis.margin.acceleration), limited_by=chassis.limited_by,
-                                warnings=list(node.chassis_warnings))
+                                command_timeouts=chassis.command_timeouts, warnings=list(node.chassis_warnings))
     return msg
 
 

@@ -13,4 +13,6 @@ float64 odom_y                    # m
 float64 odom_yaw                  # rad
 float64 tip_over_margin           # m/s², the acceleration the current pose allows (centre of mass over the wheels)
 string limited_by                 # what holds the base back this tick ("tip-over margin 1.46 m/s²"), or ""
+uint32 command_timeouts           # how often a twist stream has gone silent for chassis.command_timeout (the base
+                                  # then ramped to zero) since the controller started
 string[] warnings                 # the latest clamped or refused twists, in words
