@@ -274,7 +274,8 @@ class ChassisController:
             self.angles = measured.steering.copy()
         if self.last_command is not None and now - self.last_command > self.config.command_timeout:
             self.target = np.zeros(3)
-            self.command_timeouts += not self.timed_out
+            if not self.timed_out:  # counted once per silence
+                self.command_timeouts += 1
             self.timed_out = True
         share, reason = limit
         self.goal, turning = self._within_margin(self.target * share)

@@ -366,16 +366,18 @@ class GoalSolver:
                 break
             attempts += 1
             candidate, iterate = self._descend(q_now, x0, kind, parameters, targets, lower, upper, first)
-            if iterate is not None and not candidate.reached and candidate.cost < PROMISING_COST:
+            if rest and iterate is not None and not candidate.reached and candidate.cost < PROMISING_COST:
                 unfinished.append((candidate.cost, k, iterate))
             if done := judged(candidate, iterate):
                 break
-        for _, _, iterate in sorted(unfinished, key=lambda entry: entry[:2]) if not done else ():
-            if time.perf_counter() - start > self.time_budget:
-                break
-            if done := judged(self._descend(q_now, iterate, kind, parameters, targets, lower, upper, rest)[0], None):
-                break
-        if not done and best_iterate is not None and time.perf_counter() - start <= self.time_budget:
+        if not done:
+            for _, _, iterate in sorted(unfinished, key=lambda entry: entry[:2]):
+                if time.perf_counter() - start > self.time_budget:
+                    break
+                going_on = self._descend(q_now, iterate, kind, parameters, targets, lower, upper, rest)[0]
+                if done := judged(going_on, None):
+                    break
+        if not done and rest and best_iterate is not None and time.perf_counter() - start <= self.time_budget:
             # Nothing reached: the answer's residual is that of a finished descent (a reachability answer's)
             judged(self._descend(q_now, best_iterate, kind, parameters, targets, lower, upper, rest)[0], None)
         elapsed = time.perf_counter() - start
