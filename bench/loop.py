@@ -14,10 +14,11 @@ default 10 Hz) from one absolute-deadline sleep loop, each topic's message objec
 
 - the bare loop: a child process running an absolute-deadline ``time.sleep`` loop at the rate (``next += T``; more
   than a period behind, it skips to the next grid point instead of catching up), its tick start times measured;
-- the rclpy floor: a child with the controller's ROS traffic in plain rclpy and no control at all (the same
-  feedback subscriptions, serialized, on an EventsExecutor; each tick's four motor commands and two gripper strokes,
-  ``/joint_states`` at 100 Hz and a 33-transform ``/tf`` at 50 Hz on an absolute-deadline thread), timed like the
-  bare loop: what the traffic alone costs in Python, the floor under the controller's CPU share;
+- the rclpy floor: a child with the controller's ROS traffic in plain rclpy and no control at all (on an
+  absolute-deadline thread, each tick takes the newest serialized message of the same feedback subscriptions from a
+  node no executor spins, and makes the four motor commands and two gripper strokes, ``/joint_states`` at 100 Hz and
+  a 33-transform ``/tf`` at 50 Hz; an EventsExecutor spins the rest), timed like the bare loop: what the traffic
+  alone costs in Python, the floor under the controller's CPU share;
 - the controller: ``r1-wbc run --config <configs/r1.yaml with control_rate_hz set>``, its ticks measured from the
   outside as the header stamps of its ``/motion_control/control_torso`` commands (one per tick), received here
   (rclpy EventsExecutor, serialized messages: only the stamp is read).
@@ -164,12 +165,13 @@ def run_driver(rate_hz: float, status_rate_hz: float, output: Path) -> int:
 
 
 def run_floor(rate_hz: float, output: Path) -> int:
-    """The rclpy floor child: the controller's ROS traffic and nothing else. The subscriptions of the driver's
-    feedback and status topics (serialized messages kept, as the controller takes them), spun by an EventsExecutor
-    with ``spin_once`` in the main thread; in a second thread, at ``rate_hz`` on an absolute-deadline grid, each
-    tick's publishes of the controller (four ``MotorControl``, two gripper strokes), and ``/joint_states`` every
+    """The rclpy floor child: the controller's ROS traffic and nothing else. In a thread at ``rate_hz`` on an
+    absolute-deadline grid, each tick takes the newest serialized message of the driver's feedback and status topics
+    as the controller does (subscriptions of depth 1 on a node no executor spins, ``r1_wbc.ros.runtime.take_all``),
+    then makes the controller's publishes (four ``MotorControl``, two gripper strokes), and ``/joint_states`` every
     other tick at 200 Hz (at most 100 Hz) with ``/tf`` at half that, each message object reused with only its stamp
-    rewritten. On SIGINT writes its tick start times (float64, s) to ``output``."""
+    rewritten. An EventsExecutor spins the publishing node with ``spin_once`` in the main thread, as the
+    controller's spins its own. On SIGINT writes its tick start times (float64, s) to ``output``."""
     stopped = _stop_flag()
     import rclpy
     from geometry_msgs.msg import TransformStamped
@@ -180,15 +182,16 @@ def run_floor(rate_hz: float, output: Path) -> int:
     from std_msgs.msg import Float32, Header
     from tf2_msgs.msg import TFMessage
 
+    from r1_wbc.ros.runtime import not_spun, take_all
+
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("floor_controller")
-    kept: dict[str, bytes] = {}
-    for topic in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right"):
-        node.create_subscription(JointState, f"/hdas/feedback_{topic}", lambda data, t=topic: kept.__setitem__(t, data),
-                                 10, raw=True)
-    for group in STATUS_GROUPS:
-        node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}",
-                                 lambda data, g=group: kept.__setitem__(g, data), 10, raw=True)
+    feedback_node = rclpy.create_node("floor_controller_feedback")
+    feedback = [feedback_node.create_subscription(JointState, f"/hdas/feedback_{topic}", not_spun, 1, raw=True)
+                for topic in ("arm_left", "arm_right", "torso", "chassis", "gripper_left", "gripper_right")]
+    feedback += [feedback_node.create_subscription(FeedbackStatus, f"/hdas/feedback_status_{group}", not_spun, 1,
+                                                   raw=True) for group in STATUS_GROUPS]
+    kept: dict[int, bytes] = {}
     header = Header()
     motors = []
     for topic, joints in (("control_torso", 4), ("control_arm_left", 6), ("control_arm_right", 6),
@@ -210,6 +213,9 @@ def run_floor(rate_hz: float, output: Path) -> int:
     stamp = header.stamp
 
     def tick(k: int) -> None:
+        for index, subscription in enumerate(feedback):
+            for data, _info in take_all(subscription):
+                kept[index] = data
         stamp.sec, stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
         for publisher, msg in motors:
             publisher.publish(msg)
@@ -232,6 +238,7 @@ def run_floor(rate_hz: float, output: Path) -> int:
         loop.join()
         with open(output, "wb") as f:
             starts.tofile(f)
+        feedback_node.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -12,7 +12,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import invariants
@@ -34,6 +34,7 @@ from std_srvs.srv import Trigger
 from r1_wbc.robot.config import DEFAULT_CONFIG, SIM_HOST_CONFIG, merge, read_yaml
 from r1_wbc.robot.model import GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
+from r1_wbc.ros.runtime import not_spun, take_all
 from r1_wbc.sim.config import DEFAULT_SIM_CONFIG
 
 # The simulated driver on this shared 2-core machine stalls at times (its log: "simulation 930 ms behind real
@@ -51,23 +52,6 @@ FEEDBACK_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliabili
 DRAIN_PERIOD = 0.005  # s between two takes of the observer's busy topics
 COMMANDS = {"torso": "/motion_control/control_torso", "left_arm": "/motion_control/control_arm_left",
             "right_arm": "/motion_control/control_arm_right"}
-
-
-def not_spun(_msg) -> None:
-    """The callback of a drained subscription: never called, no executor spins its node (:func:`take_all`)."""
-
-
-def take_all(subscription: Subscription) -> Iterator[tuple[object, dict]]:
-    """Every message waiting in ``subscription`` (on a node no executor spins), oldest first, each with the
-    middleware's message info: ``received_timestamp`` (ns, wall clock) and ``publication_sequence_number`` (the
-    publisher's count). An empty take costs ~3 us; rclpy's executor costs ~100 us a message. (The simulator's
-    ``SimNode._take_commands`` does the same for its commands: it and this observer share no code.)"""
-    while True:
-        with subscription.handle:
-            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-        if taken is None:
-            return
-        yield taken
 
 
 class Stack:

@@ -3,12 +3,13 @@
 A thin adapter around :class:`r1_wbc.safety.tick.SupervisedTick`. Two threads:
 
 - the **executor** (rclpy's ``EventsExecutor``, driven by ``r1_wbc.ros.runtime.spin_node``) runs the callbacks, and
-  they only *store*: the latest serialized feedback message of each driver topic with its arrival time, and
-  validated user commands in a queue;
+  they only *store*: validated user commands in a queue;
 - the **control loop** (:class:`r1_wbc.control.loop.DeadlineLoop`) ticks at absolute deadlines of
-  ``1/control_rate_hz``: it decodes the feedback that arrived since the last tick, applies the queued commands, runs
-  the supervised tick for the real elapsed period and publishes the motor commands, then the rate-limited outputs
-  (gripper strokes, hand poses, odometry, status, diagnostics).
+  ``1/control_rate_hz``: it takes the newest driver feedback message of each topic (their subscriptions are on a node
+  of their own, ``r1_wbc_feedback``, that no executor spins, each keeping one message: the driver's some 3,000
+  messages a second are never delivered one by one, only the newest is read per tick), applies the queued commands,
+  runs the supervised tick for the real elapsed period and publishes the motor commands, then the rate-limited
+  outputs (gripper strokes, hand poses, odometry, status, diagnostics).
 
 Services (free-drive, e-stop, reset) queue their request and wait for the tick that applies it, so their answer is
 the controller's own. Another controller is found on the ROS graph: a publisher on one of our motor topics that is
@@ -60,6 +61,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Float32
 from std_srvs.srv import SetBool, Trigger
@@ -79,6 +81,7 @@ from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
 from r1_wbc.ros.plan_link import PlanHandsServer, PlannerLink
 from r1_wbc.ros.robot_state import RobotStatePublisher
+from r1_wbc.ros.runtime import not_spun, take_all
 from r1_wbc.ros.status import NodeReport, controller_status, diagnostics
 from r1_wbc.safety.supervisor import CHASSIS
 from r1_wbc.safety.tick import Outcome, SupervisedTick
@@ -140,10 +143,7 @@ class ControllerNode(Node):
         self.core = SupervisedTick(robot, config)
         self.state = RobotState(robot)  # touched by the loop thread only
         # Written by callbacks, taken by the loop (single assignments and deque operations: atomic under the GIL).
-        self._latest: dict[str, tuple[bytes, float, float]] = {}
-        self._latest_chassis: tuple[bytes, float, float] | None = None
         self._battery: BatteryReading | None = None
-        self._taken_chassis: tuple[bytes, float, float] | None = None  # (loop thread) the latest one decoded
         self._inbox: deque[tuple[Command, Future | None]] = deque()
         self._foreign: dict[str, tuple[str, ...]] = {}  # confirmed other publishers per motor topic
         # Motor publishers exist only for the groups we command (written by the graph timer; a yielded group has
@@ -184,14 +184,17 @@ class ControllerNode(Node):
         self._command_qos = QoSProfile(depth=qos.depth, history=HistoryPolicy.KEEP_LAST,
                                        reliability=ReliabilityPolicy.RELIABLE if qos.commands == "reliable"
                                        else ReliabilityPolicy.BEST_EFFORT)
-        for key in (*JOINT_FEEDBACK, *GRIPPER_FEEDBACK):
-            self.create_subscription(JointState, topics.name(key), self._store(key), listen, raw=True)
-        for key in STATUS_GROUPS:
-            self.create_subscription(FeedbackStatus, topics.name(f"feedback_status_{key}"),
-                                     self._store(f"feedback_status_{key}"), listen, raw=True)
-        self.create_subscription(JointState, topics.name("feedback_chassis"), self._store_chassis, listen, raw=True)
+        # Driver feedback, taken by the loop (_take_feedback): the newest message of each topic, serialized.
+        self._feedback_node = Node(f"{self.get_name()}_feedback", context=self.context)
+        newest = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE,
+                            reliability=listen.reliability)
+        feedback_types = {**{key: JointState for key in (*JOINT_FEEDBACK, *GRIPPER_FEEDBACK, "feedback_chassis")},
+                          **{f"feedback_status_{key}": FeedbackStatus for key in STATUS_GROUPS}}
         if config.tilt.source == IMU_KEY:
-            self.create_subscription(Imu, topics.name(IMU_KEY), self._store(IMU_KEY), listen, raw=True)
+            feedback_types[IMU_KEY] = Imu
+        self._feedback: dict[str, Subscription] = {
+            key: self._feedback_node.create_subscription(msg_type, topics.name(key), not_spun, newest, raw=True)
+            for key, msg_type in feedback_types.items()}
 
         self.stroke_pubs = {g: self.create_publisher(Float32, topics.name(k), self._command_qos)
                             for g, k in GRIPPER_COMMANDS.items()}
@@ -273,15 +276,11 @@ class ControllerNode(Node):
         self.loop.stop()
         self.plan_hands.close()
 
+    def destroy_node(self) -> None:
+        self._feedback_node.destroy_node()
+        super().destroy_node()
+
     # --- callbacks: store, never compute --------------------------------------------------------------
-
-    def _store(self, key: str):
-        def store(data: bytes) -> None:
-            self._latest[key] = (data, time.monotonic(), time.time())
-        return store
-
-    def _store_chassis(self, data: bytes) -> None:
-        self._latest_chassis = (data, time.monotonic(), time.time())
 
     def _queue(self, command: Command, reply: Future | None = None) -> None:
         self._inbox.append((command, reply))
@@ -519,16 +518,33 @@ class ControllerNode(Node):
         self._driver_offsets.append(wall - stamp)
         return wall - stamp if self.config.clocks.driver_synchronised else 0.0
 
+    def _take(self, key: str) -> tuple[bytes, float, float] | None:
+        """The newest message of feedback topic ``key`` not taken yet (None: none arrived since the last take),
+        with its arrival on the monotonic clock and on the wall clock (s), from the middleware's reception time."""
+        taken = None
+        for taken in take_all(self._feedback[key]):  # one at most: each keeps only the newest
+            pass
+        if taken is None:
+            return None
+        data, info = taken
+        wall = info["received_timestamp"] * 1e-9 or time.time()  # zero where the middleware keeps none
+        return data, wall - self._clock_offset, wall
+
     def _take_feedback(self) -> None:
-        """Decode what arrived since the last tick into the state (stale copies are skipped by stamp)."""
+        """Decode the newest feedback of each topic that arrived since the last tick into the state (stale copies
+        are skipped by stamp)."""
         state, topics = self.state, self.topics
-        for key in list(self._latest):
-            entry = self._latest.pop(key, None)  # atomic: a message stored meanwhile waits for the next tick
+        for key in self._feedback:
+            entry = self._take(key)
             if entry is None:
                 continue
             data, received, wall = entry
             try:
-                if key in JOINT_FEEDBACK:
+                if key == "feedback_chassis":
+                    feedback = codec.decode_chassis_feedback(codec.parse_joint_state(data), topics.name(key))
+                    if state.update_chassis(feedback, received, self._latency(wall, feedback.stamp)):
+                        self.core.chassis.update_odometry(feedback)
+                elif key in JOINT_FEEDBACK:
                     group = JOINT_FEEDBACK[key]
                     fields = codec.parse_joint_state(data)
                     feedback = (codec.decode_torso_feedback(fields, topics.name(key)) if group == "torso"
@@ -544,16 +560,6 @@ class ControllerNode(Node):
                     group = STATUS_GROUPS[key.removeprefix("feedback_status_")]
                     state.update_driver_status(group, codec.decode_status(deserialize_message(data, FeedbackStatus),
                                                                           group).errors)
-            except codec.CodecError as exc:
-                self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
-        entry = self._latest_chassis
-        if entry is not None and entry is not self._taken_chassis:
-            self._taken_chassis = entry
-            data, received, wall = entry
-            try:
-                feedback = codec.decode_chassis_feedback(codec.parse_joint_state(data), topics.name("feedback_chassis"))
-                if state.update_chassis(feedback, received, self._latency(wall, feedback.stamp)):
-                    self.core.chassis.update_odometry(feedback)
             except codec.CodecError as exc:
                 self.get_logger().error(f"rejected feedback: {exc}", throttle_duration_sec=1.0)
         state.battery = self._battery

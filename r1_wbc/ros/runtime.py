@@ -1,20 +1,41 @@
-"""What every ``r1-wbc`` node process shares: loading the robot and spinning one node until SIGINT or SIGTERM."""
+"""What every ``r1-wbc`` node process shares: loading the robot, spinning one node until SIGINT or SIGTERM, and
+taking the messages of busy topics without an executor (:func:`take_all`)."""
 
 from __future__ import annotations
 
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from r1_wbc.robot.config import R1Config, load_config
 from r1_wbc.robot.model import RobotModel
 
 if TYPE_CHECKING:
     from rclpy.node import Node
+    from rclpy.subscription import Subscription
 
 SPIN_TIMEOUT = 0.1  # s: the longest a spin call blocks, so a stop request is seen within it
+
+
+def not_spun(_msg: Any) -> None:
+    """The callback of a subscription whose messages are taken (:func:`take_all`): never called, as no executor
+    spins the node it is on."""
+
+
+def take_all(subscription: Subscription) -> Iterator[tuple[Any, dict]]:
+    """Every message waiting in ``subscription`` (on a node no executor spins), oldest first, each with the
+    middleware's message info: ``received_timestamp`` and ``source_timestamp`` (ns, wall clock) and
+    ``publication_sequence_number`` (the publisher's count). Serialized bytes for a raw subscription. This is the
+    call rclpy's executors make for each message (``take_message``), without their wake-up and callback dispatch: a
+    take costs a few microseconds (an empty one about 3), the executor some 100 a message."""
+    while True:
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if taken is None:
+            return
+        yield taken
 
 
 def load_robot(urdf: Path, config: Path) -> tuple[RobotModel, R1Config]:
