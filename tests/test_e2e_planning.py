@@ -16,6 +16,9 @@ from r1_wbc_msgs.srv import CheckReach, PlanHands
 from sensor_msgs.msg import JointState
 
 from harness import CLOCK_JITTER, Stack, assert_commands_within_limits, assert_invariants, stamp_seconds
+from test_e2e_base import BaseWatch
+
+from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.config import load_config
@@ -302,5 +305,47 @@ def test_a_target_whose_straight_path_runs_through_the_torso_is_reached_through_
     stack.wait_until(arrived, 30.0, "the left hand at its target through the via (3 mm, 1.5°)")
     assert closest > 0.0, f"the fed-back configuration came {closest * 1e3:.1f} mm into contact on the way"
     assert time.monotonic() - began < 30.0
+    assert_invariants(stack)
+    assert_commands_within_limits(stack, CONFIG)
+
+
+def run_task(stack: Stack, path, tmp_path, name: str = "task"):
+    task = stack.start_process(name, "task", str(path), "--config", str(stack.config_path), "--runs-dir",
+                               str(tmp_path), "--no-record")
+    stack.wait_until(lambda: task.poll() is not None, 300.0, f"the task's end ({name}.log: {stack.tmp_path})")
+    return task.returncode, stack.log(name)
+
+
+def test_a_hand_goal_beyond_reach_is_reached_with_the_base_driven_where_the_planner_says(stack, tmp_path):
+    """``r1-wbc task tasks/reach_beyond.yaml``: the left hand's goal 1.2 m ahead and 0.2 m up is out of the arms'
+    and torso's reach; the task asks the planner, drives the base by the displacement it names, and reaches the goal
+    by a planned move from there. Checked on the simulator's true base pose (not the controller's odometry, within
+    its drift) and, to the step's tolerances, in odom; every command within limits."""
+    watch = BaseWatch(stack)
+    stack.wait_until(lambda: watch.truth and watch.odom, 10.0, "base poses and odometry")
+    ready = tmp_path / "ready.yaml"  # first to the ready pose, so that the goal is known before the task starts
+    ready.write_text("name: ready\nsteps:\n  - move_joints: {pose: ready}\n")
+    code, log = run_task(stack, ready, tmp_path, "ready")
+    assert code == 0, log[-3000:]
+    hand = ROBOT.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"]).homogeneous
+    ahead = np.eye(4)
+    ahead[:3, 3] = [1.2, 0.0, 0.2]  # base_link axes, from the hand's place, its orientation kept
+    goal_true = planar_pose(*watch.last("truth")) @ ahead @ hand
+    goal_odom = planar_pose(*watch.last("odom")) @ ahead @ hand
+    start = watch.last("truth")
+    code, log = run_task(stack, TASKS_DIR / "reach_beyond.yaml", tmp_path)
+    assert code == 0, log[-3000:]
+    assert "[2/2] left hand 1.2 m ahead, the base moving for it: passed" in log, log[-3000:]
+    assert "base moved by (+" in log, log[-3000:]
+    moved = watch.last("truth") - start
+    assert np.hypot(moved[0], moved[1]) > 0.2, moved  # the base really moved
+    hand = ROBOT.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"]).homogeneous
+    for base, goal, (bound_m, bound_rad) in ((watch.last("odom"), goal_odom, (0.005 + 1e-3, 0.05 + 0.01)),
+                                             (watch.last("truth"), goal_true, (0.2, np.radians(15.0)))):
+        reached = planar_pose(*base) @ hand
+        error_m = float(np.linalg.norm(reached[:3, 3] - goal[:3, 3]))
+        error_rad = float(np.linalg.norm(pin.log3(reached[:3, :3].T @ goal[:3, :3])))
+        assert error_m <= bound_m and error_rad <= bound_rad, (error_m, error_rad, watch.last("odom"),
+                                                               watch.last("truth"))
     assert_invariants(stack)
     assert_commands_within_limits(stack, CONFIG)

@@ -22,8 +22,9 @@ import yaml
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
 from r1_wbc.tasks.report import summary_table
-from r1_wbc.tasks.runner import MODE_SWITCH_TIMEOUT, RESEND_AFTER, TaskRunner
-from r1_wbc.tasks.schema import Task, parse_task
+from r1_wbc.base.odometry import planar_pose
+from r1_wbc.tasks.runner import MODE_SWITCH_TIMEOUT, RESEND_AFTER, Reach, TaskRunner
+from r1_wbc.tasks.schema import Task, TaskError, parse_task
 
 DT = 0.01  # s, the fake's integration step
 PERIOD = 0.05  # s, the runner's poll period
@@ -64,6 +65,9 @@ class FakeLink:
         self.free_drive_calls: list[tuple[str, bool]] = []
         self.plan_calls: list[dict] = []
         self.plan_refusal = ""
+        # the planner's check_reach: an answer of its own, or (None) reachable from where the base stands
+        self.reach: Reach | None = None
+        self.reach_calls: list[tuple[np.ndarray, dict]] = []  # (base pose when asked, targets)
         self.hand_targets_sent = 0
         self.lost: dict[str, int] = {}  # group → how many of its next targets the transport loses (best-effort)
 
@@ -193,6 +197,10 @@ class FakeLink:
         for arm, (frame, position, quaternion) in targets.items():
             self._set_hand_goal(arm, frame, position, quaternion)
         return ""
+
+    def check_reach(self, targets) -> Reach:
+        self.reach_calls.append((self.pose.copy(), targets))
+        return self.reach if self.reach is not None else Reach(True, "reached")
 
     def _set_hand_goal(self, arm, frame, position, quaternion_xyzw) -> None:
         position_only = not np.any(quaternion_xyzw)
@@ -530,6 +538,73 @@ def test_a_planned_hand_step_the_planner_refuses_fails_with_its_answer(link, rob
     (result,) = Run(link, robot, config)(task(PLANNED, config, robot))
     assert not result.passed and result.message == link.plan_refusal
     assert link.hand_targets_sent == 0
+
+
+MOVE_BASE = """
+name: reach beyond
+steps:
+  - move_hands: {frame: base_link, plan: true, move_base: true, timeout_s: 60.0, left: {offset: [0.4, 0.0, 0.0]}}
+"""
+
+
+def world_hand(robot, link, arm) -> np.ndarray:
+    """The hand's pose in the world (4×4): the fake base's pose composed with forward kinematics of the joints."""
+    return planar_pose(*link.pose) @ robot.frame_pose(link.configuration(), GRIPPER_FRAMES[arm]).homogeneous
+
+
+def test_a_planned_hand_step_with_move_base_drives_where_the_planner_says_then_plans_from_there(link, robot,
+                                                                                                   config):
+    """The goal 0.4 m ahead is out of reach: the planner names a displacement with a turn, the base drives it on
+    odometry (a weak base: it takes the loop to get there) and stops, and the planned move is asked with the goal
+    re-expressed in base_link where the base then stands, so the hand ends at the goal in the world."""
+    link.base_gain = 0.8
+    link.pose = np.array([1.0, 2.0, math.pi / 2])
+    start = world_hand(robot, link, "left_arm")
+    goal = start.copy()
+    goal[:3, 3] += planar_pose(*link.pose)[:3, :3] @ [0.4, 0.0, 0.0]  # 0.4 m ahead of the base
+    link.reach = Reach(False, "left_arm unreachable by 250 mm", np.array([0.35, 0.05, 0.1]))
+    (result,) = Run(link, robot, config)(task(MOVE_BASE, config, robot))
+    assert result.passed, result.message
+    ((asked_at, asked),) = link.reach_calls
+    np.testing.assert_allclose(asked_at, [1.0, 2.0, math.pi / 2])
+    np.testing.assert_allclose(asked["left_arm"][1], robot.frame_pose(robot.configuration(
+        {g: np.asarray(config.ready_pose[g], float) for g in MOTOR_GROUPS}), GRIPPER_FRAMES["left_arm"]).translation
+        + [0.4, 0.0, 0.0], atol=1e-9)
+    expected = planar_pose(1.0, 2.0, math.pi / 2) @ planar_pose(0.35, 0.05, 0.1)
+    assert np.hypot(*(link.pose[:2] - expected[:2, 3])) <= 0.02  # the drive step's tolerances
+    assert abs(link.pose[2] - (math.pi / 2 + 0.1)) <= 0.03
+    assert np.allclose(link.twists[-1][1], 0.0) and np.max(np.abs(link.twist)) <= 0.01  # stopped
+    ((frame, position, quaternion),) = link.plan_calls[0].values()
+    in_base = np.linalg.inv(planar_pose(*link.pose)) @ goal  # the goal where the base stopped, not where it aimed
+    assert frame == "base_link"
+    np.testing.assert_allclose(position, in_base[:3, 3], atol=1e-9)
+    rotation = pin.Quaternion(quaternion[3], *quaternion[:3]).toRotationMatrix()
+    assert np.linalg.norm(pin.log3(in_base[:3, :3].T @ rotation)) <= 1e-9
+    reached = world_hand(robot, link, "left_arm")
+    assert np.linalg.norm(reached[:3, 3] - goal[:3, 3]) <= 0.005, (reached[:3, 3], goal[:3, 3])
+    assert result.measurement.value == pytest.approx(np.linalg.norm(reached[:3, 3] - goal[:3, 3]), abs=1e-3)
+    assert any("base moved by (+0.350 m, +0.050 m, +0.100 rad)" in note for note in result.notes), result.notes
+
+
+def test_with_move_base_a_goal_reachable_from_where_the_base_stands_moves_no_base(link, robot, config):
+    (result,) = Run(link, robot, config)(task(MOVE_BASE.replace("0.4", "0.05"), config, robot))
+    assert result.passed, result.message
+    assert len(link.reach_calls) == 1 and len(link.plan_calls) == 1
+    assert not link.twists and np.allclose(link.pose, 0.0)
+
+
+def test_with_move_base_a_goal_reachable_from_nowhere_fails_with_the_planners_answer_and_nothing_moves(link, robot,
+                                                                                                        config):
+    link.reach = Reach(False, "left_arm unreachable by 900 mm; not with the base moved either")
+    (result,) = Run(link, robot, config)(task(MOVE_BASE, config, robot))
+    assert not result.passed
+    assert result.message == "the planner: left_arm unreachable by 900 mm; not with the base moved either"
+    assert not link.twists and not link.plan_calls and link.hand_targets_sent == 0
+
+
+def test_move_base_without_plan_is_refused_when_the_file_loads(robot, config):
+    with pytest.raises(TaskError, match="move_base: true needs plan: true"):
+        task(MOVE_BASE.replace("plan: true, ", ""), config, robot)
 
 
 # --- free_drive ---------------------------------------------------------------------------------------------

@@ -2,9 +2,9 @@
 
 It listens to the driver's feedback (arms, torso, grippers), ``/odom`` and ``/r1_wbc/status``, publishes on the
 controller's user topics (``/motion_target/*``, ``/r1_wbc/target_gripper_*``), calls the free-drive and
-plan-hands services and, when a simulator is on the graph, ``/sim/apply_wrench``. Only the controller's public
-interface is used, so a task runs the same against the simulated R1 and a real one. A node of its own spins in a
-background thread.
+plan-hands services, the planner's ``/r1_wbc/check_reach`` and, when a simulator is on the graph,
+``/sim/apply_wrench``. Only the controller's public interface is used, so a task runs the same against the
+simulated R1 and a real one. A node of its own spins in a background thread.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, Vector3
 from nav_msgs.msg import Odometry
 from r1_wbc_msgs.msg import ControllerStatus, GroupStatus
-from r1_wbc_msgs.srv import ApplyWrench, PlanHands
+from r1_wbc_msgs.srv import ApplyWrench, CheckReach, PlanHands
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -28,6 +28,7 @@ from std_srvs.srv import SetBool
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
+from r1_wbc.tasks.runner import Reach
 
 FEEDBACK_KEYS = {"left_arm": "feedback_arm_left", "right_arm": "feedback_arm_right", "torso": "feedback_torso",
                  "left_gripper": "feedback_gripper_left", "right_gripper": "feedback_gripper_right"}
@@ -35,6 +36,7 @@ JOINT_TARGET_KEYS = {"left_arm": "target_joint_state_arm_left", "right_arm": "ta
                      "torso": "target_joint_state_torso"}
 SERVICE_TIMEOUT = 5.0  # s
 PLAN_HANDS = "/r1_wbc/plan_hands"
+CHECK_REACH = "/r1_wbc/check_reach"
 
 
 class LinkError(RuntimeError):
@@ -73,6 +75,7 @@ class RosRobotLink:
                            for arm in ("left_arm", "right_arm")}
         self.apply_wrench = self.node.create_client(ApplyWrench, "/sim/apply_wrench")
         self.plan_hands_client = self.node.create_client(PlanHands, PLAN_HANDS)
+        self.check_reach_client = self.node.create_client(CheckReach, CHECK_REACH)
         # the controller answers within its planning.timeout (then the control loop's tick)
         self.plan_timeout = config.planning.timeout + 2.0 * SERVICE_TIMEOUT
         self.executor = SingleThreadedExecutor()
@@ -236,6 +239,16 @@ class RosRobotLink:
         if response is None:
             return f"{PLAN_HANDS} is not available (is r1-wbc run up?)"
         return "" if response.success else response.message
+
+    def check_reach(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> Reach:
+        request = CheckReach.Request()
+        for arm, (frame, position, quaternion) in targets.items():
+            setattr(request, arm.split("_")[0], _pose_stamped(frame, position, quaternion))
+        response = self._call(self.check_reach_client, request, CHECK_REACH, self.plan_timeout)
+        if response is None:
+            return Reach(False, f"{CHECK_REACH} is not available (is r1-wbc planner up?)")
+        displacement = np.asarray(response.base_displacement, dtype=float) if len(response.base_displacement) else None
+        return Reach(bool(response.reachable), response.message, displacement)
 
     def push(self, link: str, force: np.ndarray, duration: float) -> bool:
         if not self.apply_wrench.service_is_ready() and not self.apply_wrench.wait_for_service(timeout_sec=1.0):

@@ -16,9 +16,10 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.control.commands import CommandError, in_base, pose_target
+from r1_wbc.base.odometry import planar_pose
+from r1_wbc.control.commands import CommandError, PoseTarget, in_base, pose_target
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, ODOM_FRAME, RobotModel, matrix_quaternion
 from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Step, Task, Wait
 
 MODE_SWITCH_TIMEOUT = 3.0  # s allowed for the controller to report a requested mode
@@ -50,7 +51,19 @@ class RobotLink(Protocol):
     # hand targets by arm, (frame, position, quaternion x, y, z, w; zeros: position only), planned and moved to:
     # "" once the move has started, or why not
     def plan_hands(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> str: ...
+    def check_reach(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> Reach: ...
     def push(self, link: str, force: np.ndarray, duration: float) -> bool: ...  # False: no simulator
+
+
+@dataclass(frozen=True)
+class Reach:
+    """The planner's answer to "can the hands reach these poses from where the base is?": ``reachable``, its
+    ``message`` ("reached", or what stands in the way), and where out of reach the base displacement (x m, y m,
+    yaw rad, in ``base_link``) from which they would be reachable (None: none found, or no planner)."""
+
+    reachable: bool
+    message: str
+    base_displacement: np.ndarray | None = None
 
 
 @dataclass
@@ -245,25 +258,30 @@ class TaskRunner:
                 targets[arm] = pose_target(self.robot, q, arm, step.frame, position, quaternion)
             except CommandError as exc:
                 raise StepFailed(str(exc)) from None
-            sent[arm] = (position, quaternion)
+            sent[arm] = (step.frame, position, quaternion)
             if not step.plan:
                 self.link.send_hand_target(arm, step.frame, position, quaternion)
+        if step.move_base:  # the goals stay where they are in the world while the base moves under them
+            base = planar_pose(*self.link.odometry()[0])
+            targets = {arm: PoseTarget(arm, base @ in_base(self.robot, q, target), target.position_only, ODOM_FRAME)
+                       for arm, target in targets.items()}
+            sent = self._base_for_reach(targets)
         if step.plan:  # one planned move, answered as it starts: nothing to send again
-            refusal = self.link.plan_hands({arm: (step.frame, *target) for arm, target in sent.items()})
+            refusal = self.link.plan_hands(sent)
             if refusal:
                 raise StepFailed(refusal)
 
             def resend(_reached: bool) -> list[str]:
                 return []
         else:  # (an arm already tracking an earlier target shows no mode change: its target is sent again regardless)
-            resend = self._resender(dict.fromkeys(sent),
-                                    lambda arm: self.link.send_hand_target(arm, step.frame, *sent[arm]))
+            resend = self._resender(dict.fromkeys(sent), lambda arm: self.link.send_hand_target(arm, *sent[arm]))
 
         def measure() -> Measurement:
             q_now = self.link.configuration()
+            base_now = planar_pose(*self.link.odometry()[0])
             position_error, orientation_error = 0.0, 0.0
             for arm, tracked in targets.items():  # in the frame the controller tracks it in, as it is now
-                target = in_base(self.robot, q_now, tracked)
+                target = in_base(self.robot, q_now, tracked, base_now)
                 pose = self._hand_pose(q_now, arm)
                 position_error = max(position_error, float(np.linalg.norm(pose.translation - target[:3, 3])))
                 if not goals[arm].position_only:
@@ -277,6 +295,37 @@ class TaskRunner:
                                           *limits, *resent]))
 
         self._until(measure)
+
+    def _base_for_reach(self, targets: dict[str, PoseTarget]) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+        """Where the planner finds ``targets`` (in ``odom``) out of the hands' reach from where the base stands,
+        drive the base by the displacement it names (closed-loop on odometry, as a ``drive`` step's
+        ``displacement``, and to rest); fail the step when they are reachable from nowhere it found. Returns the
+        targets in ``base_link`` as it stands then, for ``plan_hands``."""
+        answer = self.link.check_reach(self._in_base_now(targets))
+        if not answer.reachable:
+            if answer.base_displacement is None:
+                raise StepFailed(f"the planner: {answer.message}")
+            x, y, yaw = answer.base_displacement
+            self._notes.append(f"base moved by ({x:+.3f} m, {y:+.3f} m, {yaw:+.3f} rad) for the reach: "
+                               f"{answer.message}")
+            drive = Drive(displacement=[x, y, yaw])
+            try:
+                self._drive_displacement(drive)
+            finally:
+                self.link.send_twist(np.zeros(3))
+            self._stop_base()
+        return self._in_base_now(targets)
+
+    def _in_base_now(self, targets: dict[str, PoseTarget]) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+        """``targets`` (in ``odom``) as poses in ``base_link`` where the odometry has it now: (frame, position,
+        quaternion x, y, z, w; all zeros for a position-only target)."""
+        base = planar_pose(*self.link.odometry()[0])
+        poses = {}
+        for arm, target in targets.items():
+            pose = in_base(self.robot, self.link.configuration(), target, base)
+            quaternion = np.zeros(4) if target.position_only else np.array(matrix_quaternion(pose[:3, :3]))
+            poses[arm] = (BASE_FRAME, pose[:3, 3].copy(), quaternion)
+        return poses
 
     def _move_joints(self, step: MoveJoints) -> None:
         targets = {group: np.asarray(values) for group, values in step.targets(self.config).items()}
@@ -313,7 +362,11 @@ class TaskRunner:
                 self._drive_displacement(step)
         finally:
             self.link.send_twist(np.zeros(3))
-        while np.max(np.abs(self.link.odometry()[1])) > STOPPED_SPEED:  # the step ends with the base stopped
+        self._stop_base()
+
+    def _stop_base(self) -> None:
+        """Send zero twists until the odometry shows the base stopped (how every drive that ran its course ends)."""
+        while np.max(np.abs(self.link.odometry()[1])) > STOPPED_SPEED:
             self.link.send_twist(np.zeros(3))
             self._poll(None)
 

@@ -8,7 +8,12 @@ one-key mapping ``{kind: {parameters}}``. The kinds (units: m, rad, s, mm, N):
   keep the measured orientation; ``position_only: true``: any orientation). Passes when every hand is within
   ``tolerance_m`` and ``tolerance_rad`` for ``settle_s``. ``plan: true`` sends the goals to the controller's
   ``/r1_wbc/plan_hands`` (a planner must run: ``r1-wbc planner``): torso and arms move there in one planned,
-  synchronised joint move, for goals the live IK stalls before; the planner's refusal fails the step.
+  synchronised joint move, for goals the live IK stalls before; the planner's refusal fails the step. With
+  ``move_base: true`` as well (opt-in: the base moves only when asked) the goals stay where they are in the world
+  (``odom``, as the frame stood at the step's start): where the planner finds them out of reach from where the base
+  stands, the base first drives by the displacement it names (as a ``drive`` step's ``displacement``, at its default
+  speeds, and stops), then the planned move runs from there; a goal reachable from nowhere the planner found fails
+  the step with its answer. The drive counts in the step's ``timeout_s``.
 - ``move_joints``: ``pose`` (a named pose of the config, ``ready``) or per-group positions (``torso`` 4 values,
   ``left_arm``/``right_arm`` 6, driver order). Passes when every joint is within ``tolerance_rad`` for ``settle_s``.
 - ``gripper``: ``left`` / ``right`` stroke (mm, 0–100). Passes within ``tolerance_mm`` for ``settle_s``.
@@ -111,11 +116,14 @@ class MoveHands(Step):
     tolerance_m: bounded(gt=0.0, le=0.1) = 0.005
     tolerance_rad: bounded(gt=0.0, le=1.0) = 0.05
     plan: bool = False
+    move_base: bool = False
 
     @model_validator(mode="after")
     def _some_hand(self) -> MoveHands:
         if self.left is None and self.right is None:
             raise ValueError("give a goal for left, right or both")
+        if self.move_base and not self.plan:
+            raise ValueError("move_base: true needs plan: true (the planner says where the base should stand)")
         return self
 
     def goals(self) -> dict[str, HandGoal]:
