@@ -366,6 +366,9 @@ steps:
     table = summary_table(results, [s.label for s in steps.steps], None, 500.0)
     assert "3  admire" in table and "not run" in table.split("admire")[1].splitlines()[0], table
     assert "step 2 (close on the cup): timed out after 2 s" in table, table
+    assert table.endswith("controller loop: no status received"), table
+    assert summary_table(results, [s.label for s in steps.steps], None, 500.0,
+                         "not measured (--no-record)").endswith("controller loop: not measured (--no-record)")
 
 
 # --- rejections ---------------------------------------------------------------------------------------------
