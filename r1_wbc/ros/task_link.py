@@ -232,19 +232,15 @@ class RosRobotLink:
         return "" if response.success else response.message
 
     def plan_hands(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> str:
-        request = PlanHands.Request()
-        for arm, (frame, position, quaternion) in targets.items():
-            setattr(request, arm.split("_")[0], _pose_stamped(frame, position, quaternion))
-        response = self._call(self.plan_hands_client, request, PLAN_HANDS, self.plan_timeout)
+        response = self._call(self.plan_hands_client, _with_hands(PlanHands.Request(), targets), PLAN_HANDS,
+                              self.plan_timeout)
         if response is None:
             return f"{PLAN_HANDS} is not available (is r1-wbc run up?)"
         return "" if response.success else response.message
 
     def check_reach(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> Reach:
-        request = CheckReach.Request()
-        for arm, (frame, position, quaternion) in targets.items():
-            setattr(request, arm.split("_")[0], _pose_stamped(frame, position, quaternion))
-        response = self._call(self.check_reach_client, request, CHECK_REACH, self.plan_timeout)
+        response = self._call(self.check_reach_client, _with_hands(CheckReach.Request(), targets), CHECK_REACH,
+                              self.plan_timeout)
         if response is None:
             return Reach(False, f"{CHECK_REACH} is not available (is r1-wbc planner up?)")
         displacement = np.asarray(response.base_displacement, dtype=float) if len(response.base_displacement) else None
@@ -259,6 +255,13 @@ class RosRobotLink:
         if response is None or not response.success:
             raise LinkError(f"/sim/apply_wrench refused: {response.message if response else 'not available'}")
         return True
+
+
+def _with_hands(request, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]):
+    """``request`` (PlanHands or CheckReach) with its ``left`` / ``right`` poses set from ``targets``."""
+    for arm, (frame, position, quaternion) in targets.items():
+        setattr(request, arm.split("_")[0], _pose_stamped(frame, position, quaternion))
+    return request
 
 
 def _pose_stamped(frame: str, position: np.ndarray, quaternion_xyzw: np.ndarray) -> PoseStamped:
