@@ -53,6 +53,28 @@ def true_hand(stack: Stack, watch: BaseWatch, arm: str = "left_arm", frame: str 
     return planar_pose(*watch.last(frame)) @ hand
 
 
+def true_track(stack: Stack, watch: BaseWatch, since_stamp: float, arm: str = "left_arm") -> np.ndarray:
+    """The hand's positions in the simulator's world (m, N×3) at each fed-back sample of ``arm`` stamped after
+    ``since_stamp``: the FK of that sample (with the torso's nearest in stamp) composed with the true base pose of the
+    same stamp. The simulator stamps both with the time of the physics step they come from, so that a pose and the
+    joints are paired as they were, however late either arrived; samples without a base pose within
+    :data:`SAME_STEP` of their stamp are left out."""
+    stamps, positions = stack.hand_track(arm, since_stamp)
+    with watch.lock:
+        truth = np.array([pose for pose in watch.truth if pose[0] >= since_stamp - 0.1])
+    nearest = np.clip(np.searchsorted(truth[:, 0], stamps), 1, len(truth) - 1)
+    nearest = np.where(np.abs(truth[nearest - 1, 0] - stamps) < np.abs(truth[nearest, 0] - stamps), nearest - 1,
+                       nearest)
+    paired = np.abs(truth[nearest, 0] - stamps) <= SAME_STEP
+    x, y, yaw = truth[nearest[paired], 1], truth[nearest[paired], 2], truth[nearest[paired], 3]
+    local = positions[paired]
+    return np.column_stack([x + np.cos(yaw) * local[:, 0] - np.sin(yaw) * local[:, 1],
+                            y + np.sin(yaw) * local[:, 0] + np.cos(yaw) * local[:, 1], local[:, 2]])
+
+
+SAME_STEP = 1e-4  # s: a base pose and a joint sample this near in stamp come from the same physics step (1 ms)
+
+
 def drift(watch: BaseWatch) -> str:
     return f"odometry {np.round(watch.last('odom'), 3)} against the true {np.round(watch.last('truth'), 3)}"
 
@@ -181,7 +203,7 @@ def test_a_hand_held_in_the_world_stays_while_cmd_vel_turns_and_drives_the_base(
     switch(stack, "/r1_wbc/hold_in_world_left", True)
     try:
         held, held_odom = true_hand(stack, watch), true_hand(stack, watch, frame="odom")
-        worst = 0.0
+        since = watch.sim_time()
         for twist, done in (((0.0, 0.0, -0.4), lambda s: watch.last("truth")[2] - s[2] <= -math.pi / 2),
                             ((0.2, 0.0, 0.0), lambda s: np.hypot(*(watch.last("truth")[:2] - s[:2])) >= 0.3)):
             start = watch.last("truth")
@@ -190,7 +212,6 @@ def test_a_hand_held_in_the_world_stays_while_cmd_vel_turns_and_drives_the_base(
             deadline = time.monotonic() + 30.0
             while not done(start) and time.monotonic() < deadline:
                 stack.publish(Twist, "/cmd_vel", msg)
-                worst = max(worst, errors(true_hand(stack, watch), held)[0])
                 time.sleep(0.05)
             assert done(start), f"the base did not get there: {watch.last('truth')}, " \
                                 f"{stack.controller_status.chassis.limited_by!r}"
@@ -208,11 +229,17 @@ def test_a_hand_held_in_the_world_stays_while_cmd_vel_turns_and_drives_the_base(
         position, orientation = errors(true_hand(stack, watch), held)
         assert position < DRIFT[0] and orientation < DRIFT[1], \
             f"{position * 1e3:.1f} mm, {math.degrees(orientation):.2f} deg off in the true world; {drift(watch)}"
-        # During the motion: the rig's bound is 1 cm. Here the arm lags its commands by up to 0.17 rad while it
-        # takes back the base's motion (the loop at 150-190 Hz on this machine, several IK steps to a tick), and the
-        # feedback and the true pose arrive apart in time: 60-97 mm seen. Held or not is still told apart: a hand
-        # carried along by the turn would end some 0.7 m away.
-        assert worst < 0.15, f"{worst * 1e3:.1f} mm off while the base moved"
+        # During the motion, every fed-back sample with the true base pose of its own physics step (true_track): the
+        # hand's distance from where it was held in the true world. The rig's bound is 1 cm (exact odometry, no
+        # latency); here 52-61 mm were measured on a quiet machine, and the hand of the commanded joints (p_des of
+        # the tick, with the true pose nearest in stamp) 23 mm at worst: most of it is the arm lagging its commands
+        # while it takes back the base's turn. Held or not is still told apart: a hand carried along by the turn
+        # would end some 0.7 m away. (Before the pairing, the latest feedback against the latest true pose, which
+        # arrive apart in time, read 60-190 mm.)
+        track = true_track(stack, watch, since)
+        assert len(track) > 100, f"{len(track)} fed-back samples paired with a true base pose"
+        worst = float(np.max(np.linalg.norm(track - held[:3, 3], axis=1)))
+        assert worst < 0.1, f"{worst * 1e3:.1f} mm off while the base moved"
         left = stack.group("left_arm")
         assert left.held_in_world and left.target_frame == "odom"
     finally:

@@ -333,8 +333,14 @@ def test_a_hand_goal_beyond_reach_is_reached_with_the_base_driven_where_the_plan
     goal_true = planar_pose(*watch.last("truth")) @ ahead @ hand
     goal_odom = planar_pose(*watch.last("odom")) @ ahead @ hand
     start = watch.last("truth")
-    code, log = run_task(stack, TASKS_DIR / "reach_beyond.yaml", tmp_path)
+    code, log = run_task(stack, TASKS_DIR / "reach_beyond.yaml", tmp_path, "reach_beyond")
     assert code == 0, log[-3000:]
+    # Measured on feedback, poses and odometry from after the task's end: the observer's queues can lag the robot
+    # by a second on this loaded machine (a configuration read from them at once was the hand's mid-move one).
+    ended = stack.node.get_clock().now().nanoseconds * 1e-9
+    stack.wait_until(lambda: watch.sim_time() > ended and watch.odom[-1][0] > ended
+                     and all(stack.stamped[g][-1][0] > ended for g in ("torso", "left_arm")), 10.0,
+                     "feedback, base poses and odometry from after the task")
     assert "[2/2] left hand 1.2 m ahead, the base moving for it: passed" in log, log[-3000:]
     assert "base moved by (+" in log, log[-3000:]
     moved = watch.last("truth") - start
