@@ -23,7 +23,7 @@ from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
 from r1_wbc.tasks.report import summary_table
 from r1_wbc.base.odometry import planar_pose
-from r1_wbc.tasks.runner import MODE_SWITCH_TIMEOUT, RESEND_AFTER, Reach, TaskRunner
+from r1_wbc.tasks.runner import BASE_REACH_DRIVES, MODE_SWITCH_TIMEOUT, RESEND_AFTER, Reach, TaskRunner
 from r1_wbc.tasks.schema import Task, TaskError, parse_task
 
 DT = 0.01  # s, the fake's integration step
@@ -65,8 +65,8 @@ class FakeLink:
         self.free_drive_calls: list[tuple[str, bool]] = []
         self.plan_calls: list[dict] = []
         self.plan_refusal = ""
-        # the planner's check_reach: an answer of its own, or (None) reachable from where the base stands
-        self.reach: Reach | None = None
+        # the planner's check_reach: its answers in turn, then reachable from where the base stands
+        self.reach: list[Reach] = []
         self.reach_calls: list[tuple[np.ndarray, dict]] = []  # (base pose when asked, targets)
         self.hand_targets_sent = 0
         self.lost: dict[str, int] = {}  # group → how many of its next targets the transport loses (best-effort)
@@ -200,7 +200,7 @@ class FakeLink:
 
     def check_reach(self, targets) -> Reach:
         self.reach_calls.append((self.pose.copy(), targets))
-        return self.reach if self.reach is not None else Reach(True, "reached")
+        return self.reach.pop(0) if self.reach else Reach(True, "reached")
 
     def _set_hand_goal(self, arm, frame, position, quaternion_xyzw) -> None:
         position_only = not np.any(quaternion_xyzw)
@@ -565,10 +565,11 @@ def test_a_planned_hand_step_with_move_base_drives_where_the_planner_says_then_p
     start = world_hand(robot, link, "left_arm")
     goal = start.copy()
     goal[:3, 3] += planar_pose(*link.pose)[:3, :3] @ [0.4, 0.0, 0.0]  # 0.4 m ahead of the base
-    link.reach = Reach(False, "left_arm unreachable by 250 mm", np.array([0.35, 0.05, 0.1]))
+    link.reach = [Reach(False, "left_arm unreachable by 250 mm", np.array([0.35, 0.05, 0.1]))]
     (result,) = Run(link, robot, config)(task(MOVE_BASE, config, robot))
     assert result.passed, result.message
-    ((asked_at, asked),) = link.reach_calls
+    (asked_at, asked), (again_at, _) = link.reach_calls  # from the start, and from where the base stopped
+    np.testing.assert_allclose(again_at, link.pose)
     np.testing.assert_allclose(asked_at, [1.0, 2.0, math.pi / 2])
     np.testing.assert_allclose(asked["left_arm"][1], robot.frame_pose(robot.configuration(
         {g: np.asarray(config.ready_pose[g], float) for g in MOTOR_GROUPS}), GRIPPER_FRAMES["left_arm"]).translation
@@ -598,11 +599,29 @@ def test_with_move_base_a_goal_reachable_from_where_the_base_stands_moves_no_bas
 
 def test_with_move_base_a_goal_reachable_from_nowhere_fails_with_the_planners_answer_and_nothing_moves(link, robot,
                                                                                                         config):
-    link.reach = Reach(False, "left_arm unreachable by 900 mm; not with the base moved either")
+    link.reach = [Reach(False, "left_arm unreachable by 900 mm; not with the base moved either")]
     (result,) = Run(link, robot, config)(task(MOVE_BASE, config, robot))
     assert not result.passed
     assert result.message == "the planner: left_arm unreachable by 900 mm; not with the base moved either"
     assert not link.twists and not link.plan_calls and link.hand_targets_sent == 0
+
+
+def test_with_move_base_a_goal_left_just_beyond_reach_where_the_base_stopped_is_asked_for_again(link, robot, config):
+    """The base stops within the drive's tolerances of the planner's displacement; asked again from there, the
+    planner names a small correction, and after it the goal is reachable: two drives, one planned move. A planner
+    that keeps naming displacements gets BASE_REACH_DRIVES of them, then plan_hands answers for itself."""
+    link.reach = [Reach(False, "left_arm unreachable by 250 mm", np.array([0.35, 0.0, 0.0])),
+                  Reach(False, "left_arm unreachable by 12 mm", np.array([0.02, 0.0, 0.0]))]
+    (result,) = Run(link, robot, config)(task(MOVE_BASE, config, robot))
+    assert result.passed, result.message
+    assert len(link.reach_calls) == 3 and len(link.plan_calls) == 1
+    assert sum("base moved by" in note for note in result.notes) == 2, result.notes
+    assert np.hypot(*link.pose[:2]) == pytest.approx(0.37, abs=0.03)
+
+    stubborn = FakeLink(robot, config)
+    stubborn.reach = [Reach(False, "left_arm unreachable by 12 mm", np.array([0.02, 0.0, 0.0]))] * 5
+    (result,) = Run(stubborn, robot, config)(task(MOVE_BASE, config, robot))
+    assert len(stubborn.reach_calls) == BASE_REACH_DRIVES and len(stubborn.plan_calls) == 1
 
 
 def test_move_base_without_plan_is_refused_when_the_file_loads(robot, config):

@@ -29,6 +29,10 @@ DISPLACEMENT_GAIN = 1.5  # 1/s, proportional gain of the closed-loop displacemen
 # subscriptions are best-effort (they connect to every client), so a message can be lost, for instance while the
 # controller stalls under load; a target repeated unchanged at this spacing is a one-shot again, not a stream.
 RESEND_AFTER = 1.0  # (hand, joint and gripper targets)
+# Drives a move_base step makes at most: the planner's displacement puts the goal at the edge of reach as often as not,
+# and a base that stops within the drive's tolerances of it (2 cm, 0.03 rad) may leave it just beyond; the planner is
+# asked again from where the base stopped, and the base drives on by what it says.
+BASE_REACH_DRIVES = 3
 
 
 class RobotLink(Protocol):
@@ -299,18 +303,20 @@ class TaskRunner:
     def _base_for_reach(self, targets: dict[str, PoseTarget]) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
         """Where the planner finds ``targets`` (in ``odom``) out of the hands' reach from where the base stands,
         drive the base by the displacement it names (closed-loop on odometry, as a ``drive`` step's
-        ``displacement``, and to rest); fail the step when they are reachable from nowhere it found. Returns the
-        targets in ``base_link`` as it stands then, for ``plan_hands``."""
-        answer = self.link.check_reach(self._in_base_now(targets))
-        if not answer.reachable:
+        ``displacement``, and to rest), and ask again from there (at most :data:`BASE_REACH_DRIVES` drives); fail
+        the step when they are reachable from nowhere it found. Returns the targets in ``base_link`` as it stands
+        then, for ``plan_hands`` (whose planner answers for itself if they are still out of reach)."""
+        for _drive in range(BASE_REACH_DRIVES):
+            answer = self.link.check_reach(self._in_base_now(targets))
+            if answer.reachable:
+                break
             if answer.base_displacement is None:
                 raise StepFailed(f"the planner: {answer.message}")
             x, y, yaw = answer.base_displacement
             self._notes.append(f"base moved by ({x:+.3f} m, {y:+.3f} m, {yaw:+.3f} rad) for the reach: "
                                f"{answer.message}")
-            drive = Drive(displacement=[x, y, yaw])
             try:
-                self._drive_displacement(drive)
+                self._drive_displacement(Drive(displacement=[x, y, yaw]))
             finally:
                 self.link.send_twist(np.zeros(3))
             self._stop_base()

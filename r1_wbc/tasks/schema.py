@@ -12,8 +12,9 @@ one-key mapping ``{kind: {parameters}}``. The kinds (units: m, rad, s, mm, N):
   ``move_base: true`` as well (opt-in: the base moves only when asked) the goals stay where they are in the world
   (``odom``, as the frame stood at the step's start): where the planner finds them out of reach from where the base
   stands, the base first drives by the displacement it names (as a ``drive`` step's ``displacement``, at its default
-  speeds, and stops), then the planned move runs from there; a goal reachable from nowhere the planner found fails
-  the step with its answer. The drive counts in the step's ``timeout_s``.
+  speeds, and stops), and the planner is asked again from where it stopped (at most three drives), then the planned
+  move runs from there; a goal reachable from nowhere the planner found fails the step with its answer. The drives
+  count in the step's ``timeout_s``.
 - ``move_joints``: ``pose`` (a named pose of the config, ``ready``) or per-group positions (``torso`` 4 values,
   ``left_arm``/``right_arm`` 6, driver order). Passes when every joint is within ``tolerance_rad`` for ``settle_s``.
 - ``gripper``: ``left`` / ``right`` stroke (mm, 0–100). Passes within ``tolerance_mm`` for ``settle_s``.
