@@ -26,7 +26,7 @@ from std_msgs.msg import Float32
 from std_srvs.srv import SetBool
 
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.model import ARMS, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.tasks.runner import Reach
 
@@ -239,8 +239,9 @@ class RosRobotLink:
         return "" if response.success else response.message
 
     def check_reach(self, targets: dict[str, tuple[str, np.ndarray, np.ndarray]]) -> Reach:
-        response = self._call(self.check_reach_client, _with_hands(CheckReach.Request(), targets), CHECK_REACH,
-                              self.plan_timeout)
+        request = _with_hands(CheckReach.Request(), targets)
+        request.fixed_groups = [arm for arm in ARMS if arm not in targets]  # kept where they are, as plan_hands does
+        response = self._call(self.check_reach_client, request, CHECK_REACH, self.plan_timeout)
         if response is None:
             return Reach(False, f"{CHECK_REACH} is not available (is r1-wbc planner up?)")
         displacement = np.asarray(response.base_displacement, dtype=float) if len(response.base_displacement) else None
