@@ -66,10 +66,8 @@ def true_track(stack: Stack, watch: BaseWatch, since_stamp: float, arm: str = "l
     nearest = np.where(np.abs(truth[nearest - 1, 0] - stamps) < np.abs(truth[nearest, 0] - stamps), nearest - 1,
                        nearest)
     paired = np.abs(truth[nearest, 0] - stamps) <= SAME_STEP
-    x, y, yaw = truth[nearest[paired], 1], truth[nearest[paired], 2], truth[nearest[paired], 3]
-    local = positions[paired]
-    return np.column_stack([x + np.cos(yaw) * local[:, 0] - np.sin(yaw) * local[:, 1],
-                            y + np.sin(yaw) * local[:, 0] + np.cos(yaw) * local[:, 1], local[:, 2]])
+    return np.array([(planar_pose(*pose[1:]) @ np.append(position, 1.0))[:3]
+                     for pose, position in zip(truth[nearest[paired]], positions[paired])]).reshape(-1, 3)
 
 
 SAME_STEP = 1e-4  # s: a base pose and a joint sample this near in stamp come from the same physics step (1 ms)

@@ -249,14 +249,19 @@ def test_plan_hands_moves_both_hands_to_a_planned_goal_and_answers_as_the_move_s
     assert_commands_within_limits(stack, CONFIG)
 
 
+def run_task(stack: Stack, path, tmp_path, name: str = "task") -> tuple[int, str]:
+    """``r1-wbc task path`` against this module's stack, to its end: its exit code and log."""
+    task = stack.start_process(name, "task", str(path), "--config", str(stack.config_path), "--runs-dir",
+                               str(tmp_path), "--no-record")
+    stack.wait_until(lambda: task.poll() is not None, 300.0, f"the task's end ({name}.log: {stack.tmp_path})")
+    return task.returncode, stack.log(name)
+
+
 def test_a_task_file_with_planned_hand_steps_runs_through_plan_hands(stack, tmp_path):
     """``r1-wbc task tasks/plan_reach.yaml`` against this module's controller and planner: its planned steps (the
     left hand behind the shoulder, then back) pass, each measured on the fed-back joints by the task runner."""
-    task = stack.start_process("task", "task", str(TASKS_DIR / "plan_reach.yaml"), "--config", str(stack.config_path),
-                               "--runs-dir", str(tmp_path), "--no-record")
-    stack.wait_until(lambda: task.poll() is not None, 300.0, "the task's end (task.log: " + str(stack.tmp_path) + ")")
-    log = stack.log("task")
-    assert task.returncode == 0, log[-3000:]
+    code, log = run_task(stack, TASKS_DIR / "plan_reach.yaml", tmp_path)
+    assert code == 0, log[-3000:]
     assert "[2/4] left hand behind the shoulder, right hand high: passed" in log, log[-3000:]
     assert "[3/4] back to the ready pose's hands: passed" in log, log[-3000:]
     assert_invariants(stack)
@@ -307,13 +312,6 @@ def test_a_target_whose_straight_path_runs_through_the_torso_is_reached_through_
     assert time.monotonic() - began < 30.0
     assert_invariants(stack)
     assert_commands_within_limits(stack, CONFIG)
-
-
-def run_task(stack: Stack, path, tmp_path, name: str = "task"):
-    task = stack.start_process(name, "task", str(path), "--config", str(stack.config_path), "--runs-dir",
-                               str(tmp_path), "--no-record")
-    stack.wait_until(lambda: task.poll() is not None, 300.0, f"the task's end ({name}.log: {stack.tmp_path})")
-    return task.returncode, stack.log(name)
 
 
 def test_a_hand_goal_beyond_reach_is_reached_with_the_base_driven_where_the_planner_says(stack, tmp_path):

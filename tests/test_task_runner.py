@@ -368,7 +368,7 @@ steps:
     assert "step 2 (close on the cup): timed out after 2 s" in table, table
     assert table.endswith("controller loop: no status received"), table
     assert summary_table(results, [s.label for s in steps.steps], None, 500.0,
-                         "not measured (--no-record)").endswith("controller loop: not measured (--no-record)")
+                         recorded=False).endswith("controller loop: not measured (--no-record)")
 
 
 # --- rejections ---------------------------------------------------------------------------------------------

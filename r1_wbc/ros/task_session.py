@@ -253,6 +253,6 @@ def _write_records(task: Task, robot: RobotModel, config: R1Config, folder: Path
     write_summary(folder / "summary.json", task.name, task.source, results, len(task.steps), wall, loop, topics,
                   files, outcome)
     out.write("\n" + summary_table(results, [s.label for s in task.steps], loop, config.control_rate_hz,
-                                   "no status received" if options.record else "not measured (--no-record)") + "\n")
+                                   options.record) + "\n")
     out.write(f"\n{outcome}: {sum(r.passed for r in results)} of {len(task.steps)} steps passed in {wall:.1f} s; "
               f"records in {folder}\n")

@@ -136,9 +136,9 @@ def write_summary(path: Path, task_name: str, task_file: str, results: list[Step
 
 
 def summary_table(results: list[StepResult], steps: list[str], loop: LoopReport | None,
-                  control_rate_hz: float, no_loop: str = "no status received") -> str:
+                  control_rate_hz: float, recorded: bool = True) -> str:
     """The table printed at the end of a run: each step (passed, final error, time), then the loop's timing (from
-    the recorded status; ``no_loop`` says why there is none)."""
+    the recorded status; ``recorded`` False: the run was not recorded, so there is none to read)."""
     rows = [("#", "step", "result", "final error", "time (s)")]
     for result in results:
         rows.append((str(result.index), result.label, "passed" if result.passed else "FAILED",
@@ -160,5 +160,5 @@ def summary_table(results: list[StepResult], steps: list[str], loop: LoopReport 
                      f"p99 {loop.tick_p99_s * 1000:.2f} ms (worst window), max {loop.tick_max_s * 1000:.2f} ms; "
                      f"{loop.missed_deadlines} missed deadlines in {loop.ticks} ticks")
     else:
-        lines.append(f"controller loop: {no_loop}")
+        lines.append(f"controller loop: {'no status received' if recorded else 'not measured (--no-record)'}")
     return "\n".join(lines)

@@ -326,9 +326,10 @@ class TaskRunner:
         """``targets`` (in ``odom``) as poses in ``base_link`` where the odometry has it now: (frame, position,
         quaternion x, y, z, w; all zeros for a position-only target)."""
         base = planar_pose(*self.link.odometry()[0])
+        q = self.link.configuration()
         poses = {}
         for arm, target in targets.items():
-            pose = in_base(self.robot, self.link.configuration(), target, base)
+            pose = in_base(self.robot, q, target, base)
             quaternion = np.zeros(4) if target.position_only else np.array(matrix_quaternion(pose[:3, :3]))
             poses[arm] = (BASE_FRAME, pose[:3, 3].copy(), quaternion)
         return poses
