@@ -20,9 +20,8 @@ import pytest
 import yaml
 
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel
-from r1_wbc.tasks.report import summary_table
-from r1_wbc.base.odometry import planar_pose
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, MOTOR_GROUPS, RobotModel, planar_pose
+from r1_wbc.tasks.report import LOOP_FIELDS, RunSeries, Series, loop_summary, run_figure, summary_table
 from r1_wbc.tasks.runner import BASE_REACH_DRIVES, MODE_SWITCH_TIMEOUT, RESEND_AFTER, Reach, TaskRunner
 from r1_wbc.tasks.schema import Task, TaskError, parse_task
 
@@ -369,6 +368,23 @@ steps:
     assert table.endswith("controller loop: no status received"), table
     assert summary_table(results, [s.label for s in steps.steps], None, 500.0,
                          recorded=False).endswith("controller loop: not measured (--no-record)")
+
+
+def test_the_run_figure_plots_the_ticks_compute_time_and_the_summary_reads_the_status_fields():
+    """From status samples as r1_wbc_msgs/LoopStatus has them: the figure's last panel is the tick time in ms (it
+    once plotted the rate, 200,000 "ms"), the summary's rate and late share come from the tick counters."""
+    row = {"rate_hz": 199.5, "target_rate_hz": 200.0, "tick_p50": 0.0016, "tick_p99": 0.0094, "tick_max": 0.015,
+           "gap_p99": 0.006, "gap_max": 0.015, "late_share": 0.01, "ticks": 0, "late_ticks": 0, "missed_deadlines": 0}
+    samples = [(t, [row[name] if name not in ("ticks", "late_ticks") else {"ticks": 200, "late_ticks": 2}[name] * t
+                    for name in LOOP_FIELDS]) for t in (0.0, 1.0, 2.0)]
+    loop = Series.of(samples, 0.0)
+    figure = run_figure(RunSeries({}, {}, Series(), Series(), loop, 0.005), "test")
+    lines = {line.get_label(): line.get_ydata() for line in figure.axes[3].get_lines()}
+    assert np.allclose(lines["tick p50"], 1.6) and np.allclose(lines["tick p99"], 9.4), lines
+    assert np.allclose(lines["control period"], 5.0)
+    report = loop_summary(loop)
+    assert report.rate_hz == pytest.approx(200.0) and report.late_share == pytest.approx(0.01)
+    assert report.tick_p50_s == pytest.approx(0.0016) and report.tick_p99_s == pytest.approx(0.0094)
 
 
 # --- rejections ---------------------------------------------------------------------------------------------

@@ -68,7 +68,17 @@ def loop_summary(loop: Series) -> LoopReport | None:
 
 
 def plot_run(series: RunSeries, path: Path, title: str) -> None:
-    """Write the run's four-panel figure to ``path`` (PNG)."""
+    """Write the run's four-panel figure (:func:`run_figure`) to ``path`` (PNG)."""
+    figure = run_figure(series, title)
+    import matplotlib.pyplot as plt
+
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+
+
+def run_figure(series: RunSeries, title: str):
+    """The run's figure (a matplotlib ``Figure``, Agg backend): hand errors, feedforward torque shares, base twist,
+    and the loop's tick compute time (p50 and p99 of each status's window, ms) against the control period."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -102,8 +112,9 @@ def plot_run(series: RunSeries, path: Path, title: str) -> None:
     ax.set_title("base velocity: commanded (dashed) against odometry (solid)")
     ax = axes[3]
     if series.loop.t.size:
-        ax.plot(series.loop.t, series.loop.values[:, 0] * 1000.0, label="tick p50")
-        ax.plot(series.loop.t, series.loop.values[:, 1] * 1000.0, label="tick p99")
+        for name in ("tick_p50", "tick_p99"):
+            ax.plot(series.loop.t, series.loop.values[:, LOOP_FIELDS.index(name)] * 1000.0,
+                    label=name.replace("_", " "))
     ax.axhline(series.control_period_s * 1000.0, color="red", linestyle="--", label="control period")
     ax.set_ylabel("tick time (ms)")
     ax.set_xlabel("time since the run started (s)")
@@ -114,8 +125,7 @@ def plot_run(series: RunSeries, path: Path, title: str) -> None:
             ax.legend(loc="upper right", fontsize=7, ncols=3)
     figure.suptitle(title)
     figure.tight_layout()
-    figure.savefig(path, dpi=90)
-    plt.close(figure)
+    return figure
 
 
 def write_summary(path: Path, task_name: str, task_file: str, results: list[StepResult], total_steps: int,
