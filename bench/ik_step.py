@@ -19,10 +19,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.ik import MASKED_GROUPS, WholeBodyIK
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.model import ARMS, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, RobotModel, planar_pose
 
 
 def moving_targets(start: dict[str, np.ndarray], k: int, dt: float) -> dict[str, np.ndarray]:

@@ -22,9 +22,8 @@ from harness import Stack
 from std_srvs.srv import SetBool
 from test_e2e_base import BaseWatch
 
-from r1_wbc.base.odometry import planar_pose
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion
+from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion, planar_pose
 
 CONFIG = load_config()
 LIMITS = CONFIG.chassis
@@ -146,11 +145,11 @@ def test_with_base_motion_off_a_far_target_in_odom_leaves_the_base_still(mobile)
     assert not stack.controller_status.chassis.follows_hands
 
 
-# Open in issue 16: over ROS the base-following IK diverges in some runs (the hand 0.5-1.4 m and 70-90 deg off, the
-# base turned away), and a held hand falls up to 0.19 m behind while the base turns; in the rig, on a simulated clock,
-# neither happens (tests/test_mobile_manipulation.py). Not strict: they pass in most runs.
-OPEN_OVER_ROS = pytest.mark.xfail(strict=False, reason="issue 16: base-following and hold-in-world over ROS not yet "
-                                                       "reliable on a loaded machine")
+# Open in issue 16: over ROS the base-following IK diverged in some runs (the hand 0.5-1.4 m and 70-90 deg off, the
+# base turned away); in the rig, on a simulated clock, it does not (tests/test_mobile_manipulation.py). Not strict: it
+# passes in most runs.
+OPEN_OVER_ROS = pytest.mark.xfail(strict=False, reason="issue 16: base-following over ROS not yet reliable on a "
+                                                       "loaded machine")
 
 
 @OPEN_OVER_ROS
@@ -187,7 +186,6 @@ def test_a_far_target_in_odom_is_reached_with_the_base_when_it_follows_hands(mob
         switch(stack, "/r1_wbc/base_follows_hands", False)
 
 
-@OPEN_OVER_ROS
 def test_a_hand_held_in_the_world_stays_while_cmd_vel_turns_and_drives_the_base(mobile):
     stack, watch = mobile
     hand = stack.robot.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"]).homogeneous
@@ -228,16 +226,15 @@ def test_a_hand_held_in_the_world_stays_while_cmd_vel_turns_and_drives_the_base(
         assert position < DRIFT[0] and orientation < DRIFT[1], \
             f"{position * 1e3:.1f} mm, {math.degrees(orientation):.2f} deg off in the true world; {drift(watch)}"
         # During the motion, every fed-back sample with the true base pose of its own physics step (true_track): the
-        # hand's distance from where it was held in the true world. The rig's bound is 1 cm (exact odometry, no
-        # latency); here 52-61 mm were measured on a quiet machine, and the hand of the commanded joints (p_des of
-        # the tick, with the true pose nearest in stamp) 23 mm at worst: most of it is the arm lagging its commands
-        # while it takes back the base's turn. Held or not is still told apart: a hand carried along by the turn
-        # would end some 0.7 m away. (Before the pairing, the latest feedback against the latest true pose, which
-        # arrive apart in time, read 60-190 mm.)
+        # hand's distance from where it was held in the true world. The rig's bound is 1 cm (a simulated clock, with
+        # steady and with jittered ticks); over ROS 7.4, 8.3, 13.4 and 23.5 mm were measured at worst (p50 1.0-2.6 mm,
+        # the worst in the translation, where the arm takes back 0.3 m), against 25-93 mm (p50 5-7 mm) before each IK
+        # step placed the base at its own time. Held or not is still told apart: a hand carried along by the turn
+        # would end some 0.7 m away.
         track = true_track(stack, watch, since)
         assert len(track) > 100, f"{len(track)} fed-back samples paired with a true base pose"
         worst = float(np.max(np.linalg.norm(track - held[:3, 3], axis=1)))
-        assert worst < 0.1, f"{worst * 1e3:.1f} mm off while the base moved"
+        assert worst < 0.04, f"{worst * 1e3:.1f} mm off while the base moved"
         left = stack.group("left_arm")
         assert left.held_in_world and left.target_frame == "odom"
     finally:

@@ -18,11 +18,11 @@ from sensor_msgs.msg import JointState
 from harness import CLOCK_JITTER, Stack, assert_commands_within_limits, assert_invariants, stamp_seconds
 from test_e2e_base import BaseWatch
 
-from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.planning.sampling import HoldableSampler, ready_configuration
 from r1_wbc.robot.config import load_config
-from r1_wbc.robot.model import GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel, matrix_quaternion
+from r1_wbc.robot.model import (GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, TORSO_FRAME, RobotModel, matrix_quaternion,
+                                planar_pose)
 from r1_wbc.tasks.schema import TASKS_DIR
 
 CONFIG = load_config()

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import pytest
 from rig import ROBOT, Rig, ready
 
-from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.commands import BaseFollowsHands, BaseTwist, HoldInWorld, pose_request
 from r1_wbc.control.controller import Mode
-from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion
+from r1_wbc.robot.model import GRIPPER_FRAMES, matrix_quaternion, planar_pose
 
 DT = 1.0 / 200.0
 STREAM_EVERY = 10  # ticks between hand targets (20 Hz)
@@ -82,7 +82,28 @@ def test_without_base_motion_a_far_target_leaves_the_base_still_and_is_out_of_re
     assert not any(rig.chassis_sent[-1].wheel_speed), "no wheel turns"
 
 
-def test_a_hand_held_in_the_world_stays_while_the_base_turns_and_drives():
+class DeadlineTicks:
+    """Tick periods as an absolute-deadline loop has them: each tick wakes a random lateness after its deadline
+    (exponential, mean ``mean_lateness`` s), so a period is ``DT + e_n − e_(n−1)``: a little early or late, never
+    drifting (the lateness of the loop thread over ROS is some 0.1–1 ms)."""
+
+    def __init__(self, mean_lateness: float, seed: int = 0) -> None:
+        self.rng, self.mean, self.lateness = np.random.default_rng(seed), mean_lateness, 0.0
+
+    def __call__(self, rig: Rig) -> None:
+        lateness = self.rng.exponential(self.mean) if self.mean > 0.0 else 0.0
+        rig.tick(period=DT + lateness - self.lateness)
+        self.lateness = lateness
+
+
+@pytest.mark.parametrize("mean_lateness", [0.0, 0.5e-3], ids=["steady-ticks", "deadline-jitter"])
+def test_a_hand_held_in_the_world_stays_while_the_base_turns_and_drives(mean_lateness):
+    """The held hand stays within 1 cm and 2° of its pose in the world, and the torso's feedforward stays inside its
+    torque limit: with the ticks' periods jittering as a deadline loop's do too (before each IK step took the base
+    where it stood at the step's own time, and a tick a little early took no step and the next two, that jitter
+    became the IK's acceleration: the torso's feedforward was clipped at its limit in 13 episodes and the hand
+    ended 11 mm off; over ROS 25–93 mm)."""
+    tick = DeadlineTicks(mean_lateness)
     rig = ready()
     hand = ROBOT.frame_pose(rig.state.q, GRIPPER_FRAMES["left_arm"]).homogeneous
     # The hand out in front first (at the ready pose it hangs beside the lower torso, which a turn sweeps it into)
@@ -93,22 +114,26 @@ def test_a_hand_held_in_the_world_stays_while_the_base_turns_and_drives():
     held = true_hand(rig)
     assert rig.command(HoldInWorld("left_arm", True)).accepted
     worst = [0.0, 0.0]
+    clamped: set[str] = set()
+
+    def step() -> None:
+        tick(rig)
+        worst[:] = np.maximum(worst, errors(true_hand(rig), held))
+        clamped.update(rig.controller.clamped_joints)
 
     def drive(twist: tuple[float, float, float], done) -> None:
-        for tick in range(round(12.0 / DT)):
+        for count in range(round(12.0 / DT)):
             if done():
                 break
-            if tick % 4 == 0:  # 50 Hz, as a joystick node publishes /cmd_vel
+            if count % 4 == 0:  # 50 Hz, as a joystick node publishes /cmd_vel
                 rig.queue(BaseTwist(*twist, "/cmd_vel"))
-            rig.tick()
-            worst[:] = np.maximum(worst, errors(true_hand(rig), held))
+            step()
         else:
             raise AssertionError(f"the base did not get there: {rig.plant.base}, {rig.chassis.limited_by!r}")
-        for tick in range(round(1.5 / DT)):  # stop, and let it settle
-            if tick % 4 == 0:
+        for count in range(round(1.5 / DT)):  # stop, and let it settle
+            if count % 4 == 0:
                 rig.queue(BaseTwist(0.0, 0.0, 0.0, "/cmd_vel"))
-            rig.tick()
-            worst[:] = np.maximum(worst, errors(true_hand(rig), held))
+            step()
 
     base = rig.plant.base
     drive((0.0, 0.0, -0.4), lambda: base.yaw <= -np.pi / 2)
@@ -116,6 +141,7 @@ def test_a_hand_held_in_the_world_stays_while_the_base_turns_and_drives():
     drive((0.2, 0.0, 0.0), lambda: np.hypot(base.x - x, base.y - y) >= 0.3)
     assert base.yaw <= -np.pi / 2 and np.hypot(base.x - x, base.y - y) >= 0.3
     assert worst[0] < 0.01 and worst[1] < np.radians(2.0), f"{worst[0] * 1e3:.1f} mm, {np.degrees(worst[1]):.2f} deg"
+    assert not clamped, f"feedforward clipped at the torque limit on {sorted(clamped)}"
     assert rig.controller.modes["left_arm"] == Mode.IK and "left_arm" in rig.controller.held_in_world
     assert not rig.violations, rig.violations[:5]
     assert rig.core.guard.corrected == 0

@@ -8,14 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from r1_wbc.base.swerve import ChassisSpeeds
+from r1_wbc.robot.model import planar_pose
 
 MAX_GAP = 0.1  # s: a longer gap in the feedback is not integrated as motion
-
-
-def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
-    """The 4×4 of a planar pose: a rotation by ``yaw`` (rad) about z and ``(x, y, 0)`` (m)."""
-    cos, sin = math.cos(yaw), math.sin(yaw)
-    return np.array([[cos, -sin, 0.0, x], [sin, cos, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
 @dataclass
@@ -37,14 +32,24 @@ class Odometry:
         """``base_link``'s pose in ``odom`` (4×4, m)."""
         return planar_pose(self.x, self.y, self.yaw)
 
+    def predicted(self, age: float) -> np.ndarray:
+        """``base_link``'s pose in ``odom`` (4×4, m) ``age`` s after the latest sample's stamp, its twist held (at
+        most :data:`MAX_GAP`): where the base stands now, when the latest feedback is ``age`` s old. A control tick
+        takes the base from here, so that a target held in odom does not step with the feedback's arrival (two
+        samples in one tick, none in the next)."""
+        return planar_pose(*self._advanced(self.twist, min(max(age, 0.0), MAX_GAP)))
+
+    def _advanced(self, twist: ChassisSpeeds, dt: float) -> tuple[float, float, float]:
+        """The pose (x, y, yaw) ``dt`` s on under ``twist`` (midpoint heading)."""
+        heading = self.yaw + 0.5 * twist.omega * dt
+        return (self.x + (twist.vx * math.cos(heading) - twist.vy * math.sin(heading)) * dt,
+                self.y + (twist.vx * math.sin(heading) + twist.vy * math.cos(heading)) * dt,
+                math.remainder(self.yaw + twist.omega * dt, math.tau))
+
     def integrate(self, twist: ChassisSpeeds, stamp: float, slip: float = 0.0) -> None:
         """Advance to ``stamp`` (s) under ``twist``, held since the previous stamp."""
         if self.stamp is not None and stamp > self.stamp:
-            dt = min(stamp - self.stamp, MAX_GAP)
-            heading = self.yaw + 0.5 * twist.omega * dt
-            self.x += (twist.vx * math.cos(heading) - twist.vy * math.sin(heading)) * dt
-            self.y += (twist.vx * math.sin(heading) + twist.vy * math.cos(heading)) * dt
-            self.yaw = math.remainder(self.yaw + twist.omega * dt, math.tau)
+            self.x, self.y, self.yaw = self._advanced(twist, min(stamp - self.stamp, MAX_GAP))
         self.twist = twist
         self.slip = slip
         self.stamp = stamp

@@ -11,12 +11,13 @@ Every motor group (torso, left arm, right arm) has a commanded state ``(q_c, v_c
   joint limits for each step are narrowed to the braking distance, so that it slows down before them. (Its steps
   are not themselves jerk-limited: near the wrist singularity they can turn sharply.) A hand target brings every
   group that is not in free-drive or a joint move under the IK, so the torso joins in and the other hand keeps its
-  pose; once every hand has settled, those groups return to hold where they are. A target in ``odom`` stays where
-  it is in the world while the base moves (the step's ``base_pose`` expresses it in base_link each tick), and the IK
-  keeps tracking it; while hand targets in odom keep arriving (within ``chassis.command_timeout``) and the caller lets
-  the base follow them, the base is part of the IK's QP and :class:`ControlOutput` carries the twist it asks for. A
-  hand held in the world (:class:`~r1_wbc.control.commands.HoldInWorld`) has its current pose in odom as its target;
-  the output's ``base_limit`` then slows the base as the hand falls behind that pose.
+  pose; once every hand has settled, those groups return to hold where they are. A target in ``odom`` stays where it is
+  in the world while the base moves (the step's ``base_pose`` and ``base_velocity`` express it in base_link at each IK
+  step's time), and the IK keeps tracking it; while hand targets in odom keep arriving (within
+  ``chassis.command_timeout``) and the caller lets the base follow them, the base is part of the IK's QP and
+  :class:`ControlOutput` carries the twist it asks for. A hand held in the world
+  (:class:`~r1_wbc.control.commands.HoldInWorld`) has its current pose in odom as its target; the output's
+  ``base_limit`` then slows the base as the hand falls behind that pose.
 - **velocity** (torso): ``q_c`` integrates the joint velocities that realise a twist of ``torso_link4``,
   ``q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·t`` with ``J`` the rows (vx, vz, ωy, ωz) of its Jacobian, each joint's speed bounded by
   its limit and by the braking speed at a distance ``d`` from its position limit, through a jerk-limited ramp; a
@@ -66,7 +67,7 @@ from r1_wbc.control.tracking import JointStop, braking_distance, braking_speed, 
 from r1_wbc.control.trajectory import JointMotion, PoseSmoother, TrajectoryError, VelocityRamp, straight_limits
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, TORSO_FRAME,
-                                RobotModel)
+                                RobotModel, planar_pose)
 
 # IK groups return to hold once every smoothed target has arrived and each hand has stayed this close to its
 # target for SETTLED_TIME (what remains is slow posture drift in the null space, not worth the motion).
@@ -246,7 +247,8 @@ class WholeBodyController:
         self._hand_over: _HandOver | None = None  # of the planned move under way
         self._ik_after_stop: set[str] = set()  # arms whose hand target the IK takes once their braked move is at rest
         self.base_pose = np.eye(4)      # base_link in odom at this tick (4×4), from the caller's odometry
-        self._ik_world = np.eye(4)      # base_link in odom where the IK's world was put (its last rebase)
+        self._ik_world = np.eye(4)      # base_link in odom at the IK's last step (where its world stood)
+        self._base_velocity = np.zeros(3)  # the base's measured twist at this tick (vx, vy m/s, ω rad/s, base_link)
         self.held_in_world: set[str] = set()  # arms whose hand keeps its pose in odom (HoldInWorld)
         self._odom_target_at = {arm: -np.inf for arm in ARMS}  # when each arm's latest target in odom came (s)
         self.base_twist: np.ndarray | None = None  # what the IK asks of the base this tick (None: nothing)
@@ -1011,18 +1013,20 @@ class WholeBodyController:
 
     def step(self, state: RobotState, now: float, period: float, directives: Mapping[str, Directive],
              base_acceleration: np.ndarray | None = None, base_pose: np.ndarray | None = None,
-             base_free: bool = False) -> ControlOutput:
+             base_free: bool = False, base_velocity: np.ndarray | None = None) -> ControlOutput:
         """Motor commands for the measured ``state`` (assembled) at ``now`` (s), ``period`` s after the last tick,
         under the supervisor's ``directives`` (a group without one runs); ``base_acceleration`` (m/s², base_link)
         is the base's commanded acceleration, which the feedforward compensates (none: at rest); ``base_pose``
-        base_link's pose in odom (4×4, the odometry's; none: where it was); ``base_free``: whether hand targets in
-        odom may move the base this tick."""
+        base_link's pose in odom (4×4, the odometry's at ``now``; none: where it was); ``base_free``: whether hand
+        targets in odom may move the base this tick; ``base_velocity`` the base's measured twist (vx, vy m/s, ω
+        rad/s, base_link; none: at rest), which places the base at each IK step's own time."""
         if not self.started:
             raise RuntimeError("WholeBodyController.step before start(): no hold pose yet")
         period = min(max(period, 0.0), MAX_PERIOD)
         self._base_acceleration = base_acceleration
         if base_pose is not None:
             self.base_pose = base_pose
+        self._base_velocity = np.zeros(3) if base_velocity is None else np.asarray(base_velocity, float)
         self._q_sent = {group: self.q_c[group].copy() for group in MOTOR_GROUPS}  # the p_des of the last tick
         events, self._events = self._events, []
         tilt_event = self.gravity_direction.update(state.imu, now, period)
@@ -1140,26 +1144,33 @@ class WholeBodyController:
 
     def _step_ik(self, period: float, base_free: bool = False) -> None:
         """The IK groups over ``period``. The IK is a discrete integrator whose per-step costs depend on the step,
-        so it always steps by the nominal period ``dt``: as many steps as the time owed holds (a late tick takes
-        several, at most :data:`MAX_IK_STEPS`; an early one may take none), and the command is the parabola through the
-        IK's last three states evaluated the time still owed after the last: with ``v`` the last step's mean
-        velocity and ``a`` the change of it (within the acceleration limits), ``q_c = q_ik + (v + a·(dt + t)/2)·t``
-        and ``v_c = v + a·(dt/2 + t)`` (within the velocity limits). The motion is then the same whatever the tick
-        timing. An infeasible QP ends the motion along the jerk-limited stop.
+        so it always steps by the nominal period ``dt``: the whole number of steps nearest the time owed (a late tick
+        takes several, at most :data:`MAX_IK_STEPS`; what stays owed is within ±dt/2), and the command is the parabola
+        through the IK's last three states evaluated the time still owed after the last: with ``v`` the last step's mean
+        velocity and ``a`` the change of it (within the acceleration limits), ``q_c = q_ik + (v + a·(dt + t)/2)·t`` and
+        ``v_c = v + a·(dt/2 + t)`` (within the velocity limits). The motion is then the same whatever the tick timing.
+        An infeasible QP ends the motion along the jerk-limited stop.
 
         A jerk-limited tracker between the IK and the commands was tried and withdrawn: where the IK turns sharply
         (the wrist singularity) a follower under the same limits falls up to a radian behind, so the commands
         leave the path the IK checked for collisions and torque.
 
-        The IK's world is base_link where the base stands at the tick's start; targets in odom are expressed there.
-        With ``base_free`` the QP moves the base too, and :attr:`base_twist` is its displacement over the tick's
-        steps divided by their time (the chassis path realises it, under its own limits)."""
+        The IK's world is base_link where the base stands at each step's own time (the steps are dt apart, the last one
+        the time still owed before now: the step's ``base_pose`` moved back under ``base_velocity``); targets in odom
+        are expressed there. With ``base_free`` the QP moves the base too, from where it stands now, and
+        :attr:`base_twist` is its displacement over the tick's steps divided by their time (the chassis path realises
+        it, under its own limits)."""
         dt = self.nominal_period
         self._ik_owed += period
-        steps = int(self._ik_owed / dt + 1e-6)
+        # The nearest whole number of steps: what is left owed stays within ±dt/2, so a tick a little early or late
+        # still takes one step. (Whole steps only, the owed time sat just above zero and a tick 0.1 ms early took
+        # none and the next one two, towards one target: the IK's velocity then alternated between 0 and 2×, the
+        # torso's feedforward of that acceleration hit its torque limit, and a hand held in the world over ROS,
+        # where periods jitter by some 0.5 ms, ended up to 60 mm off.)
+        steps = int(np.floor(self._ik_owed / dt + 0.5))
         if steps > MAX_IK_STEPS:  # a stall: the motion is late rather than a jump
             steps, self._ik_owed = MAX_IK_STEPS, MAX_IK_STEPS * dt
-        self._ik_owed = max(self._ik_owed - steps * dt, 0.0)
+        self._ik_owed -= steps * dt
         for group in MOTOR_GROUPS:
             if self.modes[group] != Mode.IK or group in self.frozen:
                 self.ik.set_external(group, self.q_c[group])
@@ -1167,24 +1178,34 @@ class WholeBodyController:
                        for arm, target in self.hand_targets.items())
         self.ik.set_base_free(base_free)
         self.ik.rebase()
-        to_world = np.linalg.inv(self.base_pose)
-        # The base's turn since the last tick, which the torso's yaw takes back while a hand keeps a pose in odom
-        turned = (to_world @ self._ik_world)[:2, :2]
+        # Where the base stands at each step's own time: the last step's is ``now − owed`` (owed within ±dt/2), the
+        # ones before it dt apart, from the base's pose now moved back under its measured twist. A target in odom
+        # then moves by the base's motion over dt in every step, whatever the tick's period (with the base of the
+        # tick's start for all of them, the steps' targets moved by v·period each tick: 10 % of period jitter was
+        # 10 % jitter in the IK's velocity, an acceleration noise that the torso's feedforward carried)
+        # (With ``base_free`` the QP moves its own base from where the base stands now, in every step.)
+        vx, vy, omega = np.zeros(3) if base_free else self._base_velocity
+        bases = [self.base_pose @ planar_pose(-vx * back, -vy * back, -omega * back)
+                 for back in (self._ik_owed + (steps - 1 - k) * dt for k in range(steps))]
+        world = bases[-1] if bases else self.base_pose
+        # The base's turn since the last step, which the torso's yaw takes back while a hand keeps a pose in odom
+        turned = (np.linalg.inv(world) @ self._ik_world)[:2, :2]
         lead = float(np.arctan2(turned[1, 0], turned[0, 0])) / max(steps, 1) if in_world and not base_free else 0.0
-        self._ik_world = self.base_pose.copy()
+        self._ik_world = world.copy()
         for arm in ARMS:  # a hand without a target turns with the torso while the other keeps its pose in odom
             if self.hand_targets[arm] is None and self.modes[arm] == Mode.IK and arm not in self.frozen:
                 frame = TORSO_FRAME if in_world else BASE_FRAME
                 if self.ik.target_frame[arm] != frame:
                     self.ik.clear_hand_target(arm, frame)
-        for _ in range(steps):
+        for base in bases:
+            to_base = np.linalg.inv(base)
             for arm in ARMS:
                 target = self.hand_targets[arm]
                 if target is None or self.modes[arm] != Mode.IK or arm in self.frozen:
                     continue
                 self.smoothers[arm].step(dt)
                 pose = self.smoothers[arm].pose()
-                self.ik.set_hand_target(arm, to_world @ pose if target.frame == ODOM_FRAME else pose,
+                self.ik.set_hand_target(arm, to_base @ pose if target.frame == ODOM_FRAME else pose,
                                         target.position_only, target.frame)
             try:
                 solved = self._solve_ik({group: (self._v_ik[group], self._a_ik[group]) for group in MOTOR_GROUPS

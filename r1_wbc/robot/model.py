@@ -8,6 +8,7 @@ order. The base is fixed (``base_link`` is the root): the chassis moves the whol
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,12 @@ def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]
     x, y, z, w = pin.SE3ToXYZQUAT(pin.SE3(np.asarray(rotation, dtype=float), np.zeros(3)))[3:]
     sign = -1.0 if w < 0.0 else 1.0
     return sign * float(x), sign * float(y), sign * float(z), sign * float(w)
+
+
+def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
+    """The 4×4 of a planar pose: a rotation by ``yaw`` (rad) about z and ``(x, y, 0)`` (m)."""
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    return np.array([[cos, -sin, 0.0, x], [sin, cos, 0.0, y], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
 class ModelError(ValueError):

@@ -134,7 +134,7 @@ class SupervisedTick:
         decision = self.supervisor.decide(state, now, foreign)
         self.directives = directives = decision.directives
         events += decision.events
-        base_pose = self.chassis.odometry.pose()
+        base_pose = self._base_pose_now(state, now)
         for index, command in enumerate(commands):
             if index not in outcomes:
                 outcomes[index] = self._apply(command, state, now, directives, base_pose)
@@ -142,8 +142,9 @@ class SupervisedTick:
         base_free = (self.base_follows_hands and state.chassis is not None and chassis_directive.running
                      and not self.chassis.remote and now - self._user_twist_at > self.config.chassis.command_timeout)
         # The base's acceleration from the chassis ramp as the last tick left it (the chassis steps below).
+        twist = self.chassis.odometry.twist
         output = self.controller.step(state, now, period, directives, self.chassis.base_acceleration, base_pose,
-                                      base_free)
+                                      base_free, np.array([twist.vx, twist.vy, twist.omega]))
         events += output.events
         if output.base_twist is not None:
             self.chassis.command_twist(*output.base_twist, now)
@@ -193,6 +194,15 @@ class SupervisedTick:
         self.chassis.retune(command.config.chassis)
         self.supervisor.retune(command.config)
         return Outcome(True, f"parameters applied: {', '.join(command.keys)}")
+
+    def _base_pose_now(self, state: RobotState, now: float) -> np.ndarray:
+        """The base's pose in odom at ``now`` (4×4): the odometry's latest, advanced under its twist by the age of the
+        chassis feedback it was integrated from (since it arrived, plus its latency where the clocks are
+        synchronised)."""
+        odometry = self.chassis.odometry
+        if state.chassis is None or "chassis" not in state.received:
+            return odometry.pose()
+        return odometry.predicted(now - state.received["chassis"] + state.latency.get("chassis", 0.0))
 
     def _apply(self, command: Command, state: RobotState, now: float, directives: Mapping[str, Directive],
                base_pose: np.ndarray | None = None) -> Outcome:

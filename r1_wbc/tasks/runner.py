@@ -16,10 +16,9 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from r1_wbc.base.odometry import planar_pose
 from r1_wbc.control.commands import CommandError, PoseTarget, in_base, pose_target
 from r1_wbc.robot.config import R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, ODOM_FRAME, RobotModel, matrix_quaternion
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, ODOM_FRAME, RobotModel, matrix_quaternion, planar_pose
 from r1_wbc.tasks.schema import Drive, FreeDrive, Gripper, Hold, MoveHands, MoveJoints, Step, Task, Wait
 
 MODE_SWITCH_TIMEOUT = 3.0  # s allowed for the controller to report a requested mode
