@@ -85,7 +85,8 @@ def test_without_base_motion_a_far_target_leaves_the_base_still_and_is_out_of_re
 class DeadlineTicks:
     """Tick periods as an absolute-deadline loop has them: each tick wakes a random lateness after its deadline
     (exponential, mean ``mean_lateness`` s), so a period is ``DT + e_n − e_(n−1)``: a little early or late, never
-    drifting (the lateness of the loop thread over ROS is some 0.1–1 ms)."""
+    drifting (the lateness of the loop thread over ROS is some 0.1–1 ms). A tick later than a period skips the
+    deadlines it passed, as the loop does, so the next one counts from the deadline after it."""
 
     def __init__(self, mean_lateness: float, seed: int = 0) -> None:
         self.rng, self.mean, self.lateness = np.random.default_rng(seed), mean_lateness, 0.0
@@ -93,7 +94,7 @@ class DeadlineTicks:
     def __call__(self, rig: Rig) -> None:
         lateness = self.rng.exponential(self.mean) if self.mean > 0.0 else 0.0
         rig.tick(period=DT + lateness - self.lateness)
-        self.lateness = lateness
+        self.lateness = lateness % DT
 
 
 @pytest.mark.parametrize("mean_lateness", [0.0, 0.5e-3], ids=["steady-ticks", "deadline-jitter"])

@@ -123,18 +123,37 @@ def test_a_fast_joint_move_that_is_interrupted_stops_jerk_limited(interrupt):
     assert_smooth(rig, start, interrupt.__name__)
 
 
-@pytest.mark.parametrize("interrupt", [pytest.param(stale_feedback, marks=IK_NOT_JERK_LIMITED),
-                                       pytest.param(driver_fault, marks=IK_NOT_JERK_LIMITED), emergency_stop,
-                                       battery_critical])
+@pytest.mark.parametrize("interrupt", [stale_feedback, driver_fault, emergency_stop, battery_critical])
 def test_a_fast_hand_motion_that_is_interrupted_stops_jerk_limited(interrupt):
+    """The whole motion under the IK stops, the torso with the arm (stale feedback and a driver fault on the left
+    arm used to leave the torso under the IK, which turned it to serve the other hand alone: its acceleration
+    stepped by 10.2 and 2.6 × j_max·period)."""
     rig = ready()
     hand_reach(rig, 0.4, 0.8)
     assert speed(rig, "left_arm") > FAST, "the hand must be under way at speed"
+    assert speed(rig, "torso") > 0.01, "the torso must be in the motion"
     start = marks(rig)
     interrupt(rig)
     rig.tick(round(1.0 / DT))
-    assert at_rest(rig, "left_arm"), "the arm must have come to rest"
+    assert at_rest(rig, "left_arm") and at_rest(rig, "torso"), "the arm and the torso must have come to rest"
     assert_smooth(rig, start, interrupt.__name__)
+
+
+def test_a_reach_paused_by_stale_feedback_resumes_as_a_whole_when_it_returns():
+    rig = ready()
+    target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [0.4, 0.0, 0.0]
+    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
+    rig.tick(round(0.8 / DT))
+    start = marks(rig)
+    rig.silent = {"left_arm"}  # for less than safety.feedback_lost_timeout (0.5 s): a pause, not a lost arm
+    rig.tick(round(0.3 / DT))
+    assert rig.controller.paused_with == {"torso", "right_arm"}, "the torso and the other arm pause with it"
+    assert_smooth(rig, start, "paused reach")
+    rig.silent = set()
+    rig.tick(round(5.0 / DT))  # (the IK's steps from rest are not jerk-limited: IK_NOT_JERK_LIMITED)
+    assert not rig.controller.frozen and not rig.controller.paused_with
+    reached = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation
+    assert np.linalg.norm(reached - target) < 5e-3, f"{np.linalg.norm(reached - target) * 1e3:.1f} mm off"
 
 
 def _reach_config(overrides: dict) -> R1Config:

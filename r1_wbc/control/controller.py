@@ -222,6 +222,7 @@ class WholeBodyController:
         self.stroke_target_mm: dict[str, float] = {}
         # What the supervisor's directives have done to each group (the controller's own bookkeeping).
         self.frozen: set[str] = set()        # paused: standing still, motion kept
+        self.paused_with: set[str] = set()   # of the frozen, those paused only because another IK group was
         self.stopped: set[str] = set()       # stopped by a latched reason: motion ended, re-hold on release
         self.lost: set[str] = set()          # paused in the damped hold of lost feedback: re-hold when it returns
         self.actions: dict[str, Action] = {g: Action.RUN for g in (*MOTOR_GROUPS, *GRIPPERS)}
@@ -800,6 +801,7 @@ class WholeBodyController:
         """End ``group``'s motion, hand target or free-drive where it is commanded: it comes to rest along its
         jerk-limited stop and holds where that ends."""
         self.frozen.discard(group)
+        self.paused_with.discard(group)
         self._drop_hand_over(group)
         if group in ARMS:
             self.hand_targets[group] = None
@@ -828,10 +830,17 @@ class WholeBodyController:
 
     def _freeze(self, group: str) -> None:
         """Pause ``group``: it comes to rest along its jerk-limited stop; its mode and target stay for
-        :meth:`_unfreeze`. A planned move's group ends the planned move instead: resumed alone it would leave the
-        path that was checked, so it holds where it stops, and the move's other groups brake to rest."""
+        :meth:`_unfreeze`. The other groups under the IK with it pause too (:attr:`paused_with`), and resume when no
+        group under the IK is paused by its own directive. A planned move's group ends the planned move instead: resumed
+        alone it would leave the path that was checked, so it holds where it stops, and the move's other groups brake to
+        rest."""
         self.frozen.add(group)
         self._come_to_rest(group)
+        if self.modes[group] == Mode.IK:  # one whole-body motion: it pauses as a whole, and resumes so
+            for other in self._ik_companions(group):
+                self.frozen.add(other)
+                self.paused_with.add(other)
+                self._come_to_rest(other)
         hand_over = self._hand_over
         if hand_over is None or group not in hand_over.groups:
             return
@@ -844,11 +853,32 @@ class WholeBodyController:
             if self.modes[other] == Mode.JOINT_MOVE and other not in self.frozen:
                 self._brake(other)
 
+    def _ik_companions(self, group: str) -> list[str]:
+        """The other groups moving under the IK with ``group`` (not paused, not stopping): one whole-body motion,
+        whose QP would otherwise turn the torso sharply to serve the remaining targets alone (issue 14: the torso's
+        acceleration stepped by 10 × j_max·period when an arm's feedback went stale mid-reach)."""
+        return [other for other in MOTOR_GROUPS if other != group and self.modes[other] == Mode.IK
+                and other not in self.frozen and other not in self.stopped]
+
+    def _ik_paused(self) -> bool:
+        """Whether a group under the IK is paused by its own directive (the others are paused with it)."""
+        return any(self.modes[group] == Mode.IK and group not in self.paused_with for group in self.frozen)
+
+    def _end_ik_together(self, group: str) -> None:
+        """Where ``group``'s motion under the IK ends (stopped, yielded, disabled), the motion of the groups under the
+        IK with it ends too: each comes to rest along its jerk-limited stop and holds where that ends (their hand
+        targets dropped, as :meth:`_safe_hold`)."""
+        if self.modes[group] != Mode.IK:
+            return
+        for other in [*self._ik_companions(group), *(self.paused_with - {group})]:
+            self._safe_hold(other)
+
     def _unfreeze(self, group: str) -> None:
         """Resume a paused ``group`` from its commanded state (at rest, or still stopping): a joint move is
         re-planned to its target, a hand's smoothed target restarts from rest at the hand's commanded pose, the torso's
         velocity ramp continues (``p_des``, ``v_des`` and the acceleration continuous)."""
         self.frozen.discard(group)
+        self.paused_with.discard(group)
         self.stops[group].active = False
         if self.modes[group] == Mode.VELOCITY:
             self.torso_ramp.start(self.v_c[group], self.a_c[group])
@@ -915,9 +945,11 @@ class WholeBodyController:
         self.actions[group] = action = directive.action
         if action == Action.YIELD:
             if previous != Action.YIELD:
+                self._end_ik_together(group)
                 self._safe_hold(group)
             return
         if action == Action.FOLLOW:  # disabled motors: p_des on the measured pose, nothing to jump at the enable
+            self._end_ik_together(group)
             self._safe_hold(group)
             self.hold_measured(group, state, clip=True)
             self.stopped.discard(group)
@@ -932,6 +964,7 @@ class WholeBodyController:
                 self.stopped.add(group)
         elif action == Action.STOP:
             if group not in self.stopped:
+                self._end_ik_together(group)
                 self._safe_hold(group)
                 self.stopped.add(group)
         elif action == Action.PAUSE:
@@ -943,7 +976,7 @@ class WholeBodyController:
             self.stopped.discard(group)
             self.lost.discard(group)
             self._rehold(group, state)
-        elif group in self.frozen:
+        elif group in self.frozen and not (group in self.paused_with and self._ik_paused()):
             self._unfreeze(group)
         if directive.brake and action == Action.RUN:
             self._brake(group)
