@@ -145,14 +145,9 @@ def test_with_base_motion_off_a_far_target_in_odom_leaves_the_base_still(mobile)
     assert not stack.controller_status.chassis.follows_hands
 
 
-# Open in issue 16: over ROS the base-following IK diverged in some runs (the hand 0.5-1.4 m and 70-90 deg off, the
-# base turned away); in the rig, on a simulated clock, it does not (tests/test_mobile_manipulation.py). Not strict: it
-# passes in most runs.
-OPEN_OVER_ROS = pytest.mark.xfail(strict=False, reason="issue 16: base-following over ROS not yet reliable on a "
-                                                       "loaded machine")
-
-
-@OPEN_OVER_ROS
+# Over ROS the base-following IK once diverged in some runs (the hand 0.5-1.4 m and 70-90 deg off, the base turned
+# away), never in the rig. It has not since the IK's steps stopped alternating between none and two on a jittering
+# loop (10d3bc3; 8 of 8 runs on 2026-12-24, 4 of them with another suite running): no longer an expected failure.
 def test_a_far_target_in_odom_is_reached_with_the_base_when_it_follows_hands(mobile):
     stack, watch = mobile
     switch(stack, "/r1_wbc/base_follows_hands", True)
