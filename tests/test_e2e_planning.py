@@ -296,19 +296,23 @@ def test_a_target_whose_straight_path_runs_through_the_torso_is_reached_through_
                         timeout=TIMEOUT + 5.0)
     assert answer.success, answer.message
     assert "through" in answer.message and "via" in answer.message, answer.message
-    closest = np.inf
+    closest, where = np.inf, ""
 
     def arrived() -> bool:
-        nonlocal closest
+        nonlocal closest, where
         configuration = stack.configuration()
-        closest = min(closest, exact.closest(configuration)[0])
+        distance, pair = exact.closest(configuration)
+        if distance < closest:  # what was nearest, when, and what the groups were doing then (for a failure)
+            closest = distance
+            where = (f"{pair} at {time.monotonic() - began:.2f} s, modes " +
+                     ", ".join(f"{g} {stack.group(g).mode}" for g in MOTOR_GROUPS))
         reached = ROBOT.frame_pose(configuration, GRIPPER_FRAMES["left_arm"])
         return (all(stack.group(g).mode == "hold" for g in ("torso", "left_arm"))
                 and np.linalg.norm(reached.translation - target.translation) < 0.003
                 and np.linalg.norm(pin.log3(target.rotation.T @ reached.rotation)) < np.radians(1.5))
 
     stack.wait_until(arrived, 30.0, "the left hand at its target through the via (3 mm, 1.5°)")
-    assert closest > 0.0, f"the fed-back configuration came {closest * 1e3:.1f} mm into contact on the way"
+    assert closest > 0.0, f"the fed-back configuration came {-closest * 1e3:.1f} mm into contact on the way: {where}"
     assert time.monotonic() - began < 30.0
     assert_invariants(stack)
     assert_commands_within_limits(stack, CONFIG)
