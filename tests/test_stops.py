@@ -88,11 +88,12 @@ def joint_move(rig: Rig) -> None:
     rig.tick(round(0.3 / DT))
 
 
-def hand_reach(rig: Rig, distance: float, seconds: float) -> None:
-    """A left-hand target ``distance`` m forward, left ``seconds`` in."""
+def hand_reach(rig: Rig, distance: float, seconds: float) -> np.ndarray:
+    """A left-hand target ``distance`` m forward, left ``seconds`` in; returns the target (m, base_link)."""
     target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [distance, 0.0, 0.0]
     assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
     rig.tick(round(seconds / DT))
+    return target
 
 
 def stale_feedback(rig: Rig) -> None:
@@ -141,9 +142,7 @@ def test_a_fast_hand_motion_that_is_interrupted_stops_jerk_limited(interrupt):
 
 def test_a_reach_paused_by_stale_feedback_resumes_as_a_whole_when_it_returns():
     rig = ready()
-    target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [0.4, 0.0, 0.0]
-    assert rig.command(pose_request(ROBOT, "left_arm", "base_link", target, np.zeros(4))).accepted
-    rig.tick(round(0.8 / DT))
+    target = hand_reach(rig, 0.4, 0.8)
     start = marks(rig)
     rig.silent = {"left_arm"}  # for less than safety.feedback_lost_timeout (0.5 s): a pause, not a lost arm
     rig.tick(round(0.3 / DT))

@@ -200,9 +200,9 @@ class SupervisedTick:
         chassis feedback it was integrated from (since it arrived, plus its latency where the clocks are
         synchronised)."""
         odometry = self.chassis.odometry
-        if state.chassis is None or "chassis" not in state.received:
+        if state.chassis is None:  # (with the chassis feedback, its arrival and latency are recorded)
             return odometry.pose()
-        return odometry.predicted(now - state.received["chassis"] + state.latency.get("chassis", 0.0))
+        return odometry.predicted(now - state.received["chassis"] + state.latency["chassis"])
 
     def _apply(self, command: Command, state: RobotState, now: float, directives: Mapping[str, Directive],
                base_pose: np.ndarray | None = None) -> Outcome:
