@@ -356,8 +356,10 @@ class Stack:
         ``since_stamp``, in stamp order (delayed messages included), each with the torso sample nearest in stamp
         (a torso that moves moves the hand too)."""
         with self.lock:
-            arm_history = sorted(sample for sample in self.stamped[arm] if sample[0] > since_stamp)
-            torso = sorted(sample for sample in self.stamped["torso"] if sample[0] > since_stamp - 0.1)
+            # By stamp alone: two samples may share a stamp (the simulator republishing a state after a stall), and
+            # their position arrays do not compare.
+            arm_history = sorted((s for s in self.stamped[arm] if s[0] > since_stamp), key=lambda s: s[0])
+            torso = sorted((s for s in self.stamped["torso"] if s[0] > since_stamp - 0.1), key=lambda s: s[0])
         torso_stamps = np.array([t for t, _p in torso])
         other = "right_arm" if arm == "left_arm" else "left_arm"
         positions = []

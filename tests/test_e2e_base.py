@@ -51,10 +51,13 @@ class BaseWatch:
 
     def true_twist(self, window: float = 1.0) -> np.ndarray:
         """The base twist in its own frame over the last ``window`` seconds of true poses (m/s, rad/s), by their
-        stamps (a loaded machine publishes fewer poses per second)."""
+        stamps (a loaded machine publishes fewer poses per second). The span starts at the latest pose at or before
+        the window's start, so a gap in the poses longer than the window (a stall of this machine) gives the mean
+        twist across the gap rather than a span of one pose (0/0)."""
         with self.lock:
             samples = np.array(self.truth[-int(window * 1000):])
-        samples = samples[samples[:, 0] >= samples[-1, 0] - window]
+        first = max(int(np.searchsorted(samples[:, 0], samples[-1, 0] - window, side="right")) - 1, 0)
+        samples = samples[first:]
         t, x, y, yaw = samples.T
         dt = t[-1] - t[0]
         heading = np.unwrap(yaw)

@@ -343,7 +343,11 @@ class SimNode(Node):
                 sim_time = self.plant.time
                 for key, rate in rates.items():
                     if sim_time + 1e-9 >= next_publish[key]:
-                        next_publish[key] = max(next_publish[key] + 1.0 / rate, sim_time)
+                        # Missed publications are dropped, not caught up, and a state is never published twice:
+                        # after a lag the next one waits for the next physics step (scheduling it at ``sim_time``
+                        # republished this state on a cycle that stepped nothing, stamped within the float's
+                        # resolution of this one).
+                        next_publish[key] = max(next_publish[key] + 1.0 / rate, sim_time + dt)
                         if key == BASE_POSE:
                             base = self.plant.base
                             self._queue(self.base_pose_pub, messages.base_pose(base.x, base.y, base.yaw, now))
