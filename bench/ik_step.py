@@ -5,7 +5,8 @@ Run: ``.venv/bin/python bench/ik_step.py [--ticks N]``. Prints p50 and p99 per t
 Both solve the same QP each tick on the R1 (26 joints; the steering, wheel and finger joints held): two hand
 frame tasks (position weight 1, orientation 0.5) tracking a moving target, a posture task, joint position and
 velocity limits. The r1_wbc line "full tick" adds what our controller really does each tick: self-collision
-constraints over the 83 listed primitive pairs, the velocity damper, the balance and torso-motion tasks. The
+constraints over the 83 listed primitive pairs, the velocity damper, the balance and torso-motion tasks, and the
+static-load rows (every torso and arm joint's gravity load within its share, to first order). The
 line "full tick, base in the IK" is the same with the base's planar motion in the QP (``set_base_free``): the left
 hand's target in odom drifts forward at 0.3 m/s besides its circle, the base moves as the IK asks, and each tick
 re-expresses the targets in base_link (``rebase``), as the controller does with its odometry.
@@ -41,7 +42,7 @@ def percentiles(samples: list[float]) -> tuple[float, float]:
 
 
 def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = False) -> list[float]:
-    same_as_pink = {"torso_motion_weight": 0.0, "balance_weight": 0.0, "self_collisions": False}
+    same_as_pink = {"torso_motion_weight": 0.0, "balance_weight": 0.0, "self_collisions": False, "static_loads": False}
     cfg = config if full else config.model_copy(update={"ik": config.ik.model_copy(update=same_as_pink)})
     ik = WholeBodyIK(robot, cfg, 1.0 / config.control_rate_hz)
     ik.reset({g: np.array(v) for g, v in config.ready_pose.items()})

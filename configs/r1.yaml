@@ -111,6 +111,7 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   collision_trigger: 0.08     # m below which a pair enters the QP and the approach slows (velocity damper)
   collision_pairs: urdf/collisions.json
   self_collisions: true       # false turns self-collision avoidance off (never on a robot)
+  static_loads: true          # false: the QP does not bound static loads (the guard still refuses): benchmarks
 
 cartesian:                    # jerk-limited smoothing of hand targets, per Cartesian axis
   linear_velocity: 0.5        # m/s

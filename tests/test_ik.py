@@ -73,7 +73,46 @@ def test_every_step_stays_inside_joint_and_velocity_limits(ik):
         previous = now
     hand = ik.status().hands["right_arm"]
     assert hand.position_error > 0.5
-    assert hand.reason == "out of reach" or hand.reason.startswith("joint limit"), hand.reason
+    assert hand.reason == "out of reach" or hand.reason.startswith(("joint limit", "torque limit")), hand.reason
+
+
+def _static_share_ratios(robot: RobotModel, positions: dict[str, np.ndarray]) -> np.ndarray:
+    """|g_i(q)| / (share·τ_max,i) for every torso and arm joint, by Pinocchio on the URDF (not placo's model)."""
+    gravity = pin.computeGeneralizedGravity(robot.model, robot.data, robot.configuration(positions))
+    ratios = []
+    for group in MOTOR_GROUPS:
+        share = CONFIG.ik.torso_static_torque_share if group == "torso" else CONFIG.ik.arm_static_torque_share
+        ratios.append(np.abs(gravity[robot.v_index[group]]) / (share * np.array(CONFIG.group(group).torque)))
+    return np.concatenate(ratios)
+
+
+def _lean_far_forward(robot: RobotModel, ik: WholeBodyIK) -> tuple[float, float]:
+    """The left hand sent 0.9 m forward and 0.5 m down for 600 steps: the largest static load over its share on the
+    way, and where the hand ends (m from the target)."""
+    target = ik.hand_pose("left_arm").copy()
+    target[:3, 3] += [0.9, 0.0, -0.5]
+    ik.set_hand_target("left_arm", target)
+    worst = 0.0
+    for _ in range(600):
+        worst = max(worst, float(_static_share_ratios(robot, ik.step()).max()))
+    return worst, ik.status().hands["left_arm"].position_error
+
+
+def test_the_ik_keeps_every_static_load_within_its_share_of_the_torque_limit(robot, ik):
+    """A target far forward and low, which the hand can only approach by leaning the torso out: the torso leans until
+    its pitch joints' static loads reach their share (ik.torso_static_torque_share of the limit) and no further, to
+    first order (the QP's static-load rows; the controller's guard checks the exact loads). With ``static_loads``
+    off the same steps reach the target within 9 mm by a lean whose static load is 2.3 × its share, 1.6 × the
+    motor's torque limit."""
+    worst, error = _lean_far_forward(robot, ik)
+    assert error > 0.1, "the premise: a target beyond what the shares allow"
+    assert ik.status().hands["left_arm"].reason.startswith("torque limit"), ik.status().hands["left_arm"].reason
+    assert 0.98 < worst < 1.01, f"the largest static load was {worst:.3f} × its share"
+    unbounded = WholeBodyIK(robot, load_config(model=robot, overrides={"ik": {"static_loads": False}}),
+                            1.0 / CONFIG.control_rate_hz)
+    unbounded.reset(READY)
+    worst, error = _lean_far_forward(robot, unbounded)
+    assert worst > 2.0 and error < 0.01, f"without the rows: {worst:.3f} × the share, {error * 1e3:.1f} mm off"
 
 
 def test_a_hand_driven_into_the_chest_stops_at_the_margin(robot, ik):

@@ -57,7 +57,9 @@ def plant_hand_error(rig: Rig, pose: pin.SE3) -> tuple[float, float]:
 
 
 def test_the_live_ik_alone_stalls_before_the_target_behind():
-    """The premise: the live IK, from ready, stalls far from the target 25 cm behind (at the torso's torque limit)."""
+    """The premise: the live IK, from ready, stalls short of the target 25 cm behind (it ended beyond 0.1 m at the
+    torso's torque limit while only the guard knew the loads; with its static-load rows the IK gets within 25 mm
+    and stops there, torso_joint2 and left_arm_joint2 at their shares)."""
     rig = Rig()
     rig.tick(20)
     pose = behind_target()
@@ -65,7 +67,7 @@ def test_the_live_ik_alone_stalls_before_the_target_behind():
                                        np.array(matrix_quaternion(pose.rotation))))
     assert outcome.accepted, outcome.message
     rig.tick(round(4.0 / DT))
-    assert plant_hand_error(rig, pose)[0] > 0.1
+    assert plant_hand_error(rig, pose)[0] > 0.01
 
 
 def test_a_planned_move_reaches_the_target_behind_with_torso_and_arm_together(solver):

@@ -2,8 +2,9 @@
 reach forward and up loads torso_joint1 up to its static share; the torso must slow down before it, not run into
 it. (Until the IK bounded the torso's acceleration and judged a step's load where the torso's motion could come to
 rest, the torso was stopped in one tick from 1.3 rad/s, asked 117 Nm of a 100 Nm motor and fell 2 rad, to its joint
-limit, in the simulated R1.) Still open (issue 14): on the way its feedforward meets the torque limit in about 90
-ticks, and the torso lags its commands by up to 0.11 rad there; the arms' accelerations are not bounded."""
+limit, in the simulated R1.) Since the IK's QP bounds the static loads itself, none of its steps is refused on the
+way (184 were). Still open (issue 14): its feedforward meets the torque limit in 78 ticks (127 before), and the
+torso lags its commands by up to 0.06 rad there; the arms' accelerations are not bounded."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def test_a_two_handed_reach_keeps_the_torso_within_its_torque():
     limit = rig.config.group("torso").array("torque")
     index = ROBOT.v_index["torso"]
     worst_error, worst_load = 0.0, 0.0
-    for _ in range(600):  # 3 s
+    for _ in range(800):  # 4 s (both wrists' J6 reach their limit on the way, and the last millimetres take 3 s)
         rig.tick()
         error = np.abs(rig.state.position("torso") - rig.sent["torso"][-1].p_des).max()
         load = np.abs(rig.controller.dynamics.gravity(rig.state.q)[index]) / limit

@@ -1181,8 +1181,11 @@ class WholeBodyController:
         takes several, at most :data:`MAX_IK_STEPS`; what stays owed is within ±dt/2), and the command is the parabola
         through the IK's last three states evaluated the time still owed after the last: with ``v`` the last step's mean
         velocity and ``a`` the change of it (within the acceleration limits), ``q_c = q_ik + (v + a·(dt + t)/2)·t`` and
-        ``v_c = v + a·(dt/2 + t)`` (within the velocity limits). The motion is then the same whatever the tick timing.
-        An infeasible QP ends the motion along the jerk-limited stop.
+        ``v_c = v + a·t`` (within the velocity limits): the mean velocity, half a step behind the parabola's slope, so
+        that v_des changes by no more than the IK's velocity does (at the slope, ``v + a·(dt/2 + t)``, an IK
+        acceleration turning from +a_max to −a_max stepped the torso's v_des by 2 × a_max·period inside its
+        acceleration box). The motion is then the same whatever the tick timing. An infeasible QP ends the motion
+        along the jerk-limited stop.
 
         A jerk-limited tracker between the IK and the commands was tried and withdrawn: where the IK turns sharply
         (the wrist singularity) a follower under the same limits falls up to a radian behind, so the commands
@@ -1274,7 +1277,7 @@ class WholeBodyController:
             # The parabola through the IK's last three states, evaluated the time owed after the last one (its
             # acceleration within the joint limits: where a constraint turns the IK sharply, no overshoot).
             acceleration = np.clip(self._a_ik[group], -self.accel_limit[group], self.accel_limit[group])
-            velocity = np.clip(self._v_ik[group] + acceleration * (0.5 * dt + owed), -self.velocity_limit[group],
+            velocity = np.clip(self._v_ik[group] + acceleration * owed, -self.velocity_limit[group],
                                self.velocity_limit[group])
             limits = self.config.group(group)
             position = self._q_ik[group] + (self._v_ik[group] + 0.5 * acceleration * (dt + owed)) * owed
@@ -1334,17 +1337,21 @@ class WholeBodyController:
         asked -117 Nm of torso_joint1 (limit 100), and the simulated R1's torso fell to its joint limit."""
         before = {group: (self._q_ik[group] if group in motion else self.q_c[group]) for group in MOTOR_GROUPS}
         previous: list[dict[str, np.ndarray]] = []  # the static loads at ``before``, computed once, if needed
-        torso = motion["torso"][0] if "torso" in motion else None
-        # The torso's braking as its motors can do it now: where its motion could come to rest, for the guard
-        reach = self._torso_acceleration(before) if torso is not None else None
+        # The torso's braking as its motors can do it now: where its motion could come to rest, for the IK's
+        # static-load rows and the guard
+        reach = self._torso_acceleration(before) if "torso" in motion else None
         base = self.ik.base_displacement()  # the base's (when it is free) is undone with a step not taken
-        solved = self.ik.step(torso_yaw_lead, torso)
+        velocities = {group: velocity for group, (velocity, _acceleration) in motion.items()}
+        solved = self.ik.step(torso_yaw_lead, velocities, reach)
         overloaded = self._overloaded(solved, before, previous, reach)
         if overloaded and "torso" in motion:
+            # From where the refused step started: the step has moved the IK's configuration (the retry from there
+            # took a second step in the same tick, and the arms' velocity doubled: up to 60 × a_max·period)
+            self.ik.set_positions({group: before[group] for group in motion})
             self.ik.set_external("torso", self._braked(motion, "torso"))
             self.ik.set_base_displacement(base)
             try:
-                solved = self.ik.step()
+                solved = self.ik.step(torso_yaw_lead, {g: v for g, v in velocities.items() if g != "torso"})
             finally:
                 self.ik.set_external("torso", None)
             overloaded = self._overloaded(solved, before, previous, reach)
@@ -1396,7 +1403,8 @@ class WholeBodyController:
         that lowers an overload is taken: refused, a torso braked into the band stayed there, 24 cm short). The
         loads at ``before`` are computed only where needed, once per IK step: ``previous`` holds them for its tries.
 
-        The IK knows no torques: a step into such a pose is refused, so that the robot never bends into a pose its
+        The IK bounds the same loads to first order (its static-load rows); this check is exact, and a step that
+        its linearisation let through into such a pose is refused, so that the robot never bends into a pose its
         motors cannot hold with a margin left for the motion itself. Judged at the step's end only, the torso ran
         0.3 rad beyond the share while it braked from 1.3 rad/s (a two-handed reach): its load reached 104 Nm of 100,
         and it fell in the simulated R1. (A step that crossed into the share was refused too, and the braking that

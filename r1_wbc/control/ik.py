@@ -10,7 +10,9 @@ Each tick solves for the joint step Δq that minimises, in the least-squares sen
 subject to the operational joint position limits, narrowed for each step to what a jerk-limited stop can still
 keep (``Δq ≤ v_brake(upper − q)·dt``, :func:`~r1_wbc.control.tracking.braking_speed`), |Δq| ≤ v_max·dt, and, for
 every listed pair of collision
-primitives, ``d(q) + J_d·Δq ≥ margin`` (hard constraints), then integrates ``q ← q + Δq``. Frames are
+primitives, ``d(q) + J_d·Δq ≥ margin``, and for every torso and arm joint the static load to first order
+``|g_i(q) + ∂g_i/∂q·Δq| ≤ share·τ_max,i`` (:meth:`WholeBodyIK._bound_static_loads`; hard constraints), then
+integrates ``q ← q + Δq``. Frames are
 ``base_link``'s: the floating base of placo's model is masked, and so are the steering, wheel and finger joints.
 
 **The base in the QP.** Placo's model has a planar base in front of ``base_link`` (:func:`planar_base_urdf`: prismatic
@@ -39,6 +41,7 @@ are set from outside each tick.
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +50,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from r1_wbc.control.tracking import braking_speed
+from r1_wbc.control.tracking import braking_distance, braking_speed
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, REPO_ROOT,
                                 TORSO_FRAME, RobotModel)
@@ -56,6 +59,7 @@ MASKED_GROUPS = ("steering", "wheels", "left_gripper", "right_gripper")
 REACHED_POSITION = 2e-3      # m: a hand this close to its target counts as there
 REACHED_ORIENTATION = np.radians(1.0)
 AT_LIMIT = 1e-3              # rad: a joint this close to a limit counts as at it
+AT_TORQUE_SHARE = 0.01       # share of its static-load bound within which a joint's load counts as at it
 APPROACH_FLOOR = 0.05        # share of the velocity limits left at the collision margin
 COLLISION_NEAR = 5e-3        # m beyond the margin within which a pair counts as what stops a hand
 RECOVERY_SPEED = 0.02        # m/s at which a pair found closer than the margin is moved out to it
@@ -75,7 +79,13 @@ def planar_base_urdf(urdf_path: Path) -> str:
                      f'<axis xyz="{axis}"/><limit lower="{-BASE_RANGE}" upper="{BASE_RANGE}" velocity="1" '
                      f'effort="1"/></joint>\n' for name, (parent, child, kind, axis) in zip(BASE_JOINTS, chain))
     start = text.index("<link ")
-    return text[:start] + links + joints + "  " + text[start:]
+    # The wheels (masked in the IK) as revolute joints whose bounds are never reached: a continuous joint has two
+    # configuration coordinates (cos, sin), and placo's joint-space half-spaces take one per joint after the
+    # free-flyer (the static-load rows)
+    body = re.sub(r'type="continuous">(.*?)</joint>',
+                  rf'type="revolute">\1  <limit lower="{-BASE_RANGE}" upper="{BASE_RANGE}" velocity="1" effort="1"/>\n'
+                  r'  </joint>', text[start:], flags=re.S)
+    return text[:start] + links + joints + "  " + body
 
 
 @dataclass
@@ -170,6 +180,24 @@ class WholeBodyIK:
             self.collisions.configure("self_collisions", "hard", 1.0)
             self.collisions.self_collisions_margin = ik.collision_margin
             self.collisions.self_collisions_trigger = ik.collision_trigger
+
+        # Static loads in the QP (hard): with the wheels revolute, a joint's configuration coordinate in placo's
+        # model is its velocity index + 1 (the free-flyer has 7 coordinates and 6 velocities)
+        model = self.robot.model
+        self._gravity_data = model.createData()
+        joints = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
+        self._load_rows = np.array([self.robot.get_joint_v_offset(joint) for joint in joints])
+        self._load_limit = np.concatenate([
+            (ik.torso_static_torque_share if group == "torso" else ik.arm_static_torque_share)
+            * config.group(group).array("torque") for group in MOTOR_GROUPS])
+        self._load_joints = joints
+        self._columns = {group: np.array([self.robot.get_joint_offset(joint) for joint in GROUP_JOINTS[group]])
+                         for group in MOTOR_GROUPS}
+        self.loads = None
+        if ik.static_loads:
+            self.loads = self.solver.add_joint_space_half_spaces_constraint(np.zeros((4 * len(joints), model.nq)),
+                                                                            np.zeros(4 * len(joints)))
+            self.loads.configure("static_loads", "hard", 1.0)
 
         self.position_only = {arm: False for arm in ARMS}
         self.target_frame = {arm: BASE_FRAME for arm in ARMS}
@@ -326,12 +354,15 @@ class WholeBodyIK:
 
     # --- solving ----------------------------------------------------------------------------------------
 
-    def step(self, torso_yaw_lead: float = 0.0, torso_velocity: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def step(self, torso_yaw_lead: float = 0.0, velocities: dict[str, np.ndarray] | None = None,
+             torso_braking: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """One QP step; returns the new positions (rad) of every motor group. ``torso_yaw_lead`` (rad): where the
         torso's motion cost puts its yaw joint's rest, relative to where it is (the base's turn in this step, against
-        it: a hand held in the world then turns with the torso's yaw rather than with its arm). ``torso_velocity``
-        (rad/s): the torso's velocity over the last step, from which this step's may change by at most
-        ``a_max·dt`` (none: no such bound)."""
+        it: a hand held in the world then turns with the torso's yaw rather than with its arm). ``velocities``
+        (rad/s, per motor group the IK moves): each group's velocity over the last step, from which the static
+        loads where its stop would end are reckoned, and from which the torso's may change by at most ``a_max·dt``
+        (a group not given: at rest, no such bound). ``torso_braking`` (rad/s²): the deceleration with which the
+        torso's stop is reckoned (none: its configured acceleration limits)."""
         start = time.perf_counter()
         self.robot.update_kinematics()
         rest = {joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]}
@@ -339,7 +370,9 @@ class WholeBodyIK:
         self.torso_motion.set_joints(rest)
         if self.config.ik.self_collisions:
             self._slow_near_collisions()
-        self._narrow_joint_limits(torso_velocity)
+        self._narrow_joint_limits((velocities or {}).get("torso"))
+        if self.loads is not None:
+            self._bound_static_loads(velocities or {}, torso_braking)
         if self.base_free:
             self._aim_reach()
         try:
@@ -359,6 +392,39 @@ class WholeBodyIK:
             for i, joint in enumerate(GROUP_JOINTS[group]):
                 values[i] = self.robot.get_joint(joint)
         return {group: values.copy() for group, values in self._positions.items()}
+
+    def _bound_static_loads(self, velocities: dict[str, np.ndarray], torso_braking: np.ndarray | None) -> None:
+        """This step's static-load rows. With ``g`` the gravity torques and ``G = ∂g/∂q`` at the IK's configuration
+        (Pinocchio on placo's model, the base upright) and ``L`` the configured shares of the torque limits:
+        ``G_i·Δ ≤ max(L_i − g_i, 0)`` and ``−G_i·Δ ≤ max(L_i + g_i, 0)``, for ``Δ = Δq`` (the step's end) and for
+        ``Δ`` to where each moving group's stop from the step's velocity ``v = Δq/dt`` would end, ``Δq + d(v)``,
+        the braking distance ``d`` (:func:`braking_distance`) linearised at the last step's velocity ``v₀``:
+        ``d(v) ≈ d(v₀) + d'(v₀)·(v − v₀)``, ``d' = |v₀|/a + a/(2j)``. A joint within its share stays within it to
+        first order; one beyond it may not go further beyond. That is the static torque guard's rule
+        (``WholeBodyController._overloaded``), which refuses a step after the fact: before the IK knew it, it
+        pressed against the refusals (a two-handed reach forward and up had 184 steps refused, and without the
+        guard's retry from a step already taken it stalled 22–160 mm short at torso_joint1; now none are refused
+        and both hands arrive)."""
+        model, q, dt = self.robot.model, self.robot.state.q, self.solver.dt
+        gravity = pin.computeGeneralizedGravity(model, self._gravity_data, q)[self._load_rows]
+        slope = pin.computeGeneralizedGravityDerivatives(model, self._gravity_data, q)[self._load_rows]
+        # placo's half-spaces act on the configuration after the free-flyer (nq columns, the first 7 ignored):
+        # A·(q + Δq) ≤ b
+        end = np.zeros((len(self._load_rows), model.nq))
+        end[:, 7:] = slope[:, 6:]
+        rest, offset = end.copy(), np.zeros(len(self._load_rows))
+        for group, velocity in velocities.items():
+            _lower, _upper, acceleration, jerk = self._limits[group]
+            if group == "torso" and torso_braking is not None:
+                acceleration = torso_braking
+            gain = np.abs(velocity) / acceleration + acceleration / (2.0 * jerk)  # d'(v₀), s
+            columns = self._columns[group]
+            rest[:, columns] *= 1.0 + gain / dt
+            offset += slope[:, columns - 1] @ (braking_distance(velocity, acceleration, jerk) - gain * velocity)
+        upper, lower = np.maximum(self._load_limit - gravity, 0.0), np.maximum(self._load_limit + gravity, 0.0)
+        rows = np.vstack([end, -end, rest, -rest])
+        self.loads.A = rows
+        self.loads.b = rows[:, 7:] @ q[7:] + np.concatenate([upper, lower, upper - offset, lower + offset])
 
     def _aim_reach(self) -> None:
         """Each reach task's target: the point of the :data:`REACH_RADIUS` sphere around the hand's ready-pose place
@@ -456,7 +522,8 @@ class WholeBodyIK:
 
     def status(self, torque_limited: list[str] | None = None) -> IKStatus:
         """Errors of each hand against its task target and, where not reached, the limiting cause
-        (``torque_limited``: joints whose static load stopped the last step).
+        (``torque_limited``: joints whose static load stopped the last step; after self-collision, joints whose
+        static load stands within :data:`AT_TORQUE_SHARE` of its share: the QP's rows hold them there).
 
         Computes every pair's distance: call it at status rate, not every tick."""
         status = IKStatus(solve_time=self.last_solve_time)
@@ -470,6 +537,7 @@ class WholeBodyIK:
                 for arm in arms:
                     limiting_pairs[arm].append(pair)
         at_limit = self._joints_at_limit()
+        at_share = self._joints_at_torque_share()
         for arm in ARMS:
             if not self.has_target[arm]:
                 continue
@@ -480,6 +548,8 @@ class WholeBodyIK:
                     reason = "torque limit: " + ", ".join(torque_limited)
                 elif limiting_pairs[arm]:
                     reason = "self-collision: " + ", ".join(limiting_pairs[arm])
+                elif at_share:
+                    reason = "torque limit: " + ", ".join(at_share)
                 elif at_limit:
                     reason = "joint limit: " + ", ".join(at_limit)
                 else:
@@ -496,6 +566,13 @@ class WholeBodyIK:
             arms = tuple(arm for arm in ARMS if any(name.startswith(arm.split("_")[0]) for name in names))
             self._pairs[key] = ("/".join(names), arms)
         return self._pairs[key]
+
+    def _joints_at_torque_share(self) -> list[str]:
+        """Joints whose static load at the IK's configuration is within :data:`AT_TORQUE_SHARE` of their share."""
+        model = self.robot.model
+        load = np.abs(pin.computeGeneralizedGravity(model, self._gravity_data, self.robot.state.q)[self._load_rows])
+        return [joint for joint, over in zip(self._load_joints, load >= (1.0 - AT_TORQUE_SHARE) * self._load_limit)
+                if over]
 
     def _joints_at_limit(self) -> list[str]:
         names = []

@@ -303,6 +303,7 @@ class IKConfig(StrictModel):
     collision_trigger: bounded(gt=0.0, le=0.5) = 0.08
     collision_pairs: str = "urdf/collisions.json"
     self_collisions: bool = True  # false: no self-collision avoidance (benchmarks, a URDF without geometry)
+    static_loads: bool = True  # false: the QP leaves the static loads to the controller's guard (benchmarks)
 
     @model_validator(mode="after")
     def _trigger_beyond_margin(self) -> "IKConfig":
