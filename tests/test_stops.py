@@ -45,6 +45,20 @@ FAST = 0.3  # rad/s: the motion a transition interrupts is at least this fast
 # 1.0–1.4 × a_max·period; a jerk box makes QPs infeasible. Levenberg–Marquardt damping (weight ∝ the hands' error)
 # alone does not calm the box chatter. A clamp that lets the hand catch up (the smoothing slowed by the lag, say)
 # is the next thing to try.
+# Tried on 2026-12-25 and withdrawn (rig figures; the patches are described in issue 14's note of that day): with the
+# QP's static-load rows in (since then), (a) every group's step within a_max·dt of its last velocity, (b) each hand
+# asking its target's own motion in full plus at most c of the error the last step left (c = the Cartesian
+# smoothing's speeds × dt, × k), and (c) the collision damper slowing a joint no faster than a_max allows, give
+# every scenario here |Δv_des| ≤ 1.00 × a_max·period and ≤ 50 reversals (jerk still up to 40 × j_max·period: the
+# steps' acceleration jumps between the box's edges). But the outcome of a reach depends on k chaotically: k = 1
+# reaches both two-handed targets, and the held hand of test_mobile_manipulation ends 60 mm off and the streamed
+# circle lags 65 mm (the capped ask pulls too weakly where the torso's motion cost resists); k = 10 holds and tracks
+# them and stalls the reaches 130–140 mm short (a collision margin, the torso's share); k = 2, 3 and 6 fail one or
+# the other. A first-order task instead (asking 1 − exp(−dt/τ) of the error, τ = 25 ms) calms the chatter as well
+# but lets a hand without a target drift 13 mm while the other reaches (deadbeat: 0.1 mm). A jerk box with a
+# fallback to the acceleration box on an infeasible QP made the accelerations worse (6–9 × a_max·period at the
+# fallbacks). A Ruckig follower after the IK keeps every limit but lags the chattering IK by up to 2 rad. What stays
+# open is a horizon (an MPC over a few steps) or an acceleration-level IK whose tasks are PD laws.
 IK_NOT_JERK_LIMITED = pytest.mark.xfail(strict=True, reason="issue 14: the IK's own steps are not jerk-limited")
 
 
