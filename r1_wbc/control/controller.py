@@ -1368,9 +1368,11 @@ class WholeBodyController:
         guard assumes them for its braking distance: the configured limits scaled by one share ``s``, the largest with
         ``Σ_j |M_ij(q)|·s·a_max,j ≤ TORSO_DYNAMIC_SHARE·(τ_max,i − |g_i(q)|)`` for every torso joint ``i`` (of the
         torque its static load leaves, half for the torso's own acceleration), within
-        :data:`TORSO_ACCELERATION_FLOOR` and 1. With the configured limits there, a two-handed reach still asked
-        for the torque limit of torso_joint1 in 17 ticks; bounding the IK's torso steps by these instead of the
-        configured limits turned a one-handed reach into a local minimum 26 cm short."""
+        :data:`TORSO_ACCELERATION_FLOOR` and 1. The IK's torso steps are bounded by them too, and its static-load
+        rows reckon the torso's stop with them: a two-handed reach forward and up met the torque limit of
+        torso_joint1 in 78 ticks with the configured limits in the box, 2 with these. (Before the QP had the rows,
+        bounding the steps by these made the guard refuse the longer braking distance they imply, and a one-handed
+        reach stalled 26 cm short.)"""
         for group, values in positions.items():
             self.robot.set_group(self._q_plan, group, values)
         index = self.robot.v_index["torso"]

@@ -360,9 +360,9 @@ class WholeBodyIK:
         torso's motion cost puts its yaw joint's rest, relative to where it is (the base's turn in this step, against
         it: a hand held in the world then turns with the torso's yaw rather than with its arm). ``velocities``
         (rad/s, per motor group the IK moves): each group's velocity over the last step, from which the static
-        loads where its stop would end are reckoned, and from which the torso's may change by at most ``a_max·dt``
-        (a group not given: at rest, no such bound). ``torso_braking`` (rad/s²): the deceleration with which the
-        torso's stop is reckoned (none: its configured acceleration limits)."""
+        loads where its stop would end are reckoned, and from which the torso's may change by at most
+        ``torso_braking·dt`` (a group not given: at rest, no such bound). ``torso_braking`` (rad/s²): the
+        acceleration the torso's motors can give it, for its stop and its step (none: its configured limits)."""
         start = time.perf_counter()
         self.robot.update_kinematics()
         rest = {joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]}
@@ -370,7 +370,7 @@ class WholeBodyIK:
         self.torso_motion.set_joints(rest)
         if self.config.ik.self_collisions:
             self._slow_near_collisions()
-        self._narrow_joint_limits((velocities or {}).get("torso"))
+        self._narrow_joint_limits((velocities or {}).get("torso"), torso_braking)
         if self.loads is not None:
             self._bound_static_loads(velocities or {}, torso_braking)
         if self.base_free:
@@ -436,17 +436,21 @@ class WholeBodyIK:
             distance = float(np.linalg.norm(offset))
             task.target = self._comfort[arm] + offset * min(1.0, REACH_RADIUS / max(distance, 1e-9))
 
-    def _narrow_joint_limits(self, torso_velocity: np.ndarray | None = None) -> None:
+    def _narrow_joint_limits(self, torso_velocity: np.ndarray | None = None,
+                             torso_acceleration: np.ndarray | None = None) -> None:
         """This step's position limits of every joint the IK moves: ``q − v_brake(q − lower)·dt`` to
         ``q + v_brake(upper − q)·dt`` within the operational limits, so that the IK slows down before a limit
         instead of stopping at it from full speed. A joint outside its range may only move back (its limit on that
         side is where it is). A group held from outside gets limits that hold where it is (placo keeps the limits
         of masked DoFs in the QP, and a box left from an earlier step would make it infeasible).
 
-        The torso's step is also kept within ``(v ± a_max·dt)·dt`` of its last velocity ``v`` (inside this step's
-        velocity limit): it carries the whole upper body, and a step that stopped it at once asked its motors for
-        more than their torque (the torso fell to its joint limit in the simulated R1, a two-handed reach). Its
-        momentum is what the arms then correct. (The arms' steps have no such box: a one-step QP that carries their
+        The torso's step is also kept within ``(v ± a·dt)·dt`` of its last velocity ``v`` (inside this step's
+        velocity limit), ``a`` = ``torso_acceleration`` (rad/s², the acceleration its motors can give it there, the
+        controller's ``_torso_acceleration``) or its configured limit: it carries the whole upper body, and a step
+        that stopped it at once asked its motors for more than their torque (the torso fell to its joint limit in
+        the simulated R1, a two-handed reach). With the configured limit, the feedforward of its acceleration met
+        the torque limit in 78 ticks of that reach (2 with the motors' acceleration). Its momentum is what the arms
+        then correct. (The arms' steps have no such box: a one-step QP that carries their
         momentum wanders where the wrist nears its singularity, tests/test_stops.py.)"""
         dt = self.solver.dt
         for group in MOTOR_GROUPS:
@@ -459,6 +463,8 @@ class WholeBodyIK:
                 down = np.where(q > lower, np.maximum(lower, q - braking_speed(q - lower, acceleration, jerk) * dt),
                                 q)
                 if group == "torso" and torso_velocity is not None:
+                    if torso_acceleration is not None:
+                        acceleration = torso_acceleration
                     speed = self._velocity_scale[group] * self.config.group(group).array("velocity")
                     low = np.clip(torso_velocity - acceleration * dt, -speed, speed)
                     high = np.clip(torso_velocity + acceleration * dt, -speed, speed)
