@@ -318,6 +318,15 @@ def test_a_target_whose_straight_path_runs_through_the_torso_is_reached_through_
     assert_commands_within_limits(stack, CONFIG)
 
 
+def after_feedback(stack: Stack, watch: BaseWatch) -> None:
+    """Wait (10 s at most) until feedback of every motor group, a true base pose and odometry stamped after now have
+    arrived."""
+    now = stack.node.get_clock().now().nanoseconds * 1e-9
+    stack.wait_until(lambda: watch.sim_time() > now and watch.odom[-1][0] > now
+                     and all(stack.stamped[g][-1][0] > now for g in MOTOR_GROUPS), 10.0,
+                     "feedback, base poses and odometry from after now")
+
+
 def test_a_hand_goal_beyond_reach_is_reached_with_the_base_driven_where_the_planner_says(stack, tmp_path):
     """``r1-wbc task tasks/reach_beyond.yaml``: the left hand's goal 1.2 m ahead and 0.2 m up is out of the arms'
     and torso's reach; the task asks the planner, drives the base by the displacement it names, and reaches the goal
@@ -329,6 +338,10 @@ def test_a_hand_goal_beyond_reach_is_reached_with_the_base_driven_where_the_plan
     ready.write_text("name: ready\nsteps:\n  - move_joints: {pose: ready}\n")
     code, log = run_task(stack, ready, tmp_path, "ready")
     assert code == 0, log[-3000:]
+    # The goal from feedback, poses and odometry from after the ready move's end: the observer's queues can lag the
+    # robot by a second (a fresh clone's run took the goal from the pose before the move: the hand "missed" it by
+    # 1.19 m and 3.05 rad while the task, which reads the controller's status, passed)
+    after_feedback(stack, watch)
     hand = ROBOT.frame_pose(stack.configuration(), GRIPPER_FRAMES["left_arm"]).homogeneous
     ahead = np.eye(4)
     ahead[:3, 3] = [1.2, 0.0, 0.2]  # base_link axes, from the hand's place, its orientation kept
@@ -339,10 +352,7 @@ def test_a_hand_goal_beyond_reach_is_reached_with_the_base_driven_where_the_plan
     assert code == 0, log[-3000:]
     # Measured on feedback, poses and odometry from after the task's end: the observer's queues can lag the robot
     # by a second on this loaded machine (a configuration read from them at once was the hand's mid-move one).
-    ended = stack.node.get_clock().now().nanoseconds * 1e-9
-    stack.wait_until(lambda: watch.sim_time() > ended and watch.odom[-1][0] > ended
-                     and all(stack.stamped[g][-1][0] > ended for g in ("torso", "left_arm")), 10.0,
-                     "feedback, base poses and odometry from after the task")
+    after_feedback(stack, watch)
     assert "[2/2] left hand 1.2 m ahead, the base moving for it: passed" in log, log[-3000:]
     assert "base moved by (+" in log, log[-3000:]
     moved = watch.last("truth") - start
