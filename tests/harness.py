@@ -356,8 +356,8 @@ class Stack:
         ``since_stamp``, in stamp order (delayed messages included), each with the torso sample nearest in stamp
         (a torso that moves moves the hand too)."""
         with self.lock:
-            # By stamp alone: two samples may share a stamp (the simulator republishing a state after a stall), and
-            # their position arrays do not compare.
+            # By stamp alone: two samples may share a stamp (a driver that publishes one state twice, as the
+            # simulator did after a stall), and their position arrays do not compare.
             arm_history = sorted((s for s in self.stamped[arm] if s[0] > since_stamp), key=lambda s: s[0])
             torso = sorted((s for s in self.stamped["torso"] if s[0] > since_stamp - 0.1), key=lambda s: s[0])
         torso_stamps = np.array([t for t, _p in torso])

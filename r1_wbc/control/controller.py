@@ -215,8 +215,7 @@ class WholeBodyController:
         # Configured gains on their way to new values (:meth:`retune`): group → (from, to, time elapsed), each gain
         # vector kp, kd (and an arm's free-drive kd) end to end.
         self._gain_ramps: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}
-        self.static_share = {g: (config.ik.torso_static_torque_share if g == "torso"
-                                 else config.ik.arm_static_torque_share) for g in MOTOR_GROUPS}
+        self.static_share = {g: config.ik.static_torque_share(g) for g in MOTOR_GROUPS}
         self.torque_limited: list[str] = []
         self.stroke_mm: dict[str, float] = {}
         self.stroke_target_mm: dict[str, float] = {}

@@ -50,7 +50,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from r1_wbc.control.tracking import braking_distance, braking_speed
+from r1_wbc.control.tracking import braking_distance, braking_distance_slope, braking_speed
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, REPO_ROOT,
                                 TORSO_FRAME, RobotModel)
@@ -187,9 +187,8 @@ class WholeBodyIK:
         self._gravity_data = model.createData()
         joints = [joint for group in MOTOR_GROUPS for joint in GROUP_JOINTS[group]]
         self._load_rows = np.array([self.robot.get_joint_v_offset(joint) for joint in joints])
-        self._load_limit = np.concatenate([
-            (ik.torso_static_torque_share if group == "torso" else ik.arm_static_torque_share)
-            * config.group(group).array("torque") for group in MOTOR_GROUPS])
+        self._load_limit = np.concatenate([ik.static_torque_share(group) * config.group(group).array("torque")
+                                           for group in MOTOR_GROUPS])
         self._load_joints = joints
         self._columns = {group: np.array([self.robot.get_joint_offset(joint) for joint in GROUP_JOINTS[group]])
                          for group in MOTOR_GROUPS}
@@ -406,8 +405,9 @@ class WholeBodyIK:
         guard's retry from a step already taken it stalled 22–160 mm short at torso_joint1; now none are refused
         and both hands arrive)."""
         model, q, dt = self.robot.model, self.robot.state.q, self.solver.dt
-        gravity = pin.computeGeneralizedGravity(model, self._gravity_data, q)[self._load_rows]
+        # The derivatives' pass leaves g(q) in ``data.g`` too (checked against computeGeneralizedGravity: 1e-13)
         slope = pin.computeGeneralizedGravityDerivatives(model, self._gravity_data, q)[self._load_rows]
+        gravity = self._gravity_data.g[self._load_rows]
         # placo's half-spaces act on the configuration after the free-flyer (nq columns, the first 7 ignored):
         # A·(q + Δq) ≤ b
         end = np.zeros((len(self._load_rows), model.nq))
@@ -417,7 +417,7 @@ class WholeBodyIK:
             _lower, _upper, acceleration, jerk = self._limits[group]
             if group == "torso" and torso_braking is not None:
                 acceleration = torso_braking
-            gain = np.abs(velocity) / acceleration + acceleration / (2.0 * jerk)  # d'(v₀), s
+            gain = braking_distance_slope(velocity, acceleration, jerk)  # d'(v₀), s
             columns = self._columns[group]
             rest[:, columns] *= 1.0 + gain / dt
             offset += slope[:, columns - 1] @ (braking_distance(velocity, acceleration, jerk) - gain * velocity)

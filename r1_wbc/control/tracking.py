@@ -53,6 +53,11 @@ def braking_distance(velocity: np.ndarray, max_acceleration: np.ndarray, max_jer
     return velocity * np.abs(velocity) / (2.0 * max_acceleration) + velocity * max_acceleration / (2.0 * max_jerk)
 
 
+def braking_distance_slope(velocity: np.ndarray, max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
+    """``∂d/∂v`` (s) of :func:`braking_distance` ``d``, per DoF: ``|v|/a + a/(2j)``."""
+    return np.abs(np.asarray(velocity, dtype=float)) / max_acceleration + max_acceleration / (2.0 * max_jerk)
+
+
 def stopping_point(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray,
                    max_acceleration: np.ndarray, max_jerk: np.ndarray) -> np.ndarray:
     """Where the time-optimal jerk-limited stop from ``(position, velocity, acceleration)`` comes to rest, per DoF.

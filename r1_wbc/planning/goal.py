@@ -164,11 +164,10 @@ class GoalSolver:
         self._slices = {group: slice(sizes[k], sizes[k + 1]) for k, group in enumerate(MOTOR_GROUPS)}  # of x
         self.lower = np.concatenate([config.group(g).array("position_lower") for g in MOTOR_GROUPS]) + RANGE_INSET
         self.upper = np.concatenate([config.group(g).array("position_upper") for g in MOTOR_GROUPS]) - RANGE_INSET
-        shares = {"torso": config.ik.torso_static_torque_share}
-        shares.update({arm: config.ik.arm_static_torque_share for arm in ARMS})
         self.torque_index = np.concatenate([robot.v_index[group] for group in MOTOR_GROUPS])
         self.torque_limit = np.concatenate([config.group(g).array("torque") for g in MOTOR_GROUPS])
-        self.torque_bound = np.concatenate([GOAL_TORQUE_INSET * shares[g] * config.group(g).array("torque")
+        self.torque_bound = np.concatenate([GOAL_TORQUE_INSET * config.ik.static_torque_share(g)
+                                            * config.group(g).array("torque")
                                             for g in MOTOR_GROUPS])
         self.ready = np.concatenate([np.asarray(config.ready_pose[g], float) for g in MOTOR_GROUPS])
         payloads = [PointMass(GRIPPER_FRAMES[arm], p.mass, tuple(p.com)) for arm, p in config.payloads.items()]

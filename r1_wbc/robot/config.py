@@ -305,6 +305,10 @@ class IKConfig(StrictModel):
     self_collisions: bool = True  # false: no self-collision avoidance (benchmarks, a URDF without geometry)
     static_loads: bool = True  # false: the QP leaves the static loads to the controller's guard (benchmarks)
 
+    def static_torque_share(self, group: str) -> float:
+        """The share of ``group``'s torque limits its static loads may take (the torso's, or the arms')."""
+        return self.torso_static_torque_share if group == "torso" else self.arm_static_torque_share
+
     @model_validator(mode="after")
     def _trigger_beyond_margin(self) -> "IKConfig":
         if self.collision_trigger <= self.collision_margin:
