@@ -5,8 +5,9 @@ Run: ``.venv/bin/python bench/ik_step.py [--ticks N]``. Prints p50 and p99 per t
 Both solve the same QP each tick on the R1 (26 joints; the steering, wheel and finger joints held): two hand
 frame tasks (position weight 1, orientation 0.5) tracking a moving target, a posture task, joint position and
 velocity limits. The r1_wbc line "full tick" adds what our controller really does each tick: self-collision
-constraints over the 83 listed primitive pairs, the velocity damper, the balance and torso-motion tasks, and the
-static-load rows (every torso and arm joint's gravity load within its share, to first order). The
+constraints over the listed primitive pairs (the grippers as rows of balls: their geometry pairs are printed), the
+velocity damper, the balance, torso-motion and continuity tasks, and the static-load rows (every torso and arm
+joint's gravity load within its share, to first order). The
 line "full tick, base in the IK" is the same with the base's planar motion in the QP (``set_base_free``): the left
 hand's target in odom drifts forward at 0.3 m/s besides its circle, the base moves as the IK asks, and each tick
 re-expresses the targets in base_link (``rebase``), as the controller does with its odometry.
@@ -41,8 +42,10 @@ def percentiles(samples: list[float]) -> tuple[float, float]:
     return float(np.percentile(values, 50)), float(np.percentile(values, 99))
 
 
-def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = False) -> list[float]:
-    same_as_pink = {"torso_motion_weight": 0.0, "balance_weight": 0.0, "self_collisions": False, "static_loads": False}
+def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = False) -> tuple[list[float], int]:
+    """Tick times (s) and the number of geometry pairs the IK checks."""
+    same_as_pink = {"torso_motion_weight": 0.0, "balance_weight": 0.0, "continuity_weight": 0.0,
+                    "self_collisions": False, "static_loads": False}
     cfg = config if full else config.model_copy(update={"ik": config.ik.model_copy(update=same_as_pink)})
     ik = WholeBodyIK(robot, cfg, 1.0 / config.control_rate_hz)
     ik.reset({g: np.array(v) for g, v in config.ready_pose.items()})
@@ -66,7 +69,7 @@ def bench_placo(robot: RobotModel, config, ticks: int, full: bool, base: bool = 
         times.append(time.perf_counter() - begin)
         if base:
             base_pose = base_pose @ planar_pose(*ik.base_displacement())
-    return times
+    return times, len(ik.robot.collision_model.collisionPairs) if cfg.ik.self_collisions else 0
 
 
 def bench_pink(robot: RobotModel, config, ticks: int) -> list[float]:
@@ -118,16 +121,17 @@ def main() -> int:
     args = parser.parse_args()
     robot = RobotModel()
     config = load_config(model=robot)
-    placo_same = percentiles(bench_placo(robot, config, args.ticks, full=False))
+    placo_same = percentiles(bench_placo(robot, config, args.ticks, full=False)[0])
     pink_same = percentiles(bench_pink(robot, config, args.ticks))
-    placo_full = percentiles(bench_placo(robot, config, args.ticks, full=True))
-    placo_base = percentiles(bench_placo(robot, config, args.ticks, full=True, base=True))
+    full_times, pairs = bench_placo(robot, config, args.ticks, full=True)
+    placo_full = percentiles(full_times)
+    placo_base = percentiles(bench_placo(robot, config, args.ticks, full=True, base=True)[0])
     print(f"two-hand IK tick, {args.ticks} ticks each (µs)        p50      p99")
     print(f"  r1_wbc / placo, same task as pink          {placo_same[0]:8.1f} {placo_same[1]:8.1f}")
     print(f"  pink 4 / DAQP                              {pink_same[0]:8.1f} {pink_same[1]:8.1f}")
     print(f"  ratio pink / placo                         {pink_same[0] / placo_same[0]:8.2f} "
           f"{pink_same[1] / placo_same[1]:8.2f}")
-    print(f"  r1_wbc full tick (83 collision pairs, damper, balance)  {placo_full[0]:8.1f} {placo_full[1]:8.1f}")
+    print(f"  r1_wbc full tick ({pairs} geometry pairs, damper, balance) {placo_full[0]:8.1f} {placo_full[1]:8.1f}")
     print(f"  r1_wbc full tick, base in the IK (odom target)         {placo_base[0]:8.1f} {placo_base[1]:8.1f}")
     return 0
 

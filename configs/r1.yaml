@@ -107,6 +107,8 @@ ik:                           # whole-body QP IK (placo), weights are dimensionl
   torso_static_torque_share: 0.7  # the IK refuses steps into poses whose gravity load exceeds this share of a torso
   arm_static_torque_share: 0.9    # (or arm) torque limit (its braking may go 5 % of it beyond): the rest is for motion
   regularization: 0.001       # damping of the joint step (damped least squares): keeps the QP calm near singularities
+  continuity_weight: 0.01     # cost of a step's change from the last step's velocity, 0..1: where a constraint leaves
+                              # the hand task a flat choice, the QP no longer flips between two solutions each step
   collision_margin: 0.02      # m kept between the listed collision primitives (hard constraint)
   collision_trigger: 0.08     # m below which a pair enters the QP and the approach slows (velocity damper)
   collision_pairs: urdf/collisions.json

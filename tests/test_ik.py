@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from r1_wbc.control.ik import WholeBodyIK
+from r1_wbc.control.ik import SPHERE_CHAINED_LINKS, WholeBodyIK, sphere_chained_urdf
 from r1_wbc.control.self_collision import SelfCollisions
 from r1_wbc.robot.config import load_config
 from r1_wbc.robot.model import GROUP_JOINTS, MOTOR_GROUPS, REPO_ROOT, RobotModel
@@ -187,3 +187,33 @@ def test_a_hand_brought_to_its_own_upper_arm_keeps_the_margin_to_it(robot, ik):
             worst = min(worst, own_arm.closest(robot.configuration(_positions(ik)))[0])
     assert worst >= CONFIG.ik.collision_margin - 1e-4, f"the gripper came within {worst * 1e3:.2f} mm of link 2"
     assert worst < CONFIG.ik.collision_margin + 0.005, f"premise: the margin is what holds the hand ({worst:.4f} m)"
+
+
+def test_the_ik_sees_each_gripper_as_a_row_of_balls_that_covers_its_cylinder():
+    """The IK's collision model (placo's, from :func:`sphere_chained_urdf`) has each gripper's cylinder as balls on its
+    axis at most r apart that contain every point of it, rims and flat ends included (so the margin the IK keeps to
+    the balls it keeps to coal's cylinder of the URDF), and stand no more than 0.12·r proud of its side."""
+    robot = RobotModel()
+    ik = WholeBodyIK(robot, CONFIG, 0.005)
+    model = ik.robot.collision_model
+    text = robot.urdf_path.read_text()
+    assert sphere_chained_urdf(text, ()).count("<cylinder") == text.count("<cylinder")
+    urdf_geometry = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.COLLISION)
+    for link in SPHERE_CHAINED_LINKS:
+        balls = [g for g in model.geometryObjects if g.name.rsplit("_", 1)[0] == link]
+        assert len(balls) > 2 and all(type(g.geometry).__name__ == "Sphere" for g in balls), [g.name for g in balls]
+        cylinder = urdf_geometry.geometryObjects[urdf_geometry.getGeometryId(f"{link}_0")]
+        radius, half = float(cylinder.geometry.radius), float(cylinder.geometry.halfLength)
+        ball_radius = float(balls[0].geometry.radius)
+        centres = np.array([cylinder.placement.actInv(g.placement).translation for g in balls])  # cylinder frame
+        assert np.allclose(centres[:, :2], 0.0, atol=1e-9) and all(g.geometry.radius == ball_radius for g in balls)
+        assert np.diff(np.sort(centres[:, 2])).max() <= radius + 1e-9
+        def outside(points):  # how far each point lies outside the union of the balls (negative: inside)
+            return np.min(np.linalg.norm(points[:, None, :] - centres[None, :, :], axis=2), axis=1) - ball_radius
+        angle, height = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(-half, half, 101))
+        side = np.stack([radius * np.cos(angle).ravel(), radius * np.sin(angle).ravel(), height.ravel()], axis=1)
+        rho, angle = np.meshgrid(np.linspace(0.0, radius, 10), np.linspace(0, 2 * np.pi, 24))
+        ends = np.concatenate([np.stack([(rho * np.cos(angle)).ravel(), (rho * np.sin(angle)).ravel(),
+                                         np.full(rho.size, z)], axis=1) for z in (-half, half)])
+        assert outside(side).max() <= 1e-9 and outside(ends).max() <= 1e-9
+        assert ball_radius - radius <= 0.12 * radius

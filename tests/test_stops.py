@@ -240,14 +240,15 @@ def _reversals(rig: Rig, group: str, start: int) -> int:
     return int(np.sum(big[1:] * big[:-1] < 0))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14: the IK chatters at a collision margin")
 def test_a_hand_pressed_against_the_base_does_not_chatter():
     """A position-only target 0.2 m below the left hand, which the gripper meets the base's collision margin on the
     way to: the IK holds the hand at the margin and slides along it, but its steps do not flip between two
-    solutions. Today they do: placo linearises each pair at coal's witness points, and the gripper's cylinder lying
-    parallel to the base's box has a segment of closest points, so the witness point jumps between its ends from one
-    step to the next (the torso's v_des change reversed 182 times in 4 s, t_ff stepped by up to 72 Nm; over ROS the
-    torso oscillated by 0.05 rad). Two spheres in place of the cylinder took the torso's reversals to 4."""
+    solutions. They did (the torso's v_des change reversed 376 times in 4 s and the arm's 956, t_ff stepped by up to
+    72 Nm; over ROS the torso oscillated by 0.05 rad): placo linearises each pair at coal's witness points, and the
+    gripper's cylinder lying parallel to the base's box has a segment of closest points, so the witness point jumped
+    between its ends (the gripper as a row of balls: torso 3); and with the hand held at the margin the wrist's
+    deadbeat step flipped between ± its slowed speed limit (the continuity cost: arm 5). With
+    ``ik.continuity_weight`` 0 the arm reverses 366 times, with the gripper a cylinder the torso 53."""
     rig = ready()
     start = marks(rig)
     target = ROBOT.frame_pose(rig.state.q, "left_gripper_link").translation + [0.1, 0.0, -0.2]

@@ -5,6 +5,7 @@ Each tick solves for the joint step Δq that minimises, in the least-squares sen
     Σ_hands  w_p·|p_target − p(q + Δq)|² + w_o·|log(R(q + Δq)ᵀ·R_target)|²        (hand pose tasks)
     + w_t·|q_torso + Δq_torso − q_torso,ref|² + w_a·|q_arm + Δq_arm − q_arm,ref|²   (posture preferences)
     + w_m·|Δq_torso|²                                                            (torso motion cost)
+    + w_c·|Δq − v₀·dt|²                                                          (continuity)
     + w_r·|Δq|²                                                                  (regularisation)
 
 subject to the operational joint position limits, narrowed for each step to what a jerk-limited stop can still
@@ -14,6 +15,18 @@ primitives, ``d(q) + J_d·Δq ≥ margin``, and for every torso and arm joint th
 ``|g_i(q) + ∂g_i/∂q·Δq| ≤ share·τ_max,i`` (:meth:`WholeBodyIK._bound_static_loads`; hard constraints), then
 integrates ``q ← q + Δq``. Frames are
 ``base_link``'s: the floating base of placo's model is masked, and so are the steering, wheel and finger joints.
+
+**Where a constraint blocks a hand.** Two things made the QP flip between two solutions from one step to the next
+while a hand pressed against a collision margin (tests/test_stops.py: the torso's velocity change reversed 376 times
+in 4 s, the arm's 956):
+
+- placo linearises each pair at coal's witness points, and a gripper cylinder lying parallel to a face has a
+  segment of closest points, so the witness point jumped between its ends. The grippers are therefore a row of
+  balls in the IK's model (:func:`sphere_chained_urdf`; one witness point per ball): torso reversals 376 → 3.
+- With the hand held at the margin, the rest of its error leaves the QP a nearly flat choice (the wrist at its
+  slowed speed limit), and the deadbeat step went to +v_max one step and −v_max the next. The continuity cost
+  ``w_c`` (``ik.continuity_weight``), with ``v₀`` each group's velocity over the last step, makes the QP keep its
+  last motion where nothing else decides: arm reversals 366 → 5.
 
 **The base in the QP.** Placo's model has a planar base in front of ``base_link`` (:func:`planar_base_urdf`: prismatic
 x, prismatic y, revolute yaw from ``odom``), masked unless :meth:`WholeBodyIK.set_base_free`. The IK's world is
@@ -41,8 +54,10 @@ are set from outside each tick.
 
 from __future__ import annotations
 
+import math
 import re
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,6 +81,7 @@ RECOVERY_SPEED = 0.02        # m/s at which a pair found closer than the margin 
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")  # the planar base in placo's model: odom -> base_link
 BASE_RANGE = 1e3             # m and rad: the base joints' range (none in practice)
 REACH_RADIUS = 0.15          # m around its ready-pose place in base_link within which a hand costs the base nothing
+SPHERE_CHAINED_LINKS = ("left_gripper_link", "right_gripper_link")  # a row of balls in the IK's collision model
 
 
 def planar_base_urdf(urdf_path: Path) -> str:
@@ -86,6 +102,36 @@ def planar_base_urdf(urdf_path: Path) -> str:
                   rf'type="revolute">\1  <limit lower="{-BASE_RANGE}" upper="{BASE_RANGE}" velocity="1" effort="1"/>\n'
                   r'  </joint>', text[start:], flags=re.S)
     return text[:start] + links + joints + "  " + body
+
+
+def sphere_chained_urdf(text: str, links: tuple[str, ...]) -> str:
+    """The URDF ``text`` with each collision cylinder of ``links`` (radius ``r``, half length ``h``) replaced by a row
+    of balls that covers it: centres on its axis from ``t = min(r/2, h)`` inside one end to ``t`` inside the other, at
+    most ``r`` apart, radius ``R = √(r² + t²)`` (rims included; the goal solver's cover,
+    :mod:`r1_wbc.planning.clearance`). The row stands up to ``R − r`` (0.12·r) proud of the side and ``R − t``
+    (0.62·r) beyond each flat end. A ball has one closest point to any convex solid, where a cylinder
+    parallel to a face has a segment of them."""
+    start = text.index("<robot")
+    root = ET.fromstring(text[start:])
+    for link in root.iter("link"):
+        if link.get("name") not in links:
+            continue
+        for collision in link.findall("collision"):
+            cylinder = collision.find("geometry/cylinder")
+            if cylinder is None:
+                continue
+            origin = collision.find("origin")
+            centre = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+            axis = pin.rpy.rpyToMatrix(*(float(v) for v in origin.get("rpy", "0 0 0").split()))[:, 2]
+            radius, half_length = float(cylinder.get("radius")), float(cylinder.get("length")) / 2.0
+            inset = min(radius / 2.0, half_length)
+            span = half_length - inset
+            link.remove(collision)
+            for offset in np.linspace(-span, span, math.ceil(2.0 * span / radius) + 1):
+                ball = ET.SubElement(link, "collision")
+                ET.SubElement(ball, "origin", xyz=" ".join(f"{v:.9g}" for v in centre + offset * axis), rpy="0 0 0")
+                ET.SubElement(ET.SubElement(ball, "geometry"), "sphere", radius=f"{math.hypot(radius, inset):.9g}")
+    return text[:start] + ET.tostring(root, encoding="unicode") + "\n"
 
 
 @dataclass
@@ -111,7 +157,10 @@ class WholeBodyIK:
     def __init__(self, robot: RobotModel, config: R1Config, dt: float) -> None:
         ik = config.ik
         self.config = config
-        self.robot = placo.RobotWrapper(str(robot.urdf_path.parent), 0, planar_base_urdf(robot.urdf_path))
+        # Built without collision pairs, then given ours: placo warns at construction of the listed pairs in contact
+        # in the all-zero configuration, where the gripper's balls overhang link 2 (a pose the robot never takes)
+        self.robot = placo.RobotWrapper(str(robot.urdf_path.parent), placo.Flags.ignore_collisions,
+                                        sphere_chained_urdf(planar_base_urdf(robot.urdf_path), SPHERE_CHAINED_LINKS))
         pairs = Path(ik.collision_pairs)
         self.collision_pairs = pairs if pairs.is_absolute() else REPO_ROOT / pairs  # the pairs kept apart
         self.robot.load_collision_pairs(str(self.collision_pairs))
@@ -174,6 +223,8 @@ class WholeBodyIK:
         self._set_posture_reference(config)
         self.torso_motion = self.solver.add_joints_task()
         self.torso_motion.configure("torso_motion", "soft", ik.torso_motion_weight)
+        self.continuity = self.solver.add_joints_task()  # targets: where the last step's velocity would take each joint
+        self.continuity.configure("continuity", "soft", ik.continuity_weight)
         self.solver.add_regularization_task(ik.regularization)
         if ik.self_collisions:
             self.collisions = self.solver.add_avoid_self_collisions_constraint()
@@ -206,6 +257,7 @@ class WholeBodyIK:
         self._velocity_scale = {group: 1.0 for group in MOTOR_GROUPS}
         self._closest = np.inf  # m: the closest listed pair at the last step's start
         self._positions = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}
+        self._rest = {g: np.zeros(len(GROUP_JOINTS[g])) for g in MOTOR_GROUPS}  # the velocity of a group not given
         self._limits = {g: (config.group(g).array("position_lower"), config.group(g).array("position_upper"),
                             config.group(g).array("acceleration"), config.group(g).array("jerk"))
                         for g in MOTOR_GROUPS}
@@ -367,6 +419,9 @@ class WholeBodyIK:
         rest = {joint: self.robot.get_joint(joint) for joint in GROUP_JOINTS["torso"]}
         rest[GROUP_JOINTS["torso"][-1]] += torso_yaw_lead
         self.torso_motion.set_joints(rest)
+        dt, given = self.solver.dt, velocities or {}
+        self.continuity.set_joints({joint: self.robot.get_joint(joint) + float(v) * dt for group in MOTOR_GROUPS
+                                    for joint, v in zip(GROUP_JOINTS[group], given.get(group, self._rest[group]))})
         if self.config.ik.self_collisions:
             self._slow_near_collisions()
         self._narrow_joint_limits((velocities or {}).get("torso"), torso_braking)
@@ -541,7 +596,8 @@ class WholeBodyIK:
                 status.min_distance, status.closest_pair = float(distance.min_distance), pair
             if distance.min_distance <= near:
                 for arm in arms:
-                    limiting_pairs[arm].append(pair)
+                    if pair not in limiting_pairs[arm]:  # (a link of balls has several geometries)
+                        limiting_pairs[arm].append(pair)
         at_limit = self._joints_at_limit()
         at_share = self._joints_at_torque_share()
         for arm in ARMS:

@@ -299,6 +299,7 @@ class IKConfig(StrictModel):
     torso_static_torque_share: bounded(gt=0.0, le=1.0) = 0.7
     arm_static_torque_share: bounded(gt=0.0, le=1.0) = 0.9
     regularization: bounded(gt=0.0, le=1.0) = 1e-3
+    continuity_weight: bounded(ge=0.0, le=1.0) = 0.01
     collision_margin: bounded(ge=0.0, le=0.1) = 0.02
     collision_trigger: bounded(gt=0.0, le=0.5) = 0.08
     collision_pairs: str = "urdf/collisions.json"
