@@ -10,7 +10,8 @@ from hdas_msg.msg import MotorControl
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
-from geometry_msgs.msg import TransformStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32
 from tf2_msgs.msg import TFMessage
@@ -187,8 +188,45 @@ def test_transforms_writer_writes_what_rclpy_reads(frames, stamp):
     assert deserialize_message(ours, TFMessage) == expected
 
 
+finite = st.floats(-1e3, 1e3)
+
+
+@settings(max_examples=100)
+@given(names, names, st.lists(finite, min_size=codec.ODOMETRY_VALUES, max_size=codec.ODOMETRY_VALUES),
+       st.floats(0.0, 2e9))
+def test_stamped_doubles_writer_writes_what_rclpy_reads(frame, child, values, stamp):
+    """PoseStamped, TwistStamped and Odometry written as bytes, against the same messages built and serialized by
+    rclpy: the same message read back (rclpy leaves its padding bytes uninitialised, so bytes do not compare)."""
+    pose, twist = PoseStamped(), TwistStamped()
+    odometry = Odometry(child_frame_id=child)
+    for msg in (pose, twist, odometry):
+        msg.header.frame_id, msg.header.stamp = frame, codec.seconds_to_stamp(stamp)
+    p = pose.pose
+    (p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y, p.orientation.z,
+     p.orientation.w) = values[:7]
+    t = twist.twist
+    t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = values[7:13]
+    odometry.pose.pose, odometry.pose.covariance = p, values[7:43]
+    odometry.twist.twist, odometry.twist.covariance = t, values[43:79]
+    laid_out = [*values[:7], *values[7:43], *values[7:13], *values[43:79]]
+    cases = ((codec.StampedDoublesWriter(frame, codec.POSE_VALUES), values[:7], pose),
+             (codec.StampedDoublesWriter(frame, codec.TWIST_VALUES), values[7:13], twist),
+             (codec.StampedDoublesWriter(frame, codec.ODOMETRY_VALUES, child), laid_out, odometry))
+    for writer, written, msg in cases:
+        assert deserialize_message(writer.serialize(stamp, written), type(msg)) == msg
+
+
+def test_pose_values_are_the_position_and_quaternion_of_a_pose():
+    pose = np.eye(4)
+    pose[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # 90° about z
+    pose[:3, 3] = [0.1, -0.2, 0.3]
+    assert codec.pose_values(pose) == pytest.approx([0.1, -0.2, 0.3, 0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)])
+
+
 def test_the_writers_refuse_values_of_the_wrong_size():
     with pytest.raises(codec.CodecError, match="JointState: 2 values for 3 joints"):
         codec.JointStateWriter(["a", "b", "c"]).serialize(1.0, [0.0, 0.0], [0.0] * 3, [0.0] * 3)
     with pytest.raises(codec.CodecError, match="TFMessage: 1 translations and 2 rotations for 2 frames"):
         codec.TransformsWriter([("a", "b"), ("b", "c")]).serialize(1.0, [(0, 0, 0)], [(0, 0, 0, 1)] * 2)
+    with pytest.raises(codec.CodecError, match="6 values for a message of 7"):
+        codec.StampedDoublesWriter("odom", codec.POSE_VALUES).serialize(1.0, [0.0] * 6)

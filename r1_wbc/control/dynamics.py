@@ -53,6 +53,12 @@ class RigidBodyDynamics:
         self._base_inertias = {arm: self.model.inertias[self._gripper_joint(arm)].copy() for arm in GRIPPER_FRAMES}
         self.payloads = {arm: Payload() for arm in GRIPPER_FRAMES}
         self.torque_limits = {g: np.asarray(torque_limits[g], dtype=float) for g in MOTOR_GROUPS}
+        # The motor groups' velocity indices, limits and joint names in one row each (group_torques clamps at once)
+        self._motor_index = np.concatenate([robot.v_index[g] for g in MOTOR_GROUPS])
+        self._motor_limit = np.concatenate([self.torque_limits[g] for g in MOTOR_GROUPS])
+        self._motor_joints = [joint for g in MOTOR_GROUPS for joint in GROUP_JOINTS[g]]
+        sizes = np.cumsum([0] + [len(GROUP_JOINTS[g]) for g in MOTOR_GROUPS])
+        self._motor_parts = {g: slice(int(a), int(b)) for g, a, b in zip(MOTOR_GROUPS, sizes[:-1], sizes[1:])}
         self._rest = np.zeros(self.model.nv)  # v = a = 0: the static torques
 
     @classmethod
@@ -111,13 +117,8 @@ class RigidBodyDynamics:
     def group_torques(self, tau: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, tuple[float, float]]]:
         """Split a full torque vector into motor groups (driver order), clamped to the torque limits; also returns
         the joints whose torque exceeded its limit: joint name → (requested, sent) torque in Nm."""
-        out: dict[str, np.ndarray] = {}
-        clamped: dict[str, tuple[float, float]] = {}
-        for group in MOTOR_GROUPS:
-            requested = tau[self.robot.v_index[group]]
-            limit = self.torque_limits[group]
-            sent = np.clip(requested, -limit, limit)
-            for i in np.flatnonzero(sent != requested):
-                clamped[GROUP_JOINTS[group][i]] = (float(requested[i]), float(sent[i]))
-            out[group] = sent
-        return out, clamped
+        requested = tau[self._motor_index]
+        sent = np.clip(requested, -self._motor_limit, self._motor_limit)
+        clamped = {self._motor_joints[i]: (float(requested[i]), float(sent[i]))
+                   for i in np.flatnonzero(sent != requested)}
+        return {group: sent[part] for group, part in self._motor_parts.items()}, clamped

@@ -30,6 +30,7 @@ class GravityDirection:
         self.config = config
         self.lost_timeout = lost_timeout
         self.upright = np.array([0.0, 0.0, -gravity])
+        self.gravity = float(gravity)  # |g|, m/s²
         self.mount = pin.rpy.rpyToMatrix(*config.imu_rpy)  # R_bi
         self.vector = self.upright.copy()
         self.source = "upright" if config.source == "upright" else "upright (no chassis IMU reading yet)"
@@ -40,8 +41,9 @@ class GravityDirection:
         measured, source, detail = self._measured(imu, now)
         if self.config.filter_time > 0.0:
             share = 1.0 - math.exp(-period / self.config.filter_time)
-            self.vector += share * (measured - self.vector)
-            self.vector *= np.linalg.norm(self.upright) / np.linalg.norm(self.vector)
+            vector = self.vector
+            vector += share * (measured - vector)
+            vector *= self.gravity / math.sqrt(float(vector @ vector))
         else:
             self.vector[:] = measured
         if source == self.source:
@@ -60,8 +62,8 @@ class GravityDirection:
         age = now - imu.received
         if age > self.lost_timeout:
             return self.upright, "upright (the chassis IMU silent)", f"its latest reading is {age:.2f} s old"
-        gravity = (imu.rotation @ self.mount.T).T @ self.upright
-        tilt = math.acos(min(1.0, max(-1.0, float(gravity @ self.upright) / float(self.upright @ self.upright))))
+        gravity = self.mount @ (imu.rotation.T @ self.upright)  # (R_wi·R_biᵀ)ᵀ·g = R_bi·R_wiᵀ·g
+        tilt = math.acos(min(1.0, max(-1.0, -float(gravity[2]) / self.gravity)))  # g_b·g_up / |g|², g_up = (0, 0, −g)
         if tilt > self.config.max_tilt:
             return self.upright, "upright (the chassis IMU beyond tilt.max_tilt)", (
                 f"it reads a tilt of {math.degrees(tilt):.1f}°, beyond {math.degrees(self.config.max_tilt):.1f}°")

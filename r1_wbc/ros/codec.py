@@ -13,6 +13,7 @@ checked against rclpy's own serialization in the tests; a message in another enc
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -131,24 +132,28 @@ def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:
     return b"\x00" * pad + struct.pack("<I", len(raw)) + raw, offset + pad + 4 + len(raw)
 
 
+@functools.lru_cache(maxsize=None)
+def _motor_command_layout(name: str, joints: int) -> tuple[bytes, bytes]:
+    """The parts of a serialized MotorControl of ``joints`` values per field that do not change with its values:
+    the header's ``frame_id`` (empty) and ``name`` with the padding after them, and an array's count."""
+    frame, offset = _cdr_string("", 8)
+    label, offset = _cdr_string(name, offset)
+    return frame + label + b"\x00" * (_align(offset, 4) - offset), struct.pack("<I", joints)
+
+
 def serialize_motor_command(command: MotorCommand, stamp: float, name: str = "") -> bytes:
     """A hybrid-mode ``hdas_msg/MotorControl`` for one group, serialized (CDR, little-endian); every value must be
     finite. The same bytes as ``serialize_message(encode_motor_command(...))``, without building the message."""
-    values = np.array([getattr(command, key) for key in MOTOR_FIELDS], dtype=float)
-    finite = np.isfinite(values)
-    if not finite.all():
-        key = MOTOR_FIELDS[int(np.flatnonzero(~finite.all(axis=1))[0])]
+    values = np.array([command.p_des, command.v_des, command.kp, command.kd, command.t_ff], dtype=float)
+    if not np.isfinite(values).all():
+        key = MOTOR_FIELDS[int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])]
         raise CodecError(f"MotorCommand.{key} holds non-finite values: {np.asarray(getattr(command, key)).tolist()}")
     sec, nanosec = _split_stamp(stamp)
-    parts = [CDR_LE + b"\x00\x00", struct.pack("<iI", sec, nanosec)]
-    frame, offset = _cdr_string("", 8)
-    label, offset = _cdr_string(name, offset)
-    parts += [frame, label, b"\x00" * (_align(offset, 4) - offset)]
-    count = struct.pack("<I", values.shape[1])
-    for row in values.astype("<f4"):
-        parts += [count, row.tobytes()]
-    parts.append(struct.pack("<B", int(command.mode)))
-    return b"".join(parts)
+    strings, count = _motor_command_layout(name, values.shape[1])
+    rows = values.astype("<f4")
+    return b"".join((CDR_LE, b"\x00\x00", struct.pack("<iI", sec, nanosec), strings,
+                     count, rows[0].tobytes(), count, rows[1].tobytes(), count, rows[2].tobytes(),
+                     count, rows[3].tobytes(), count, rows[4].tobytes(), struct.pack("<B", int(command.mode))))
 
 
 class JointStateWriter:
@@ -226,6 +231,42 @@ class TransformsWriter:
             struct.pack_into("<iI", buffer, at_stamp, sec, nanosec)
             struct.pack_into("<7d", buffer, at_values, x, y, z, qx, qy, qz, qw)
         return bytes(buffer)
+
+
+class StampedDoublesWriter:
+    """Serialized messages made of a ``std_msgs/Header`` of a fixed ``frame_id``, optionally a fixed
+    ``child_frame_id`` string, then ``count`` float64 in a row (CDR, little-endian), written without building the
+    message: ``geometry_msgs/PoseStamped`` (7: position x, y, z, orientation x, y, z, w),
+    ``geometry_msgs/TwistStamped`` (6: linear, angular) and ``nav_msgs/Odometry`` (85: the pose's 7 and its 36
+    covariances, the twist's 6 and its 36)."""
+
+    def __init__(self, frame_id: str, count: int, child_frame_id: str | None = None) -> None:
+        template = bytearray(struct.pack("<iI", 0, 0))
+        for name in (frame_id,) if child_frame_id is None else (frame_id, child_frame_id):
+            text, _ = _cdr_string(name, len(template))
+            template += text
+        template += b"\x00" * (_align(len(template), 8) - len(template))
+        self.count = count
+        self._head = bytes(CDR_LE + b"\x00\x00" + template[8:])
+        self._format = f"<{count}d"
+
+    def serialize(self, stamp: float, values: Sequence[float]) -> bytes:
+        """The message stamped ``stamp`` (s) with these ``count`` values."""
+        if len(values) != self.count:
+            raise CodecError(f"{len(values)} values for a message of {self.count}")
+        sec, nanosec = _split_stamp(stamp)
+        return b"".join((self._head[:4], struct.pack("<iI", sec, nanosec), self._head[4:],
+                         struct.pack(self._format, *values)))
+
+
+POSE_VALUES, TWIST_VALUES = 7, 6
+ODOMETRY_VALUES = POSE_VALUES + 36 + TWIST_VALUES + 36  # pose, its covariance, twist, its covariance
+
+
+def pose_values(pose: np.ndarray) -> list[float]:
+    """The seven values of a ``geometry_msgs/Pose`` for ``pose`` (4×4, m): position, then the orientation's
+    quaternion (x, y, z, w)."""
+    return [*(float(x) for x in pose[:3, 3]), *matrix_quaternion(pose[:3, :3])]
 
 
 def stamp_to_seconds(stamp: Time) -> float:

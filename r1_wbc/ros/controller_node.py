@@ -76,7 +76,7 @@ from r1_wbc.control.events import Event, Level
 from r1_wbc.control.loop import DeadlineLoop
 from r1_wbc.control.state import BatteryReading, ImuReading, RobotState
 from r1_wbc.robot.config import STICK_AXES, R1Config
-from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, TORSO_FRAME, RobotModel
+from r1_wbc.robot.model import ARMS, BASE_FRAME, GRIPPER_FRAMES, ODOM_FRAME, TORSO_FRAME, RobotModel
 from r1_wbc.ros import codec
 from r1_wbc.ros.parameters import ConfigParameters
 from r1_wbc.ros.plan_link import PlanHandsServer, PlannerLink
@@ -203,6 +203,11 @@ class ControllerNode(Node):
         self.floating_base_pub = self.create_publisher(PoseStamped, topics.name("pose_floating_base"), 10)
         self.odom_pub = self.create_publisher(Odometry, topics.name("odom"), 10)
         self.chassis_speed_pub = self.create_publisher(TwistStamped, topics.name("chassis_speed"), 10)
+        # Written as bytes (codec.StampedDoublesWriter): building the messages in rclpy cost the loop 6 % of its tick
+        self._hand_writer = codec.StampedDoublesWriter(TORSO_FRAME, codec.POSE_VALUES)
+        self._floating_base_writer = codec.StampedDoublesWriter(BASE_FRAME, codec.POSE_VALUES)
+        self._odometry_writer = codec.StampedDoublesWriter(ODOM_FRAME, codec.ODOMETRY_VALUES, BASE_FRAME)
+        self._speed_writer = codec.StampedDoublesWriter(BASE_FRAME, codec.TWIST_VALUES)
         self.status_pub = self.create_publisher(ControllerStatus, topics.name("status"), 10)
         self.create_subscription(ControllerStatus, topics.name("status"), self._on_status, 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.name("diagnostics"), 10)
@@ -701,27 +706,20 @@ class ControllerNode(Node):
         torso = poses[TORSO_FRAME]
         for arm in ARMS:
             hand = torso.actInv(poses[GRIPPER_FRAMES[arm]]).homogeneous
-            self.pose_pubs[arm].publish(codec.encode_pose_stamped(hand, TORSO_FRAME, stamp))
-        self.floating_base_pub.publish(codec.encode_pose_stamped(torso.homogeneous, BASE_FRAME, stamp))
+            self.pose_pubs[arm].publish(self._hand_writer.serialize(stamp, codec.pose_values(hand)))
+        self.floating_base_pub.publish(self._floating_base_writer.serialize(stamp,
+                                                                            codec.pose_values(torso.homogeneous)))
 
     def _publish_odometry(self) -> None:
         odometry = self.core.chassis.odometry
         if odometry.stamp is None:
             return
-        msg = Odometry()
-        msg.header.stamp = codec.seconds_to_stamp(odometry.stamp)
-        msg.header.frame_id = "odom"
-        msg.child_frame_id = "base_link"
-        msg.pose.pose.position.x, msg.pose.pose.position.y = odometry.x, odometry.y
-        msg.pose.pose.orientation.z = math.sin(odometry.yaw / 2.0)
-        msg.pose.pose.orientation.w = math.cos(odometry.yaw / 2.0)
-        msg.twist.twist.linear.x, msg.twist.twist.linear.y = odometry.twist.vx, odometry.twist.vy
-        msg.twist.twist.angular.z = odometry.twist.omega
-        self.odom_pub.publish(msg)
-        speed = TwistStamped()  # the vendor's measured base speed
-        speed.header.stamp, speed.header.frame_id = msg.header.stamp, "base_link"
-        speed.twist = msg.twist.twist
-        self.chassis_speed_pub.publish(speed)
+        twist = odometry.twist
+        velocity = [twist.vx, twist.vy, 0.0, 0.0, 0.0, twist.omega]
+        pose = [odometry.x, odometry.y, 0.0, 0.0, 0.0, math.sin(odometry.yaw / 2.0), math.cos(odometry.yaw / 2.0)]
+        unknown = [0.0] * 36  # covariances: not estimated
+        self.odom_pub.publish(self._odometry_writer.serialize(odometry.stamp, pose + unknown + velocity + unknown))
+        self.chassis_speed_pub.publish(self._speed_writer.serialize(odometry.stamp, velocity))  # the vendor's speed
 
 
 class _Rejected:
