@@ -216,17 +216,15 @@ class Supervisor:
 
     def _feedback_reasons(self, now: float) -> dict[str, tuple[str, SafeState]]:
         found = {}
+        config = self.config
         for group, watch in self.watch.items():
             age = now - watch.fresh_at
-            if watch.latency > self.config.feedback_max_latency:
-                why = f"{group} feedback {watch.latency:.3f} s late"
-            else:
-                why = f"{group} feedback {age:.3f} s old"
-            for timeout, safe in ((self.config.feedback_lost_timeout, SafeState.DAMPED),
-                                  (self.config.feedback_timeout, SafeState.HOLD)):
-                if age > timeout and watch.ticks >= STALL_TICKS:
-                    found[group] = (why, safe)
-                    break
+            if age <= config.feedback_timeout or watch.ticks < STALL_TICKS:  # (the usual tick: nothing to say)
+                continue
+            safe = SafeState.DAMPED if age > config.feedback_lost_timeout else SafeState.HOLD
+            late = watch.latency > config.feedback_max_latency
+            found[group] = (f"{group} feedback {watch.latency:.3f} s late" if late else
+                            f"{group} feedback {age:.3f} s old", safe)
         return found
 
     def decide(self, state: RobotState, now: float,
