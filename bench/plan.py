@@ -89,7 +89,9 @@ def hard_predicate(kind: str, robot: RobotModel, config, ready: dict[str, pin.SE
     return None
 
 
-def target_set(robot: RobotModel, config, sampler: HoldableSampler, count: int, seed: int):
+def drawn_targets(robot: RobotModel, config, sampler: HoldableSampler, count: int, seed: int):
+    """The ready configuration and ``count`` cases ``(kind, q, targets)``: the holdable configuration ``q`` drawn
+    for each and the hand targets taken from it."""
     rng = np.random.default_rng(seed)
     start = ready_configuration(robot, config)
     ready = {arm: robot.frame_pose(start, GRIPPER_FRAMES[arm]) for arm in ARMS}
@@ -101,8 +103,13 @@ def target_set(robot: RobotModel, config, sampler: HoldableSampler, count: int, 
         arms = ARMS if k % 4 in (1, 2) else (ARMS[k % 2],)
         targets = [HandTarget(arm, poses[GRIPPER_FRAMES[arm]].translation, poses[GRIPPER_FRAMES[arm]].rotation)
                    for arm in arms]
-        cases.append((kind, targets))
+        cases.append((kind, q, targets))
     return start, cases
+
+
+def target_set(robot: RobotModel, config, sampler: HoldableSampler, count: int, seed: int):
+    start, cases = drawn_targets(robot, config, sampler, count, seed)
+    return start, [(kind, targets) for kind, _q, targets in cases]
 
 
 def live_ik(robot: RobotModel, config, start: np.ndarray, targets: list[HandTarget]) -> tuple[bool, float]:
