@@ -121,9 +121,16 @@ def live_ik(robot: RobotModel, config, start: np.ndarray, targets: list[HandTarg
         pose = np.eye(4)
         pose[:3, :3], pose[:3, 3] = target.rotation, target.position
         ik.set_hand_target(target.arm, pose)
+    positions = {group: robot.get_group(start, group) for group in MOTOR_GROUPS}
+    velocities = {group: np.zeros_like(value) for group, value in positions.items()}
     began = time.perf_counter()
     for _ in range(int(IK_SECONDS / dt)):
-        ik.step()
+        try:
+            solved = ik.step(velocities=velocities)  # each group's last step, as the controller gives it
+        except RuntimeError:  # an infeasible QP: the controller stops the IK's motion there
+            return False, time.perf_counter() - began
+        velocities = {group: (solved[group] - positions[group]) / dt for group in MOTOR_GROUPS}
+        positions = solved
         errors = [ik.hand_error(target.arm) for target in targets]
         if all(p <= REACH and o <= TURN for p, o in errors):
             return True, time.perf_counter() - began
