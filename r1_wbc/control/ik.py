@@ -54,7 +54,6 @@ are set from outside each tick.
 
 from __future__ import annotations
 
-import math
 import re
 import time
 import xml.etree.ElementTree as ET
@@ -65,6 +64,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
+from r1_wbc.control.self_collision import cylinder_cover
 from r1_wbc.control.tracking import braking_distance, braking_distance_slope, braking_speed
 from r1_wbc.robot.config import R1Config
 from r1_wbc.robot.model import (ARMS, BASE_FRAME, GRIPPER_FRAMES, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, REPO_ROOT,
@@ -106,11 +106,9 @@ def planar_base_urdf(urdf_path: Path) -> str:
 
 def sphere_chained_urdf(text: str, links: tuple[str, ...]) -> str:
     """The URDF ``text`` with each collision cylinder of ``links`` (radius ``r``, half length ``h``) replaced by a row
-    of balls that covers it: centres on its axis from ``t = min(r/2, h)`` inside one end to ``t`` inside the other, at
-    most ``r`` apart, radius ``R = √(r² + t²)`` (rims included; the goal solver's cover,
-    :mod:`r1_wbc.planning.clearance`). The row stands up to ``R − r`` (0.12·r) proud of the side and ``R − t``
-    (0.62·r) beyond each flat end. A ball has one closest point to any convex solid, where a cylinder
-    parallel to a face has a segment of them."""
+    of balls that covers it (:func:`~r1_wbc.control.self_collision.cylinder_cover`, as the goal solver's clearances
+    do): up to 0.12·r proud of the side, 0.62·r beyond each flat end. A ball has one closest point to any convex
+    solid, where a cylinder parallel to a face has a segment of them."""
     start = text.index("<robot")
     root = ET.fromstring(text[start:])
     for link in root.iter("link"):
@@ -123,14 +121,12 @@ def sphere_chained_urdf(text: str, links: tuple[str, ...]) -> str:
             origin = collision.find("origin")
             centre = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
             axis = pin.rpy.rpyToMatrix(*(float(v) for v in origin.get("rpy", "0 0 0").split()))[:, 2]
-            radius, half_length = float(cylinder.get("radius")), float(cylinder.get("length")) / 2.0
-            inset = min(radius / 2.0, half_length)
-            span = half_length - inset
+            offsets, ball_radius = cylinder_cover(float(cylinder.get("radius")), float(cylinder.get("length")) / 2.0)
             link.remove(collision)
-            for offset in np.linspace(-span, span, math.ceil(2.0 * span / radius) + 1):
+            for offset in offsets:
                 ball = ET.SubElement(link, "collision")
                 ET.SubElement(ball, "origin", xyz=" ".join(f"{v:.9g}" for v in centre + offset * axis), rpy="0 0 0")
-                ET.SubElement(ET.SubElement(ball, "geometry"), "sphere", radius=f"{math.hypot(radius, inset):.9g}")
+                ET.SubElement(ET.SubElement(ball, "geometry"), "sphere", radius=f"{ball_radius:.9g}")
     return text[:start] + ET.tostring(root, encoding="unicode") + "\n"
 
 
@@ -424,9 +420,9 @@ class WholeBodyIK:
                                     for joint, v in zip(GROUP_JOINTS[group], given.get(group, self._rest[group]))})
         if self.config.ik.self_collisions:
             self._slow_near_collisions()
-        self._narrow_joint_limits((velocities or {}).get("torso"), torso_braking)
+        self._narrow_joint_limits(given.get("torso"), torso_braking)
         if self.loads is not None:
-            self._bound_static_loads(velocities or {}, torso_braking)
+            self._bound_static_loads(given, torso_braking)
         if self.base_free:
             self._aim_reach()
         try:

@@ -7,6 +7,7 @@ The primitives are the URDF's collision geometry and the pairs are the ones the 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -16,6 +17,15 @@ import pinocchio as pin
 from r1_wbc.robot.model import RobotModel
 
 MAX_JOINT_STEP = 0.02  # rad: a move is checked at samples no joint moves more than this between (≈ 10 mm at a hand)
+
+
+def cylinder_cover(radius: float, half_length: float) -> tuple[np.ndarray, float]:
+    """Balls that cover a cylinder of ``radius`` and ``half_length`` (m), rims included: their centres on its axis
+    (offsets from its centre along it, m), from ``t = min(r/2, h)`` inside one end to ``t`` inside the other and at
+    most ``r`` apart, and their radius ``R = √(r² + t²)`` (``≤ 1.12·r``; ``R − t``, 0.62·r, beyond each flat end)."""
+    inset = min(radius / 2.0, half_length)
+    span = half_length - inset
+    return np.linspace(-span, span, math.ceil(2.0 * span / radius) + 1), math.hypot(radius, inset)
 
 
 class SelfCollisions:

@@ -23,7 +23,6 @@ listed pair has one).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,6 +30,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from r1_wbc.control.self_collision import cylinder_cover
 from r1_wbc.robot.model import RobotModel
 
 SHARPNESS = 500.0  # 1/m: β of the smooth maxima and minima (log(n)/β: 1.4 mm for 2, 4.2 mm for 8 terms)
@@ -73,11 +73,9 @@ def cover(robot: RobotModel, link: str, geometry: pin.GeometryModel) -> Cylinder
     if kind != "Cylinder":
         raise ValueError(f"{link}: a {kind} collision primitive is not supported (cylinders and boxes are)")
     radius, half_length = float(shape.radius), float(shape.halfLength)
-    inset = min(radius / 2.0, half_length)
-    span = half_length - inset
-    count = math.ceil(2.0 * span / radius) + 1
-    points = tuple(item.placement.act(np.array([0.0, 0.0, z])) for z in np.linspace(-span, span, count))
-    return Cylinder(item.parentJoint, item.placement, half_length, radius, points, math.hypot(radius, inset))
+    offsets, ball_radius = cylinder_cover(radius, half_length)
+    points = tuple(item.placement.act(np.array([0.0, 0.0, z])) for z in offsets)
+    return Cylinder(item.parentJoint, item.placement, half_length, radius, points, ball_radius)
 
 
 def _smooth_abs(x: ca.SX) -> ca.SX:

@@ -476,8 +476,8 @@ def encode_pose_stamped(pose: np.ndarray, frame: str, stamp: float = 0.0, positi
     msg = PoseStamped()
     msg.header.stamp = seconds_to_stamp(stamp)
     msg.header.frame_id = frame
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in pose[:3, 3])
+    values = pose_values(pose)
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = values[:3]
     orientation = msg.pose.orientation
-    orientation.x, orientation.y, orientation.z, orientation.w = (
-        (0.0, 0.0, 0.0, 0.0) if position_only else matrix_quaternion(pose[:3, :3]))
+    orientation.x, orientation.y, orientation.z, orientation.w = (0.0, 0.0, 0.0, 0.0) if position_only else values[3:]
     return msg

@@ -37,11 +37,10 @@ from r1_wbc.base.odometry import Odometry
 from r1_wbc.control.state import ChassisFeedback, JointFeedback, RobotState
 from r1_wbc.robot.config import PublishConfig, R1Config
 from r1_wbc.robot.kinematic_tree import KinematicTree
-from r1_wbc.robot.model import BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, RobotModel
+from r1_wbc.robot.model import BASE_FRAME, GROUP_JOINTS, MOTOR_GROUPS, ODOM_FRAME, RobotModel
 from r1_wbc.ros import codec
 
 JOINT_STATES, ROBOT_DESCRIPTION, TF, TF_STATIC = "/joint_states", "/robot_description", "/tf", "/tf_static"
-ODOM_FRAME = "odom"
 MAX_GAP = 0.1  # s: a longer gap in the chassis feedback is not integrated as wheel rotation
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # robot_state_publisher's
